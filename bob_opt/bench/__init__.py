@@ -1,0 +1,1 @@
+"""Benchmarks behind ``bob bench ...``: each prints measured figures."""

@@ -1,0 +1,102 @@
+"""The ``bob`` command line. Every BobError becomes one line on stderr and its exit code."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from bob_opt.errors import BobError, InputError
+
+log = logging.getLogger("bob_opt")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="bob", description="bob_opt motion stack for the "
+                                     "OpenMANIPULATOR-X")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log details")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a task file (tasks/*.toml)")
+    run.add_argument("task", type=Path)
+    run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
+
+    plot = sub.add_parser("plot", help="draw the arm")
+    plot_sub = plot.add_subparsers(dest="what", required=True)
+    arm = plot_sub.add_parser("arm", help="the arm and every frame, like the seed's Figure 2")
+    arm.add_argument("--q", type=float, nargs=4, default=[0.0, 0.0, 0.0, 0.0],
+                     metavar=("Q1", "Q2", "Q3", "Q4"), help="joint angles [rad]")
+    arm.add_argument("--tool", default="standard")
+    arm.add_argument("--out", type=Path, default=Path("out/arm.png"))
+
+    bench = sub.add_parser("bench", help="benchmarks that print measured figures")
+    bench_sub = bench.add_subparsers(dest="what", required=True)
+    ik = bench_sub.add_parser("ik", help="closed-form and NLP IK")
+    ik.add_argument("--tool", default="standard")
+    ik.add_argument("--n", type=int, default=1000, help="NLP targets")
+    ik.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from bob_opt.tasks.schema import load_toml
+
+    kind = load_toml(args.task).string("kind", choices=("square",))
+    if kind == "square":
+        from bob_opt.report.arm_plot import plot_arm, plot_squares
+        from bob_opt.tasks.square import load_square_task, trace_squares
+
+        task = load_square_task(args.task)
+        trace = trace_squares(task)
+        out: Path = args.out
+        out.mkdir(parents=True, exist_ok=True)
+        plot_arm(trace.joints[0][0], out / "arm.png", tool=task.tool)
+        plot_squares(trace.targets, trace.joints, out / "squares.png", tool=task.tool)
+        report = {"task": str(args.task), "kind": kind, "status": "ok",
+                  "squares": [{"points": len(t)} for t in trace.targets]}
+        (out / "report.json").write_text(json.dumps(report, indent=2))
+        print(f"traced {len(trace.targets)} squares; wrote {out / 'arm.png'}, "
+              f"{out / 'squares.png'}, {out / 'report.json'}")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from bob_opt.report.arm_plot import plot_arm
+
+    out = plot_arm(args.q, args.out, tool=args.tool)
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "ik":
+        from bob_opt.bench import ik_bench
+        from bob_opt.model.arm_model import default_model
+
+        default_model().tool(args.tool)
+        if args.n < 1:
+            raise InputError("--n", "must be >= 1")
+        ik_bench.run(n_nlp=args.n, tool=args.tool, seed=args.seed)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    handlers = {"run": _cmd_run, "plot": _cmd_plot, "bench": _cmd_bench}
+    try:
+        return handlers[args.command](args)
+    except BobError as exc:
+        print(f"bob: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("bob: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

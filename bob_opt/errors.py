@@ -1,0 +1,112 @@
+"""The project's exceptions: one root, subclasses that carry what failed.
+
+Every error a user can cause or meet derives from :class:`BobError`. The CLI turns
+each one into a single line on stderr and the exit code in :attr:`BobError.exit_code`:
+
+* 2 -- bad input (a task file, an argument, a model file);
+* 3 -- unreachable target or planning failure;
+* 4 -- execution fault (bus, hardware, tracking).
+"""
+
+from __future__ import annotations
+
+EXIT_BAD_INPUT = 2
+EXIT_UNREACHABLE = 3
+EXIT_EXECUTION = 4
+
+
+class BobError(Exception):
+    """Root of every bob_opt error."""
+
+    exit_code: int = EXIT_BAD_INPUT
+
+
+class InputError(BobError, ValueError):
+    """An argument or a file field is malformed (NaN, wrong shape, unknown name...).
+
+    Attributes:
+        field: The argument name or key path that is wrong, e.g. ``"position"`` or
+            ``"holders[2].x"``.
+    """
+
+    exit_code = EXIT_BAD_INPUT
+
+    def __init__(self, field: str, problem: str, source: str | None = None) -> None:
+        self.field = field
+        self.problem = problem
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{field}: {problem}")
+
+
+class ModelError(InputError):
+    """The arm model data is missing, malformed or inconsistent."""
+
+
+class UnknownToolError(InputError):
+    """A tool name that the arm model does not define."""
+
+    def __init__(self, name: str, known: list[str]) -> None:
+        self.name = name
+        self.known = list(known)
+        super().__init__("tool", f"unknown tool {name!r}; known tools: {', '.join(known)}")
+
+
+class UnreachableError(BobError):
+    """A target the arm cannot reach, or reach only outside its joint limits.
+
+    Attributes:
+        reason: ``"out_of_reach"`` or ``"joint_limit"``.
+        distance: For ``out_of_reach``, how far [m] the wrist target lies outside the
+            reachable shell (positive).
+        joint: For ``joint_limit``, the 1-based joint number that breaks its limit.
+        excess: For ``joint_limit``, by how much [rad] the limit is broken.
+    """
+
+    exit_code = EXIT_UNREACHABLE
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        reason: str,
+        distance: float | None = None,
+        joint: int | None = None,
+        excess: float | None = None,
+    ) -> None:
+        self.reason = reason
+        self.distance = distance
+        self.joint = joint
+        self.excess = excess
+        super().__init__(message)
+
+
+class PlanningError(BobError):
+    """No collision-free path or no valid timing was found."""
+
+    exit_code = EXIT_UNREACHABLE
+
+
+class TimingError(PlanningError):
+    """A retimer (TOPP-RA, Ruckig) or the quintic solver failed on valid input."""
+
+
+class ExecutionError(BobError):
+    """Something went wrong while the arm was moving (or about to)."""
+
+    exit_code = EXIT_EXECUTION
+
+
+__all__ = [
+    "BobError",
+    "EXIT_BAD_INPUT",
+    "EXIT_EXECUTION",
+    "EXIT_UNREACHABLE",
+    "ExecutionError",
+    "InputError",
+    "ModelError",
+    "PlanningError",
+    "TimingError",
+    "UnknownToolError",
+    "UnreachableError",
+]

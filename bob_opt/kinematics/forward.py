@@ -1,0 +1,133 @@
+"""Forward kinematics of a DH chain, batched over leading dimensions.
+
+The chain comes from the arm model (``ArmModel.chain_with_tool``); this module is the
+numeric side, :mod:`bob_opt.ik.nlp` builds the symbolic side from the same rows with
+:func:`row_constant`.
+
+Example (standard tool)::
+
+    >>> forward_kinematics([0, 0, 0, 0])[:3, 3]
+    array([0.274, 0.   , 0.205])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from bob_opt._validate import finite_array
+from bob_opt.model.arm_model import ArmModel, DHRow, Tool, default_model
+
+
+@lru_cache(maxsize=256)
+def row_constant(row: DHRow) -> np.ndarray:
+    """The joint-independent left factor ``Rx(alpha) Tx(a)`` of a row, shape (4, 4).
+
+    Cached per row: treat the returned array as read-only."""
+    ca, sa = np.cos(row.alpha), np.sin(row.alpha)
+    return np.array(
+        [
+            [1.0, 0.0, 0.0, row.a],
+            [0.0, ca, -sa, 0.0],
+            [0.0, sa, ca, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def _rz_tz(theta: np.ndarray, d: float) -> np.ndarray:
+    """``Rz(theta) Tz(d)`` batched over theta's shape: (..., 4, 4)."""
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.zeros(theta.shape + (4, 4))
+    out[..., 0, 0] = c
+    out[..., 0, 1] = -s
+    out[..., 1, 0] = s
+    out[..., 1, 1] = c
+    out[..., 2, 2] = 1.0
+    out[..., 2, 3] = d
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def chain_transforms(rows: tuple[DHRow, ...], q: np.ndarray) -> np.ndarray:
+    """Every frame of the chain in the base frame.
+
+    Args:
+        rows: DH rows, base to tip.
+        q: Joint angles [rad], shape (..., n).
+
+    Returns:
+        Frames, shape (..., len(rows), 4, 4); entry k is frame ``rows[k].frame``.
+    """
+    batch = q.shape[:-1]
+    out = np.empty(batch + (len(rows), 4, 4))
+    T = np.broadcast_to(np.eye(4), batch + (4, 4))
+    for k, row in enumerate(rows):
+        theta = np.full(batch, row.theta) if row.joint is None else row.theta + q[..., row.joint]
+        T = T @ row_constant(row) @ _rz_tz(np.asarray(theta, dtype=float), row.d)
+        out[..., k, :, :] = T
+    return out
+
+
+@dataclass(frozen=True)
+class Frames:
+    """All frames of the arm and tool at some configurations.
+
+    Attributes:
+        names: Frame names, base to tip (the first is ``"base"``).
+        transforms: Shape (..., len(names), 4, 4), each frame in the base frame [m].
+    """
+
+    names: tuple[str, ...]
+    transforms: np.ndarray
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.transforms[..., self.names.index(name), :, :]
+
+    @property
+    def origins(self) -> np.ndarray:
+        """Frame origins, shape (..., len(names), 3) [m]."""
+        return self.transforms[..., :3, 3]
+
+    @property
+    def tip(self) -> np.ndarray:
+        return self.transforms[..., -1, :, :]
+
+
+def frames(q, tool: str | Tool = "standard", model: ArmModel | None = None) -> Frames:
+    """Every intermediate frame from the base to the tool tip, for plots and collision."""
+    model = model or default_model()
+    q = finite_array(q, "q", last_dim=model.n_joints)
+    rows = model.chain_with_tool(tool)
+    inner = chain_transforms(rows, q)
+    base = np.broadcast_to(np.eye(4), q.shape[:-1] + (1, 4, 4))
+    return Frames(("base",) + tuple(r.frame for r in rows), np.concatenate([base, inner], axis=-3))
+
+
+def forward_kinematics(q, tool: str | Tool = "standard", model: ArmModel | None = None) -> np.ndarray:
+    """Tool-tip pose in the base frame.
+
+    Args:
+        q: Joint angles [rad], shape (..., 4).
+        tool: Tool name (see ``ArmModel.tool_names``) or a :class:`Tool`.
+        model: Arm model; the package default when None.
+
+    Returns:
+        Homogeneous transforms, shape (..., 4, 4), translation in [m]. The tip frame's
+        x axis is the tool axis; at q = 0 it is aligned with the base frame.
+
+    Example:
+        q = 0 -> tip at (0.274, 0, 0.205) m with the standard tool;
+        q = (0, 0, 0, pi/2) -> tool pointing straight down, tip at (0.148, 0, 0.079) m.
+    """
+    model = model or default_model()
+    q = finite_array(q, "q", last_dim=model.n_joints)
+    return chain_transforms(model.chain_with_tool(tool), q)[..., -1, :, :]
+
+
+def tool_pitch(q) -> np.ndarray:
+    """Tool pitch phi = q2 + q3 + q4 [rad]: the tool axis's angle below the horizontal."""
+    q = np.asarray(q, dtype=float)
+    return q[..., 1] + q[..., 2] + q[..., 3]

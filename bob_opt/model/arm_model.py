@@ -1,0 +1,335 @@
+"""The arm model as data: the DH chain, joints, gripper, tools and servo units.
+
+Everything that needs the arm's geometry reads an :class:`ArmModel`, loaded from one
+TOML file (``openmanipulator_x.toml`` in this package by default). Nothing else in the
+project types link lengths by hand.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from bob_opt.errors import ModelError, UnknownToolError
+
+DEFAULT_MODEL_PATH = Path(__file__).with_name("openmanipulator_x.toml")
+
+_HALF_PI = math.pi / 2
+
+
+@dataclass(frozen=True)
+class DHRow:
+    """One modified-DH row: ``T = Rx(alpha) Tx(a) Rz(theta + q[joint]) Tz(d)``.
+
+    Attributes:
+        frame: Name of the frame this row ends in.
+        alpha: Twist about the previous x axis [rad].
+        a: Offset along the previous x axis [m].
+        theta: Constant rotation about the new z axis [rad].
+        d: Offset along the new z axis [m].
+        joint: 0-based index into q of the joint that adds to theta, or None (fixed).
+    """
+
+    frame: str
+    alpha: float
+    a: float
+    theta: float
+    d: float
+    joint: int | None = None
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One arm joint and its servo. Limits in [rad], [rad/s], [rad/s^2], [rad/s^3]."""
+
+    name: str
+    servo_id: int
+    lower: float
+    upper: float
+    velocity_limit: float
+    acceleration_limit: float
+    jerk_limit: float
+
+
+@dataclass(frozen=True)
+class Gripper:
+    """The gripper servo (position-controlled) and its finger opening map."""
+
+    name: str
+    servo_id: int
+    closed_position: float  # [rad] at the servo
+    open_position: float  # [rad] at the servo
+    closed_opening: float  # [m] between the finger pads
+    open_opening: float  # [m] between the finger pads
+
+    def position_for_opening(self, opening: float) -> float:
+        """Servo angle [rad] that leaves ``opening`` [m] between the finger pads."""
+        span = self.open_opening - self.closed_opening
+        frac = (opening - self.closed_opening) / span
+        return self.closed_position + frac * (self.open_position - self.closed_position)
+
+    def opening_for_position(self, position: float) -> float:
+        """Gap [m] between the finger pads at servo angle ``position`` [rad]."""
+        frac = (position - self.closed_position) / (self.open_position - self.closed_position)
+        return self.closed_opening + frac * (self.open_opening - self.closed_opening)
+
+
+@dataclass(frozen=True)
+class Tool:
+    """A tool on the wrist: the tip is L4 along the tool axis and L5 below it (in the
+    arm plane, at pitch 0) from the joint-4 axis. Lengths in [m]."""
+
+    name: str
+    L4: float
+    L5: float
+    description: str = ""
+
+    def dh_rows(self) -> tuple[DHRow, ...]:
+        """The tool as DH rows appended to the arm chain (the seed's Table 2 entries).
+
+        Out along the tool axis by L4, turn 90 deg down, out by L5, turn back, then a
+        final twist so that the tip frame is aligned with the base frame at q = 0
+        (x along the tool axis, z up).
+        """
+        return (
+            DHRow(f"{self.name}_axis", 0.0, self.L4, _HALF_PI, 0.0),
+            DHRow(f"{self.name}_offset", 0.0, self.L5, -_HALF_PI, 0.0),
+            DHRow(f"{self.name}_tip", _HALF_PI, 0.0, 0.0, 0.0),
+        )
+
+
+@dataclass(frozen=True)
+class ServoUnits:
+    """Dynamixel unit conversions, at the one place they happen."""
+
+    model_number: int
+    ticks_per_rev: int
+    zero_tick: int
+    velocity_unit_rpm: float
+
+    @property
+    def rad_per_tick(self) -> float:
+        return 2.0 * math.pi / self.ticks_per_rev
+
+    @property
+    def rad_s_per_velocity_unit(self) -> float:
+        return self.velocity_unit_rpm * 2.0 * math.pi / 60.0
+
+    def ticks_from_rad(self, q: np.ndarray | float) -> np.ndarray:
+        """Position ticks for angles [rad]; 0 rad is ``zero_tick``."""
+        return np.rint(np.asarray(q) / self.rad_per_tick + self.zero_tick).astype(np.int64)
+
+    def rad_from_ticks(self, ticks: np.ndarray | int) -> np.ndarray:
+        return (np.asarray(ticks, dtype=float) - self.zero_tick) * self.rad_per_tick
+
+    def velocity_units_from_rad_s(self, v: np.ndarray | float) -> np.ndarray:
+        return np.rint(np.asarray(v) / self.rad_s_per_velocity_unit).astype(np.int64)
+
+    def rad_s_from_velocity_units(self, units: np.ndarray | int) -> np.ndarray:
+        return np.asarray(units, dtype=float) * self.rad_s_per_velocity_unit
+
+
+@dataclass(frozen=True)
+class ArmModel:
+    """The whole arm as data. See ``openmanipulator_x.toml`` for the conventions."""
+
+    name: str
+    chain: tuple[DHRow, ...]
+    joints: tuple[Joint, ...]
+    gripper: Gripper
+    tools: Mapping[str, Tool]
+    servo: ServoUnits
+    source: str = "<memory>"
+    _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joints)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower joint limits [rad], shape (n_joints,)."""
+        return np.array([j.lower for j in self.joints])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper joint limits [rad], shape (n_joints,)."""
+        return np.array([j.upper for j in self.joints])
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        return np.array([j.velocity_limit for j in self.joints])
+
+    @property
+    def acceleration_limit(self) -> np.ndarray:
+        return np.array([j.acceleration_limit for j in self.joints])
+
+    @property
+    def jerk_limit(self) -> np.ndarray:
+        return np.array([j.jerk_limit for j in self.joints])
+
+    @property
+    def tool_names(self) -> list[str]:
+        return list(self.tools)
+
+    def tool(self, name: str | Tool) -> Tool:
+        """The named tool; raises :class:`UnknownToolError` listing the known ones."""
+        if isinstance(name, Tool):
+            return name
+        try:
+            return self.tools[name]
+        except (KeyError, TypeError):
+            raise UnknownToolError(str(name), self.tool_names) from None
+
+    def chain_with_tool(self, tool: str | Tool) -> tuple[DHRow, ...]:
+        """The arm chain followed by the tool's rows: base to tool tip."""
+        return self.chain + self.tool(tool).dh_rows()
+
+    def with_tool(self, tool: Tool) -> "ArmModel":
+        """A copy of this model with ``tool`` added (or replaced) under its name."""
+        tools = dict(self.tools)
+        tools[tool.name] = tool
+        return replace(self, tools=tools, _cache={})
+
+
+def load_arm_model(path: str | Path | None = None) -> ArmModel:
+    """Load and validate an arm model TOML file (the package's default when None)."""
+    path = Path(path) if path is not None else DEFAULT_MODEL_PATH
+    src = str(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise ModelError("path", "arm model file not found", src) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError("file", f"not valid TOML ({exc})", src) from None
+    return _parse_model(data, src)
+
+
+@lru_cache(maxsize=1)
+def default_model() -> ArmModel:
+    """The package's OpenMANIPULATOR-X model, loaded once."""
+    return load_arm_model()
+
+
+def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
+    def num(table: Mapping[str, Any], key: str, where: str, positive: bool = False) -> float:
+        if key not in table:
+            raise ModelError(f"{where}.{key}", "missing", src)
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ModelError(f"{where}.{key}", f"expected a number, got {value!r}", src)
+        if not math.isfinite(value):
+            raise ModelError(f"{where}.{key}", "must be finite", src)
+        if positive and value <= 0:
+            raise ModelError(f"{where}.{key}", f"must be > 0, got {value}", src)
+        return float(value)
+
+    def integer(table: Mapping[str, Any], key: str, where: str) -> int:
+        value = table.get(key)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ModelError(f"{where}.{key}", f"expected an integer, got {value!r}", src)
+        return value
+
+    def table(key: str) -> Any:
+        if key not in data:
+            raise ModelError(key, "missing", src)
+        return data[key]
+
+    servo_t = table("servo")
+    servo = ServoUnits(
+        model_number=integer(servo_t, "model_number", "servo"),
+        ticks_per_rev=integer(servo_t, "ticks_per_rev", "servo"),
+        zero_tick=integer(servo_t, "zero_tick", "servo"),
+        velocity_unit_rpm=num(servo_t, "velocity_unit_rpm", "servo", positive=True),
+    )
+
+    joints_t = table("joints")
+    joints = []
+    for i, jt in enumerate(joints_t):
+        where = f"joints[{i}]"
+        joint = Joint(
+            name=str(jt.get("name", f"joint{i + 1}")),
+            servo_id=integer(jt, "servo_id", where),
+            lower=num(jt, "lower", where),
+            upper=num(jt, "upper", where),
+            velocity_limit=num(jt, "velocity_limit", where, positive=True),
+            acceleration_limit=num(jt, "acceleration_limit", where, positive=True),
+            jerk_limit=num(jt, "jerk_limit", where, positive=True),
+        )
+        if joint.lower >= joint.upper:
+            raise ModelError(f"{where}", f"lower {joint.lower} >= upper {joint.upper}", src)
+        joints.append(joint)
+    if not joints:
+        raise ModelError("joints", "no joints defined", src)
+
+    chain = []
+    used = set()
+    for i, row in enumerate(table("chain")):
+        where = f"chain[{i}]"
+        joint_no = row.get("joint")
+        if joint_no is not None:
+            if isinstance(joint_no, bool) or not isinstance(joint_no, int):
+                raise ModelError(f"{where}.joint", f"expected an integer, got {joint_no!r}", src)
+            if not 1 <= joint_no <= len(joints):
+                raise ModelError(f"{where}.joint", f"must be 1..{len(joints)}", src)
+            if joint_no in used:
+                raise ModelError(f"{where}.joint", f"joint {joint_no} used twice", src)
+            used.add(joint_no)
+        chain.append(
+            DHRow(
+                frame=str(row.get("frame", f"frame{i + 1}")),
+                alpha=num(row, "alpha", where),
+                a=num(row, "a", where),
+                theta=num(row, "theta", where),
+                d=num(row, "d", where),
+                joint=None if joint_no is None else joint_no - 1,
+            )
+        )
+    if used != set(range(1, len(joints) + 1)):
+        missing = sorted(set(range(1, len(joints) + 1)) - used)
+        raise ModelError("chain", f"joints {missing} appear in no chain row", src)
+
+    g = table("gripper")
+    gripper = Gripper(
+        name=str(g.get("name", "gripper")),
+        servo_id=integer(g, "servo_id", "gripper"),
+        closed_position=num(g, "closed_position", "gripper"),
+        open_position=num(g, "open_position", "gripper"),
+        closed_opening=num(g, "closed_opening", "gripper"),
+        open_opening=num(g, "open_opening", "gripper", positive=True),
+    )
+    if gripper.open_position == gripper.closed_position:
+        raise ModelError("gripper.open_position", "equals closed_position", src)
+
+    tools = {}
+    for name, tt in table("tools").items():
+        where = f"tools.{name}"
+        tools[name] = Tool(
+            name=name,
+            L4=num(tt, "L4", where),
+            L5=num(tt, "L5", where),
+            description=str(tt.get("description", "")),
+        )
+    if not tools:
+        raise ModelError("tools", "no tools defined", src)
+
+    ids = [j.servo_id for j in joints] + [gripper.servo_id]
+    if len(set(ids)) != len(ids):
+        raise ModelError("servo_id", f"servo IDs are not unique: {ids}", src)
+
+    return ArmModel(
+        name=str(data.get("name", "arm")),
+        chain=tuple(chain),
+        joints=tuple(joints),
+        gripper=gripper,
+        tools=tools,
+        servo=servo,
+        source=src,
+    )

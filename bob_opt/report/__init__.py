@@ -1,0 +1,1 @@
+"""Reports and plots. Plot modules import matplotlib themselves (Agg backend)."""

@@ -1,0 +1,50 @@
+"""The ``bob`` command: outputs, one-line errors and exit codes."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def bob(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "bob_opt.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd or ROOT, timeout=300)
+
+
+def test_run_square_writes_plots(tmp_path):
+    res = bob("run", ROOT / "tasks" / "square.toml", "--out", tmp_path)
+    assert res.returncode == 0, res.stderr
+    for name in ("arm.png", "squares.png", "report.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert json.loads((tmp_path / "report.json").read_text())["status"] == "ok"
+
+
+def test_plot_arm(tmp_path):
+    out = tmp_path / "a.png"
+    res = bob("plot", "arm", "--q", 0, 0.3, -0.2, 0.4, "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("args, code, text", [
+    (("plot", "arm", "--tool", "laser"), 2, "known tools"),
+    (("run", "missing.toml"), 2, "not found"),
+])
+def test_errors_are_one_line(args, code, text):
+    res = bob(*args)
+    assert res.returncode == code
+    assert text in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in res.stderr
+
+
+def test_unreachable_exit_code(tmp_path):
+    bad = tmp_path / "far.toml"
+    bad.write_text('kind = "square"\n[[squares]]\nplane = "xz"\ncentre = [0.7, 0, 0.2]\nside = 0.05\n')
+    res = bob("run", bad, "--out", tmp_path)
+    assert res.returncode == 3
+    assert len(res.stderr.strip().splitlines()) == 1 and "out of reach" in res.stderr

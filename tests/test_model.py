@@ -1,0 +1,64 @@
+import math
+
+import numpy as np
+import pytest
+
+from bob_opt.errors import ModelError, UnknownToolError
+from bob_opt.model.arm_model import DEFAULT_MODEL_PATH, load_arm_model
+
+
+def test_default_model_contents(model):
+    assert [j.servo_id for j in model.joints] == [11, 12, 13, 14]
+    assert model.gripper.servo_id == 15
+    assert set(model.tool_names) == {"standard", "offset", "pen", "buzzer"}
+    assert model.tool("standard").L4 == pytest.approx(0.126)
+    np.testing.assert_allclose(model.lower, np.array([-0.9, -0.57, -0.3, -0.57]) * math.pi)
+    np.testing.assert_allclose(model.upper, np.array([0.9, 0.5, 0.44, 0.65]) * math.pi)
+    assert np.all(model.velocity_limit == 4.8)
+
+
+def test_servo_units(model):
+    s = model.servo
+    assert s.ticks_from_rad(0.0) == 2048
+    assert s.rad_from_ticks(0) == pytest.approx(-math.pi)
+    assert s.ticks_from_rad(math.pi / 2) == 3072
+    assert s.rad_s_from_velocity_units(1) == pytest.approx(0.229 * 2 * math.pi / 60)
+    assert s.velocity_units_from_rad_s(s.rad_s_from_velocity_units(200)) == 200
+
+
+def test_unknown_tool_lists_known(model):
+    with pytest.raises(UnknownToolError) as exc:
+        model.tool("hammer")
+    assert "hammer" in str(exc.value) and "standard" in str(exc.value)
+
+
+def test_missing_model_file(tmp_path):
+    with pytest.raises(ModelError, match="not found"):
+        load_arm_model(tmp_path / "nope.toml")
+
+
+def test_corrupt_model_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[servo\nmodel_number = ")
+    with pytest.raises(ModelError, match="not valid TOML"):
+        load_arm_model(bad)
+
+
+def test_bad_model_field_is_named(tmp_path):
+    text = DEFAULT_MODEL_PATH.read_text().replace("velocity_limit = 4.8", "velocity_limit = -1", 1)
+    path = tmp_path / "m.toml"
+    path.write_text(text)
+    with pytest.raises(ModelError, match=r"joints\[0\]\.velocity_limit"):
+        load_arm_model(path)
+
+
+def test_model_edit_changes_kinematics(tmp_path):
+    """The chain is read from the data: editing the forearm length moves the tip."""
+    from bob_opt.kinematics.forward import forward_kinematics
+
+    text = DEFAULT_MODEL_PATH.read_text().replace("a = 0.124", "a = 0.150", 1)
+    path = tmp_path / "m.toml"
+    path.write_text(text)
+    longer = load_arm_model(path)
+    tip = forward_kinematics(np.zeros(4), model=longer)[:3, 3]
+    np.testing.assert_allclose(tip, [0.300, 0.0, 0.205], atol=1e-12)
