@@ -38,6 +38,11 @@ def _parser() -> argparse.ArgumentParser:
     ik.add_argument("--tool", default="standard")
     ik.add_argument("--n", type=int, default=1000, help="NLP targets")
     ik.add_argument("--seed", type=int, default=0)
+    timing = bench_sub.add_parser("timing", help="timing methods on fixed via sets")
+    timing.add_argument("--repeat", type=int, default=15, help="timed repetitions per figure")
+    timing.add_argument("--bless", type=Path, nargs="?", const=Path("tests/golden/timing.json"),
+                        metavar="FILE", help="rewrite the golden timing baseline "
+                        "(default tests/golden/timing.json) instead of benchmarking")
     return parser
 
 
@@ -80,6 +85,18 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.n < 1:
             raise InputError("--n", "must be >= 1")
         ik_bench.run(n_nlp=args.n, tool=args.tool, seed=args.seed)
+    elif args.what == "timing":
+        if args.bless:
+            from bob_opt.bench.golden import write_golden
+
+            write_golden(args.bless)
+            print(f"wrote the golden timing baseline {args.bless}")
+            return 0
+        from bob_opt.bench import timing_bench
+
+        if args.repeat < 1:
+            raise InputError("--repeat", "must be >= 1")
+        timing_bench.run(repeat=args.repeat)
     return 0
 
 

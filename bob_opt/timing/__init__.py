@@ -1,0 +1,55 @@
+"""Trajectory timing: the seed's quintic via-point solver and heuristics, TOPP-RA and
+Ruckig retiming, one :class:`Trajectory` type, and motion metrics.
+
+    >>> traj = time_path(vias, "toppra")          # vias: (k, 4) joint configurations
+    >>> motion_metrics(traj, JointLimits.from_model()).duration
+"""
+
+from __future__ import annotations
+
+from bob_opt.errors import InputError
+from bob_opt.timing.heuristics import ALLOCATIONS, quintic_timing, via_times
+from bob_opt.timing.limits import JointLimits
+from bob_opt.timing.metrics import MotionMetrics, motion_metrics
+from bob_opt.timing.quintic import quintic_spline
+from bob_opt.timing.trajectory import Trajectory, TrajectorySample
+
+#: Every timing method by name.
+METHODS = (
+    "quintic-linear",
+    "quintic-velocity",
+    "quintic-acceleration",
+    "quintic-scaled",
+    "toppra",
+    "ruckig",
+)
+
+
+def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -> Trajectory:
+    """Time a joint path with one of :data:`METHODS`.
+
+    ``quintic-*`` are the seed's heuristics as they are (limits not enforced);
+    ``quintic-scaled`` is the acceleration heuristic scaled to just meet the velocity,
+    acceleration and jerk limits; ``toppra`` is time-optimal under velocity and
+    acceleration limits; ``ruckig`` adds the jerk limit.
+    """
+    limits = limits or JointLimits.from_model()
+    if method == "toppra":
+        from bob_opt.timing.toppra_retime import toppra_retime
+
+        return toppra_retime(vias, limits)
+    if method == "ruckig":
+        from bob_opt.timing.ruckig_retime import ruckig_retime
+
+        return ruckig_retime(vias, limits)
+    if method == "quintic-scaled":
+        return quintic_timing(vias, "acceleration", limits, scale_to_limits=True)
+    if method.startswith("quintic-") and method[len("quintic-"):] in ALLOCATIONS:
+        return quintic_timing(vias, method[len("quintic-"):], limits)
+    raise InputError("timing", f"unknown timing method {method!r}; expected one of "
+                               f"{', '.join(METHODS)}")
+
+
+__all__ = ["ALLOCATIONS", "JointLimits", "METHODS", "MotionMetrics", "Trajectory",
+           "TrajectorySample", "motion_metrics", "quintic_spline", "quintic_timing",
+           "time_path", "via_times"]

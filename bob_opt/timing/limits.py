@@ -1,0 +1,41 @@
+"""Per-joint kinematic limits used by timing, verification and metrics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bob_opt.errors import InputError
+from bob_opt.model.arm_model import ArmModel, default_model
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Velocity [rad/s], acceleration [rad/s^2] and jerk [rad/s^3] limits, each (n,)."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = None
+        for name in ("velocity", "acceleration", "jerk"):
+            arr = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+            if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
+                raise InputError(f"limits.{name}", f"expected shape ({n or 'n'},), got {arr.shape}")
+            if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise InputError(f"limits.{name}", f"must be finite and > 0, got {arr.tolist()}")
+            n = arr.shape[0]
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n(self) -> int:
+        return self.velocity.shape[0]
+
+    @classmethod
+    def from_model(cls, model: ArmModel | None = None, scale: float = 1.0) -> "JointLimits":
+        """The model's joint limits, optionally all scaled by ``scale``."""
+        model = model or default_model()
+        return cls(model.velocity_limit * scale, model.acceleration_limit * scale,
+                   model.jerk_limit * scale)

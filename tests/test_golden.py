@@ -1,0 +1,35 @@
+"""Golden regression: timing metrics on the fixed via sets may not get >5 % worse.
+
+Re-bless after an intended change with ``bob bench timing --bless``.
+"""
+
+import json
+from pathlib import Path
+
+from bob_opt.bench.golden import GOLDEN_KEYS, compute_golden, regressions
+from bob_opt.timing import METHODS
+from bob_opt.timing.via_sets import VIA_SETS
+
+BASELINE = Path(__file__).resolve().parent / "golden" / "timing.json"
+
+
+def test_baseline_covers_every_set_and_method():
+    baseline = json.loads(BASELINE.read_text())
+    assert set(baseline) == set(VIA_SETS)
+    for methods in baseline.values():
+        assert set(methods) == set(METHODS)
+        for figures in methods.values():
+            assert set(figures) == set(GOLDEN_KEYS)
+
+
+def test_no_timing_regression():
+    baseline = json.loads(BASELINE.read_text())
+    problems = regressions(compute_golden(), baseline)
+    assert not problems, "\n".join(problems)
+
+
+def test_regression_check_catches_worse_jerk():
+    baseline = json.loads(BASELINE.read_text())
+    worse = json.loads(BASELINE.read_text())
+    worse["transfer_20"]["ruckig"]["integrated_squared_jerk"] *= 1.06
+    assert regressions(worse, baseline) and not regressions(baseline, baseline)

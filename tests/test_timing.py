@@ -1,0 +1,191 @@
+"""Quintic via solver, heuristics, TOPP-RA and Ruckig retimers, the Trajectory type."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from bob_opt.errors import InputError
+from bob_opt.timing import METHODS, JointLimits, motion_metrics, quintic_spline, time_path
+from bob_opt.timing.heuristics import allocation_weights, total_time, via_times
+from bob_opt.timing.via_sets import VIA_SETS, via_set
+
+from utils import assert_within_limits, one_sided
+
+LIMITS = JointLimits.from_model()
+QUINTIC = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "quintic-scaled")
+LIMITED = ("quintic-scaled", "toppra", "ruckig")
+
+
+def via_arrays(max_vias: int = 10):
+    """Random via sequences: 2..max_vias configurations with steps up to 0.6 rad."""
+    return st.integers(2, max_vias).flatmap(
+        lambda k: arrays(np.float64, (k, 4), elements=st.floats(-0.6, 0.6, width=64))
+    ).map(lambda steps: np.cumsum(steps, axis=0)).filter(
+        lambda v: np.abs(np.diff(v, axis=0)).max() > 1e-3)
+
+
+property_settings = settings(max_examples=40, deadline=None,
+                             suppress_health_check=[HealthCheck.too_slow])
+
+
+@property_settings
+@given(vias=via_arrays())
+def test_quintic_properties(vias):
+    for method in QUINTIC:
+        traj = time_path(vias, method)
+        # passes every via, at its time
+        np.testing.assert_allclose(traj.position(traj.via_times), vias, atol=1e-9)
+        # at rest at both ends
+        for order in (1, 2):
+            d = traj.pp.derivative(order)
+            assert np.abs(d(traj.via_times[[0, -1]])).max() < 1e-7
+        # continuous position ... snap across every interior via (the C4 closure)
+        # (relative to the derivative's size over the whole trajectory)
+        t_in = traj.via_times[1:-1]
+        t_all = np.linspace(0.0, traj.duration, 2001)
+        for order in range(5):
+            before, after = one_sided(traj, t_in, order)
+            f = traj.pp.derivative(order) if order else traj.pp
+            size = 1.0 + np.abs(f(t_all)).max()
+            assert np.abs(after - before).max(initial=0.0) <= 1e-8 * size, (method, order)
+
+
+@property_settings
+@given(vias=via_arrays(8))
+def test_limited_methods_hold_limits_at_1ms(vias):
+    for method in LIMITED:
+        traj = time_path(vias, method)
+        assert_within_limits(traj, LIMITS, dt=1e-3, jerk=(method != "toppra"))
+        np.testing.assert_allclose(traj.position(traj.via_times), vias, atol=1e-9)
+        s = traj.sample([0.0, traj.duration])
+        assert np.abs(s.velocity).max() < 1e-6
+        np.testing.assert_allclose(s.position, vias[[0, -1]], atol=1e-9)
+
+
+@pytest.mark.parametrize("name", list(VIA_SETS))
+@pytest.mark.parametrize("method", METHODS)
+def test_named_via_sets(name, method):
+    vias = via_set(name)
+    traj = time_path(vias, method)
+    m = motion_metrics(traj, LIMITS)
+    assert m.max_via_deviation < 1e-9
+    assert m.duration > 0 and np.isfinite(m.integrated_squared_jerk)
+    if method in LIMITED:
+        assert m.within_limits(tol=1e-6, jerk=(method != "toppra"))
+        assert_within_limits(traj, LIMITS, dt=1e-3, jerk=(method != "toppra"))
+    if method != "toppra":
+        assert m.max_acceleration_step < 1e-6  # C2: acceleration continuous
+
+
+@pytest.mark.parametrize("name", list(VIA_SETS))
+def test_toppra_is_fastest_under_the_same_limits(name):
+    """TOPP-RA is time-optimal for velocity and acceleration limits along the path; the
+    limit-scaled quintic on the same path cannot beat it."""
+    vias = via_set(name)
+    optimal = time_path(vias, "toppra").duration
+    assert optimal <= time_path(vias, "quintic-scaled").duration * 1.001
+
+
+def test_toppra_binds_a_limit():
+    traj = time_path(via_set("transfer_20"), "toppra")
+    m = motion_metrics(traj, LIMITS)
+    assert max(m.velocity_ratio.max(), m.acceleration_ratio.max()) > 0.99
+
+
+def test_ruckig_uses_offline_segments_only():
+    traj = time_path(via_set("transfer_20"), "ruckig")
+    assert traj.info["fallbacks"] == []
+    assert traj.info["calculate_time_per_segment"] > 0
+    m = motion_metrics(traj, LIMITS)
+    assert m.jerk_ratio.max() > 0.99  # the jerk limit is what binds
+
+
+def test_quintic_solver_linear_system_1000_vias():
+    rng = np.random.default_rng(0)
+    vias = np.cumsum(rng.normal(0, 0.1, (1000, 4)), axis=0)
+    times = np.cumsum(rng.uniform(0.05, 0.3, 1000))
+    traj = quintic_spline(vias, times)
+    np.testing.assert_allclose(traj.position(times), vias, atol=1e-8)
+
+
+def test_two_vias_is_the_rest_to_rest_quintic():
+    traj = quintic_spline([[0.0] * 4, [1.0] * 4], [0.0, 2.0])
+    # q(t) = 10 s^3 - 15 s^4 + 6 s^5 with s = t / 2: peak velocity 1.875 / 2
+    assert traj.velocity(1.0)[0] == pytest.approx(1.875 / 2)
+    assert traj.position(1.0)[0] == pytest.approx(0.5)
+
+
+def test_heuristics():
+    vias = np.array([[0, 0, 0, 0], [0.2, 0, 0, 0], [0.6, 0.1, 0, 0], [0.6, 0.1, 0.1, 0]], float)
+    lin = allocation_weights(vias, "linear")
+    np.testing.assert_allclose(lin, 1 / 3)
+    vel = allocation_weights(vias, "velocity")
+    np.testing.assert_allclose(vel, np.array([0.2, 0.4, 0.1]) / 0.7)
+    acc = allocation_weights(vias, "acceleration", LIMITS)
+    assert acc.sum() == pytest.approx(1.0) and np.all(acc > 0)
+    T = total_time(vias, LIMITS)
+    assert T == pytest.approx(1.875 / 4.8 * 0.7)
+    assert total_time(vias, LIMITS, constant=2.0) == pytest.approx(1.4)
+    t = via_times(vias, "velocity", LIMITS)
+    assert t[0] == 0 and t[-1] == pytest.approx(T)
+
+
+def test_time_scaling_is_exact():
+    traj = time_path(via_set("transfer_20"), "quintic-acceleration")
+    slow = traj.time_scaled(2.0)
+    assert slow.duration == pytest.approx(2 * traj.duration)
+    t = np.linspace(0, traj.duration, 50)
+    np.testing.assert_allclose(slow.position(2 * t), traj.position(t), atol=1e-12)
+    np.testing.assert_allclose(slow.velocity(2 * t), traj.velocity(t) / 2, atol=1e-9)
+    np.testing.assert_allclose(slow.jerk(2 * t), traj.jerk(t) / 8, atol=1e-6)
+
+
+def test_metrics_integrated_squared_jerk_exact():
+    traj = quintic_spline([[0.0] * 4, [1.0, 0, 0, 0]], [0.0, 1.0])
+    # jerk = 60 - 360 t + 360 t^2 on [0, 1]; integral of jerk^2 = 720
+    assert motion_metrics(traj, LIMITS).integrated_squared_jerk == pytest.approx(720.0)
+
+
+def test_sample_holds_outside_range():
+    traj = time_path(via_set("reach_2"), "quintic-scaled")
+    s = traj.sample([-1.0, traj.duration + 1.0])
+    np.testing.assert_allclose(s.position, via_set("reach_2"), atol=1e-12)
+    assert np.all(s.velocity == 0) and np.all(s.jerk == 0)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("vias, field", [
+    ([[0, 0, 0, 0]], "vias"),
+    ([[0, 0, 0, 0], [0, np.nan, 0, 0]], "vias"),
+    ([[0, 0, 0, np.inf], [0, 1, 0, 0]], "vias"),
+    ([[0, 0, 0], [0, 1, 0]], "vias"),
+    ([[0.1, 0, 0, 0], [0.1, 0, 0, 0]], "vias"),
+])
+def test_bad_vias(method, vias, field):
+    with pytest.raises(InputError) as exc:
+        time_path(vias, method)
+    assert exc.value.field == field
+
+
+@pytest.mark.parametrize("times", [[0.0, 1.0, 1.0], [0.0, 2.0, 1.0], [0.0, np.nan, 1.0], [0, 1]])
+def test_bad_times(times):
+    with pytest.raises(InputError) as exc:
+        quintic_spline(np.zeros((3, 4)) + np.arange(3)[:, None], times)
+    assert exc.value.field == "times"
+
+
+@pytest.mark.parametrize("field, value", [("velocity", 0.0), ("acceleration", -1.0),
+                                          ("jerk", np.nan)])
+def test_bad_limits(field, value):
+    kwargs = {"velocity": np.ones(4), "acceleration": np.ones(4), "jerk": np.ones(4)}
+    kwargs[field] = np.full(4, value)
+    with pytest.raises(InputError) as exc:
+        JointLimits(**kwargs)
+    assert exc.value.field == f"limits.{field}"
+
+
+def test_unknown_method():
+    with pytest.raises(InputError, match="quintic-linear"):
+        time_path(via_set("reach_2"), "bang-bang")
