@@ -32,12 +32,19 @@ def _parser() -> argparse.ArgumentParser:
     arm.add_argument("--tool", default="standard")
     arm.add_argument("--out", type=Path, default=Path("out/arm.png"))
 
+    meshes = sub.add_parser("meshes", help="regenerate the STL files in meshes/")
+    meshes.add_argument("--out", type=Path, default=None, help="folder (default: meshes/)")
+    meshes.add_argument("--check", action="store_true",
+                        help="only report files that differ from a fresh generation")
+
     bench = sub.add_parser("bench", help="benchmarks that print measured figures")
     bench_sub = bench.add_subparsers(dest="what", required=True)
     ik = bench_sub.add_parser("ik", help="closed-form and NLP IK")
     ik.add_argument("--tool", default="standard")
     ik.add_argument("--n", type=int, default=1000, help="NLP targets")
     ik.add_argument("--seed", type=int, default=0)
+    coll = bench_sub.add_parser("collision", help="collision queries on the pick-and-place scene")
+    coll.add_argument("--n", type=int, default=2000, help="configurations")
     timing = bench_sub.add_parser("timing", help="timing methods on fixed via sets")
     timing.add_argument("--repeat", type=int, default=15, help="timed repetitions per figure")
     timing.add_argument("--bless", type=Path, nargs="?", const=Path("tests/golden/timing.json"),
@@ -76,6 +83,21 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_meshes(args: argparse.Namespace) -> int:
+    from bob_opt.collision.meshes import MESH_DIR, stale_files, write_meshes
+
+    out = args.out or MESH_DIR
+    if args.check:
+        stale = stale_files(out)
+        for rel in stale:
+            print(f"stale: {out / rel}")
+        print(f"{len(stale)} stale mesh files in {out}")
+        return 1 if stale else 0
+    written = write_meshes(out)
+    print(f"wrote {len(written)} mesh files into {out}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "ik":
         from bob_opt.bench import ik_bench
@@ -85,6 +107,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.n < 1:
             raise InputError("--n", "must be >= 1")
         ik_bench.run(n_nlp=args.n, tool=args.tool, seed=args.seed)
+    elif args.what == "collision":
+        from bob_opt.bench import collision_bench
+
+        if args.n < 1:
+            raise InputError("--n", "must be >= 1")
+        collision_bench.run(n=args.n)
     elif args.what == "timing":
         if args.bless:
             from bob_opt.bench.golden import write_golden
@@ -104,7 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
-    handlers = {"run": _cmd_run, "plot": _cmd_plot, "bench": _cmd_bench}
+    handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except BobError as exc:

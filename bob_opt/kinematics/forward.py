@@ -131,3 +131,52 @@ def tool_pitch(q) -> np.ndarray:
     """Tool pitch phi = q2 + q3 + q4 [rad]: the tool axis's angle below the horizontal."""
     q = np.asarray(q, dtype=float)
     return q[..., 1] + q[..., 2] + q[..., 3]
+
+
+class FrameEvaluator:
+    """Fast evaluation of selected frames of a chain, batched or single.
+
+    Fixed rows are folded into constants once, so each evaluation costs one rotation
+    and one product per joint plus one product per requested frame: what the collision
+    world and the planner need in their inner loops.
+
+    Args:
+        rows: The DH chain (e.g. ``model.chain_with_tool(tool)``).
+        names: Frame names to return, in order (``"base"`` is the identity).
+    """
+
+    def __init__(self, rows: tuple[DHRow, ...], names: tuple[str, ...]) -> None:
+        self.names = tuple(names)
+        frame_names = ("base",) + tuple(r.frame for r in rows)
+        for name in self.names:
+            if name not in frame_names:
+                raise KeyError(f"unknown frame {name!r}; known frames: {', '.join(frame_names)}")
+        # Split the chain at each joint rotation: F = K_0 Rz(q_a) K_1 Rz(q_b) ...
+        self._steps: list[tuple[np.ndarray, int | None]] = []  # (constant, joint after it)
+        self._frame_at: dict[str, tuple[int, np.ndarray]] = {"base": (0, np.eye(4))}
+        const = np.eye(4)
+        stage = 0
+        for row in rows:
+            if row.joint is None:
+                const = const @ row_constant(row) @ _rz_tz(np.array(row.theta), row.d)
+            else:
+                const = const @ row_constant(row) @ _rz_tz(np.array(row.theta), 0.0)
+                self._steps.append((const, row.joint))
+                stage += 1
+                const = _rz_tz(np.array(0.0), row.d)
+            self._frame_at[row.frame] = (stage, const.copy())
+        self._tail = [self._frame_at[n] for n in self.names]
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """Frames, shape (..., len(names), 4, 4), for q of shape (..., n)."""
+        q = np.asarray(q, dtype=float)
+        batch = q.shape[:-1]
+        stages = [np.broadcast_to(np.eye(4), batch + (4, 4))]
+        T = stages[0]
+        for const, joint in self._steps:
+            T = T @ const @ _rz_tz(q[..., joint], 0.0)
+            stages.append(T)
+        out = np.empty(batch + (len(self.names), 4, 4))
+        for k, (stage, offset) in enumerate(self._tail):
+            out[..., k, :, :] = stages[stage] @ offset
+        return out

@@ -1,0 +1,1 @@
+"""Collision geometry (meshes/), the FCL collision world and swept checks."""

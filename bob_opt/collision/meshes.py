@@ -1,0 +1,81 @@
+"""The project's meshes/ folder: generate, write, load and check the STL files.
+
+``bob meshes`` (or :func:`write_meshes`) regenerates every file from dimensions; the
+test suite checks the committed files against a fresh generation so they cannot drift.
+Files are binary STL in metres:
+
+* ``robot/<link>.stl`` -- base, link1..link4, each in its link's frame;
+* ``tools/<tool>.stl`` and ``tools/<tool>_finger.stl`` / ``tools/buzzer_loop.stl`` --
+  in joint 4's frame (``link4``); one finger centred on the tool plane;
+* ``props/<prop>.stl`` -- the default props, each in its own frame (see geometry.py).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from bob_opt.collision import geometry
+from bob_opt.errors import InputError
+from bob_opt.model.arm_model import ArmModel, default_model
+
+#: meshes/ at the top of the source tree.
+MESH_DIR = Path(__file__).resolve().parents[2] / "meshes"
+
+
+def generate(model: ArmModel | None = None) -> dict[str, trimesh.Trimesh]:
+    """Every mesh, by its path relative to meshes/."""
+    model = model or default_model()
+    out: dict[str, trimesh.Trimesh] = {}
+    for name, frame, mesh in geometry.robot_design(model):
+        out[f"robot/{name}.stl"] = geometry.to_frame(model, model.tool_names[0], frame, mesh)
+    for tool_name in model.tool_names:
+        tool = model.tool(tool_name)
+        for part, mesh in geometry.tool_design(model, tool).items():
+            suffix = "" if part == "body" else f"_{part}"
+            out[f"tools/{tool_name}{suffix}.stl"] = geometry.to_frame(model, tool, "link4", mesh)
+    for name, make in geometry.DEFAULT_PROPS.items():
+        out[f"props/{name}.stl"] = make()
+    return out
+
+
+def write_meshes(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[Path]:
+    directory = Path(directory)
+    written = []
+    for rel, mesh in generate(model).items():
+        path = directory / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(trimesh.exchange.stl.export_stl(mesh))
+        written.append(path)
+    return written
+
+
+def load_mesh(path: str | Path) -> trimesh.Trimesh:
+    """Load one STL; a missing, empty or corrupt file is an InputError naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("mesh", "file not found", str(path))
+    try:
+        mesh = trimesh.load_mesh(path, file_type="stl", process=True)
+    except Exception as exc:  # trimesh raises many kinds on a corrupt file
+        raise InputError("mesh", f"cannot read the STL ({type(exc).__name__}: {exc})",
+                         str(path)) from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InputError("mesh", "no triangles in the file", str(path))
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise InputError("mesh", "vertices are not finite", str(path))
+    return mesh
+
+
+def stale_files(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[str]:
+    """Files in ``directory`` that differ from a fresh generation (or are missing)."""
+    directory = Path(directory)
+    stale = []
+    for rel, mesh in generate(model).items():
+        path = directory / rel
+        fresh = trimesh.exchange.stl.export_stl(mesh)
+        if not path.is_file() or path.read_bytes() != fresh:
+            stale.append(rel)
+    return stale
