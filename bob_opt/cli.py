@@ -45,6 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     ik.add_argument("--seed", type=int, default=0)
     coll = bench_sub.add_parser("collision", help="collision queries on the pick-and-place scene")
     coll.add_argument("--n", type=int, default=2000, help="configurations")
+    plan = bench_sub.add_parser("plan", help="the planner against OMPL's RRTConnect")
+    plan.add_argument("--layouts", type=int, default=50, help="random holder layouts")
+    plan.add_argument("--seed", type=int, default=0)
     timing = bench_sub.add_parser("timing", help="timing methods on fixed via sets")
     timing.add_argument("--repeat", type=int, default=15, help="timed repetitions per figure")
     timing.add_argument("--bless", type=Path, nargs="?", const=Path("tests/golden/timing.json"),
@@ -113,6 +116,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.n < 1:
             raise InputError("--n", "must be >= 1")
         collision_bench.run(n=args.n)
+    elif args.what == "plan":
+        from bob_opt.bench import plan_bench
+
+        if args.layouts < 0:
+            raise InputError("--layouts", "must be >= 0")
+        plan_bench.run(n_layouts=args.layouts, seed=args.seed)
     elif args.what == "timing":
         if args.bless:
             from bob_opt.bench.golden import write_golden

@@ -87,6 +87,22 @@ class PlanningError(BobError):
     exit_code = EXIT_UNREACHABLE
 
 
+class StartInCollision(PlanningError):
+    """The start configuration of a move is in collision.
+
+    Attributes:
+        pairs: The colliding pairs of body names.
+    """
+
+    def __init__(self, message: str, pairs: tuple[tuple[str, str], ...] = ()) -> None:
+        self.pairs = tuple(pairs)
+        super().__init__(message)
+
+
+class GoalInCollision(StartInCollision):
+    """The goal configuration of a move is in collision (``pairs`` names them)."""
+
+
 class TimingError(PlanningError):
     """A retimer (TOPP-RA, Ruckig) or the quintic solver failed on valid input."""
 
@@ -103,9 +119,11 @@ __all__ = [
     "EXIT_EXECUTION",
     "EXIT_UNREACHABLE",
     "ExecutionError",
+    "GoalInCollision",
     "InputError",
     "ModelError",
     "PlanningError",
+    "StartInCollision",
     "TimingError",
     "UnknownToolError",
     "UnreachableError",

@@ -93,21 +93,31 @@ def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTI
     seg = np.abs(np.diff(qs, axis=0)) @ radii
     ell = np.concatenate([[0.0], np.cumsum(seg)])
     total = float(ell[-1])
-    pos, checks = 0.0, 0
+    # Candidate check points every ``resolution`` of motion, their body transforms
+    # computed in one batch; the advancement below visits a few of them.
+    n = int(np.ceil(total / resolution))
+    pos_grid = np.linspace(0.0, total, n + 1)
+    k = np.clip(np.searchsorted(ell, pos_grid, side="right") - 1, 0, len(qs) - 2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(seg[k] > 0, (pos_grid - ell[k]) / seg[k], 1.0)
+    u = np.clip(u, 0.0, 1.0)
+    q_grid = qs[k] + u[:, None] * (qs[k + 1] - qs[k])
+    T_all = world.body_transforms(q_grid)
+    idx, checks = 0, 0
     min_c, min_pair = np.inf, ("", "")
     while True:
-        k = int(np.clip(np.searchsorted(ell, pos, side="right") - 1, 0, len(qs) - 2))
-        u = float(np.clip((pos - ell[k]) / seg[k], 0.0, 1.0)) if seg[k] > 0 else 1.0
-        q = qs[k] + u * (qs[k + 1] - qs[k])
-        c = world.clearance(q, cutoff)
+        c = world._clearance(T_all[idx], cutoff)
         checks += 1
         if c.distance < min_c:
             min_c, min_pair = c.distance, c.pair
         if c.distance < resolution:
-            return SweptResult(False, min_c, min_pair, k + u, c.pair, q, checks, resolution)
-        if pos >= total:
+            return SweptResult(False, min_c, min_pair, float(k[idx] + u[idx]), c.pair,
+                               q_grid[idx], checks, resolution)
+        if idx == n:
             break
-        pos = min(total, pos + max(c.distance - resolution, resolution))
+        # advance by max(c - resolution, resolution) of motion, at least one grid step
+        step = max(c.distance - resolution, resolution)
+        idx = min(n, max(idx + 1, int(np.searchsorted(pos_grid, pos_grid[idx] + step, side="right") - 1)))
     return SweptResult(True, float(min_c), min_pair, None, None, None, checks, resolution)
 
 

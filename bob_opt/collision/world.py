@@ -184,6 +184,7 @@ class CollisionWorld:
         self._robot_names = [b.name for b in bodies]
 
         names = set(self._robot_names)
+        self.obstacles = tuple(obstacles)
         self._obstacles = []
         for obs in obstacles:
             if obs.name in names:
@@ -256,9 +257,9 @@ class CollisionWorld:
         return F[..., self._frame_of, :, :] @ self._offsets
 
     def _boxes(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World AABBs of the robot bodies: lo, hi, each (nr, 3)."""
-        pts = self._corners @ T[:, :3, :].transpose(0, 2, 1)  # (nr, 8, 3)
-        return pts.min(axis=1), pts.max(axis=1)
+        """World AABBs of the robot bodies: lo, hi, each (..., nr, 3) for T (..., nr, 4, 4)."""
+        pts = self._corners @ np.swapaxes(T[..., :3, :], -1, -2)  # (..., nr, 8, 3)
+        return pts.min(axis=-2), pts.max(axis=-2)
 
     def _overlapping(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The checked pairs whose bounding boxes overlap: (robot, obstacle), (robot, robot)."""
@@ -269,13 +270,15 @@ class CollisionWorld:
         return (np.argwhere(hit_rs & self._rs_mask), np.argwhere(hit_rr & self._rr_mask))
 
     def _box_gaps(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Lower bounds [m] on the distance of every checked pair, from their boxes."""
+        """Lower bounds [m] on the distance of every checked pair, from their boxes:
+        (..., n_rs) robot-obstacle and (..., n_rr) robot-robot, for T (..., nr, 4, 4)."""
         lo, hi = self._boxes(T)
         rs, rr = self._rs_pairs, self._rr_pairs
-        gap_rs = np.maximum(np.maximum(self._obs_lo[rs[:, 1]] - hi[rs[:, 0]],
-                                       lo[rs[:, 0]] - self._obs_hi[rs[:, 1]]), 0.0)
-        gap_rr = np.maximum(np.maximum(lo[rr[:, 1]] - hi[rr[:, 0]], lo[rr[:, 0]] - hi[rr[:, 1]]), 0.0)
-        return np.sqrt((gap_rs**2).sum(axis=1)), np.sqrt((gap_rr**2).sum(axis=1))
+        gap_rs = np.maximum(np.maximum(self._obs_lo[rs[:, 1]] - hi[..., rs[:, 0], :],
+                                       lo[..., rs[:, 0], :] - self._obs_hi[rs[:, 1]]), 0.0)
+        gap_rr = np.maximum(np.maximum(lo[..., rr[:, 1], :] - hi[..., rr[:, 0], :],
+                                       lo[..., rr[:, 0], :] - hi[..., rr[:, 1], :]), 0.0)
+        return np.sqrt((gap_rs**2).sum(axis=-1)), np.sqrt((gap_rr**2).sum(axis=-1))
 
     def _place(self, T: np.ndarray, which: Iterable[int]) -> None:
         Transform = self._fcl.Transform
@@ -320,9 +323,11 @@ class CollisionWorld:
             raise InputError("q", f"expected shape (4,), use clearance_batch for {q.shape}")
         return self._clearance(self.body_transforms(q), cutoff)
 
-    def _clearance(self, T: np.ndarray, cutoff: float = np.inf) -> Clearance:
+    def _clearance(self, T: np.ndarray, cutoff: float = np.inf, gaps=None) -> Clearance:
+        """Clearance for body transforms ``T`` (nr, 4, 4); ``gaps`` are the pairs' box
+        gaps when the caller computed them in a batch."""
         fcl = self._fcl
-        d_rs, d_rr = self._box_gaps(T)
+        d_rs, d_rr = gaps if gaps is not None else self._box_gaps(T)
         bounds = np.concatenate([d_rs, d_rr])
         order = np.argsort(bounds, kind="stable")
         best = Clearance(float(cutoff), ("", ""), (np.full(3, np.nan), np.full(3, np.nan)))

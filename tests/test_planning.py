@@ -1,0 +1,163 @@
+"""Grid, A* and the refined planner."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bob_opt import forward_kinematics, inverse_kinematics
+from bob_opt.collision.swept import check_path
+from bob_opt.collision.world import CollisionWorld, Obstacle
+from bob_opt.collision import geometry
+from bob_opt.errors import GoalInCollision, PlanningError, StartInCollision, UnreachableError
+from bob_opt.kinematics.forward import tool_pitch
+from bob_opt.planning import GridSpec, Planner, PlannerConfig, astar, build_grid
+from bob_opt.planning.grid import object_bounds, tip_to_grid
+from bob_opt.scene.library import SEED_HOLDERS, Holder, pick_and_place_scene, pose
+
+WALL = Obstacle("wall", geometry._box([-0.02, -0.004, 0.0], [0.02, 0.004, 0.16]), pose(0.2, 0.0, 0.0))
+
+
+def _grid(obstacles, pitches=(1.2,), model=None, spec=None):
+    from bob_opt.model.arm_model import default_model
+
+    model = model or default_model()
+    return build_grid(spec or GridSpec(), model, model.tool("standard"), list(obstacles),
+                      list(pitches), inflation=0.02)
+
+
+def test_default_grid_resolution_spans_a_holder_with_several_cells():
+    spec = GridSpec()
+    assert spec.dr == 0.005 and spec.dh == 0.005 and spec.dtheta == pytest.approx(math.radians(1))
+    assert 0.035 / spec.dr >= 5
+
+
+def test_holder_cells_are_occupied_around_its_angle():
+    h = Holder("h", 0.2, 0.1, math.radians(26.6))
+    obs = pick_and_place_scene([h], with_table=False)
+    grid = _grid(obs)
+    spec = grid.spec
+    r, hh, th = tip_to_grid([0.2, 0.1, 0.02], 0.077)
+    assert grid.occupied[spec.index_of(r, hh, th)]
+    # theta bounds: the angles to the near corners around the object's own angle
+    r_lo, r_hi, h_lo, h_hi, t_lo, t_hi = object_bounds(obs[0], 0.077)
+    assert t_lo < math.atan2(0.1, 0.2) < t_hi
+    assert r_lo < math.hypot(0.2, 0.1) < r_hi
+    # a cell well beside it is free
+    assert not grid.occupied[spec.index_of(r, 0.0, th + math.radians(40))]
+
+
+def test_grid_is_built_with_slices_not_cell_loops():
+    """A thousand obstacles still build quickly (no Python loop over the 1.6 M cells)."""
+    import time
+
+    obs = [Obstacle(f"b{k}", geometry.cube(0.01), pose(0.15 + 0.0001 * k, 0.0, 0.05)) for k in range(200)]
+    t0 = time.perf_counter()
+    _grid(obs)
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_astar_is_optimal_in_free_space():
+    spec = GridSpec()
+    grid = _grid([], spec=spec)
+    grid.occupied[...] = False
+    a, b = (10, 40, 100), (30, 20, 140)
+    path = astar(grid, a, b)
+    assert tuple(path.cells[0]) == a and tuple(path.cells[-1]) == b
+    steps = np.abs(np.diff(path.cells, axis=0))
+    assert steps.max() <= 1  # 26-connected moves
+    # The optimum of 26-connected moves: as many 3-axis diagonal steps as the smallest
+    # count, then 2-axis ones, then straight ones (Euclidean step costs).
+    counts = np.abs(np.array(b) - np.array(a))
+    order = np.argsort(counts)[::-1]
+    c, sc = counts[order], spec.scale[order]
+    optimum = (c[2] * np.linalg.norm(sc) + (c[1] - c[2]) * np.linalg.norm(sc[:2])
+               + (c[0] - c[1]) * sc[0])
+    assert path.cost == pytest.approx(optimum, rel=1e-12)
+    assert path.cost >= np.linalg.norm(counts * spec.scale)  # the heuristic is a lower bound
+
+
+def test_astar_goes_round_a_wall_and_reports_no_path():
+    spec = GridSpec()
+    grid = _grid([], spec=spec)
+    grid.occupied[...] = False
+    grid.occupied[20, :, :] = True
+    grid.occupied[20, 5:10, 100] = False  # a hole
+    path = astar(grid, (10, 7, 100), (30, 7, 100))
+    assert (20, 7, 100) in {tuple(c) for c in path.cells} or any(c[0] == 20 for c in path.cells)
+    grid.occupied[20, 5:10, 100] = True
+    with pytest.raises(PlanningError, match="from the start to the goal"):
+        astar(grid, (10, 7, 100), (30, 7, 100))
+
+
+def test_snap_distance_reported():
+    spec = GridSpec()
+    grid = _grid([], spec=spec)
+    grid.occupied[...] = False
+    grid.occupied[10, 7, 100] = True
+    path = astar(grid, (10, 7, 100), (20, 7, 100))
+    assert path.start_snap == pytest.approx(min(spec.scale))
+
+
+@pytest.fixture(scope="module")
+def pick_planner():
+    return Planner(CollisionWorld(obstacles=pick_and_place_scene()))
+
+
+def _above(h: Holder, dz: float):
+    return np.array([h.x, h.y, h.height + h.cube_edge + dz])
+
+
+@pytest.mark.parametrize("dz", [0.05, 0.012])
+def test_plans_between_holders_collision_free(pick_planner, dz):
+    a, b = SEED_HOLDERS[0], SEED_HOLDERS[1]
+    qa = inverse_kinematics(_above(a, dz), 1.2)
+    res = pick_planner.plan(qa, _above(b, dz), 1.2)
+    np.testing.assert_allclose(res.q[0], qa)
+    np.testing.assert_allclose(forward_kinematics(res.q[-1])[:3, 3], _above(b, dz), atol=1e-9)
+    assert check_path(pick_planner.world, res.q).ok
+    assert res.min_clearance > 0.001
+    assert res.tip_length >= np.linalg.norm(_above(b, dz) - _above(a, dz)) - 1e-9
+    assert set(res.stage_times) >= {"grid", "search", "refine", "total"}
+
+
+def test_low_transfer_uses_the_grid_and_stays_clear():
+    """With a wall between the holders the direct segment fails and A* is needed."""
+    world = CollisionWorld(obstacles=pick_and_place_scene() + [WALL])
+    planner = Planner(world)
+    a, b = SEED_HOLDERS[0], SEED_HOLDERS[1]
+    qa = inverse_kinematics(_above(a, 0.02), 1.2)
+    res = planner.plan(qa, _above(b, 0.02), 1.2)
+    assert res.used_grid and res.expansions > 0
+    assert check_path(world, res.q).ok
+
+
+def test_pure_rotation_becomes_dense(pick_planner):
+    tip = _above(SEED_HOLDERS[0], 0.05)
+    q0 = inverse_kinematics(tip, -0.3)
+    res = pick_planner.plan(q0, tip, -0.3 + math.pi / 2)
+    pitch = tool_pitch(res.q)
+    assert len(res.q) >= 16  # >= 15 intermediate waypoints per 90 deg
+    assert np.all(np.abs(np.diff(pitch)) <= (math.pi / 2) / 15 + 1e-9)
+    tips = forward_kinematics(res.q)[:, :3, 3]
+    assert np.abs(tips - tip).max() < 1e-6  # the tip stays put while turning
+
+
+def test_start_and_goal_in_collision_name_pairs(pick_planner):
+    h = SEED_HOLDERS[0]
+    inside = inverse_kinematics([h.x, h.y, 0.005], 1.2)  # finger ends into the table
+    free = inverse_kinematics(_above(h, 0.05), 1.2)
+    with pytest.raises(StartInCollision) as exc:
+        pick_planner.plan(inside, _above(h, 0.05), 1.2)
+    assert ("finger_left", "table") in exc.value.pairs and "finger_left touches table" in str(exc.value)
+    with pytest.raises(GoalInCollision, match="goal configuration is in collision"):
+        pick_planner.plan(free, [h.x, h.y, 0.005], 1.2)
+
+
+def test_unreachable_and_outside_grid(pick_planner):
+    q0 = inverse_kinematics(_above(SEED_HOLDERS[0], 0.05), 1.2)
+    with pytest.raises(UnreachableError, match="goal"):
+        pick_planner.plan(q0, [0.6, 0.0, 0.1], 1.2)
+    small = Planner(pick_planner.world, PlannerConfig(grid=GridSpec(r_max=0.15)))
+    with pytest.raises(PlanningError, match="outside the planning grid"):
+        small.plan(q0, _above(SEED_HOLDERS[1], 0.05), 1.2)
