@@ -32,6 +32,9 @@ def _parser() -> argparse.ArgumentParser:
     arm.add_argument("--tool", default="standard")
     arm.add_argument("--out", type=Path, default=Path("out/arm.png"))
 
+    emu = sub.add_parser("emulator", help="serve the emulated arm on a pseudo-terminal")
+    emu.add_argument("--baud", type=int, default=1_000_000)
+
     meshes = sub.add_parser("meshes", help="regenerate the STL files in meshes/")
     meshes.add_argument("--out", type=Path, default=None, help="folder (default: meshes/)")
     meshes.add_argument("--check", action="store_true",
@@ -45,6 +48,8 @@ def _parser() -> argparse.ArgumentParser:
     ik.add_argument("--seed", type=int, default=0)
     coll = bench_sub.add_parser("collision", help="collision queries on the pick-and-place scene")
     coll.add_argument("--n", type=int, default=2000, help="configurations")
+    bus = bench_sub.add_parser("bus", help="loop rate and tracking on the emulated arm")
+    bus.add_argument("--seconds", type=float, default=2.0, help="per loop-rate figure")
     plan = bench_sub.add_parser("plan", help="the planner against OMPL's RRTConnect")
     plan.add_argument("--layouts", type=int, default=50, help="random holder layouts")
     plan.add_argument("--seed", type=int, default=0)
@@ -86,6 +91,21 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_emulator(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from bob_opt.hardware.emulator import EmulatorConfig, serve_forever
+
+    print("emulated OpenMANIPULATOR-X (servos 11-15) on the port below; Ctrl-C stops it",
+          file=sys.stderr)
+    try:
+        serve_forever(replace(EmulatorConfig(), baud=args.baud),
+                      announce=lambda path: print(path, flush=True))
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
 def _cmd_meshes(args: argparse.Namespace) -> int:
     from bob_opt.collision.meshes import MESH_DIR, stale_files, write_meshes
 
@@ -116,6 +136,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.n < 1:
             raise InputError("--n", "must be >= 1")
         collision_bench.run(n=args.n)
+    elif args.what == "bus":
+        from bob_opt.bench import bus_bench
+
+        if not args.seconds > 0:
+            raise InputError("--seconds", "must be > 0")
+        bus_bench.run(seconds=args.seconds)
     elif args.what == "plan":
         from bob_opt.bench import plan_bench
 
@@ -141,7 +167,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
-    handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes, "bench": _cmd_bench}
+    handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes,
+                "emulator": _cmd_emulator, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except BobError as exc:

@@ -113,7 +113,55 @@ class ExecutionError(BobError):
     exit_code = EXIT_EXECUTION
 
 
+class BusError(ExecutionError):
+    """Communication with the servos failed (after retries and the hold window).
+
+    Attributes:
+        servo: The servo ID that failed, or None for the port itself.
+        result: The dynamixel-sdk result text, e.g. ``"[TxRxResult] There is no status packet!"``.
+    """
+
+    def __init__(self, message: str, servo: int | None = None, result: str = "") -> None:
+        self.servo = servo
+        self.result = result
+        super().__init__(message)
+
+
+class HardwareError(ExecutionError):
+    """A servo reported a hardware error (alert bit; Hardware Error Status, address 70).
+
+    Attributes:
+        servo: Servo ID. bits: the register value. names: the set bits in words.
+    """
+
+    def __init__(self, message: str, servo: int, bits: int, names: str) -> None:
+        self.servo = servo
+        self.bits = bits
+        self.names = names
+        super().__init__(message)
+
+
+class TrackingError(ExecutionError):
+    """The arm left the trajectory's tolerance (start, path, goal or time limit).
+
+    Attributes:
+        kind: ``"start"``, ``"path"``, ``"goal"`` or ``"time"``.
+        joint: 1-based joint with the largest error, or None.
+        error: That error [rad].
+    """
+
+    def __init__(self, message: str, kind: str, joint: int | None = None,
+                 error: float | None = None) -> None:
+        self.kind = kind
+        self.joint = joint
+        self.error = error
+        super().__init__(message)
+
+
 __all__ = [
+    "BusError",
+    "HardwareError",
+    "TrackingError",
     "BobError",
     "EXIT_BAD_INPUT",
     "EXIT_EXECUTION",

@@ -1,0 +1,91 @@
+"""``bob bench bus``: control-loop rate against the bus limit, the seed's per-servo loop,
+and tracking on the emulated arm."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from bob_opt.control import ExecutorConfig, PIDGains, execute
+from bob_opt.hardware import control_table as ct
+from bob_opt.hardware.bus import BusConfig, DynamixelBus
+from bob_opt.hardware.emulator import EmulatorConfig, EmulatorProcess
+from bob_opt.timing import time_path
+
+
+def wire_limited_rate(n_servos: int, baud: int) -> float:
+    """Cycles per second the wire allows: sync read out (14 + N bytes), N status packets
+    of 11 + 8 bytes back, sync write (14 + 5 N bytes), 10 bits per byte."""
+    n_bytes = (14 + n_servos) + n_servos * (11 + 8) + (14 + 5 * n_servos)
+    return baud / (10.0 * n_bytes)
+
+
+def _sync_loop(bus: DynamixelBus, seconds: float) -> float:
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        bus.read_state()
+        bus.write_velocities([0.0, 0.0, 0.0, 0.0])
+        n += 1
+    return n / (time.perf_counter() - t0)
+
+
+def _seed_loop(bus: DynamixelBus, seconds: float) -> float:
+    """The seed's way: a separate read or write per servo and item (12 per cycle)."""
+    ph, port = bus.packet, bus.port
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for dxl_id in bus.joint_ids:
+            ph.read4ByteTxRx(port, dxl_id, 132)
+            ph.read4ByteTxRx(port, dxl_id, 128)
+            ph.write4ByteTxRx(port, dxl_id, 104, 0)
+        n += 1
+    return n / (time.perf_counter() - t0)
+
+
+def reference_move(q0: np.ndarray):
+    vias = np.array([q0, q0 + [0.6, 0.4, 0.2, 0.3], q0 + [-0.3, 0.8, -0.1, 0.5], q0])
+    return time_path(vias, "ruckig")
+
+
+def run(seconds: float = 2.0, echo=print) -> dict:
+    figures: dict = {}
+    for baud, latency in ((1_000_000, 0.0), (3_000_000, 0.0), (1_000_000, 0.001)):
+        limit = wire_limited_rate(4, baud)
+        with EmulatorProcess(EmulatorConfig(baud=baud, adapter_latency=latency)) as emu:
+            bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003 + latency)).open()
+            _sync_loop(bus, 0.2)
+            rate = _sync_loop(bus, seconds)
+            seed = _seed_loop(bus, seconds) if baud == 1_000_000 else None
+            late = emu.command("lateness")
+            bus.close()
+        figures[(baud, latency)] = {"sync_hz": rate, "limit_hz": limit, "seed_hz": seed}
+        where = ("wire only" if latency == 0 else
+                 f"with a {latency * 1e3:.0f} ms USB adapter latency per reply")
+        echo(f"{baud / 1e6:.0f} Mbps, 4 joints, {where}: sync loop {rate:.0f} Hz = "
+             f"{rate / limit:.0%} of the wire-limited {limit:.0f} Hz"
+             f"{' (target >= 80 %)' if latency == 0 else ''}; emulator reply timing error "
+             f"median {late['median'] * 1e6:.0f} us, p95 {late['p95'] * 1e6:.0f} us")
+        if seed is not None:
+            echo(f"  the seed's loop (12 separate reads/writes per cycle): {seed:.0f} Hz; "
+                 f"the sync loop is {rate / seed:.1f}x faster (target >= 3x)")
+    modes = [
+        ("feedforward PID", ExecutorConfig(), ct.MODE_VELOCITY, False),
+        ("feedforward only", ExecutorConfig(gains=PIDGains(kp=(0.0,) * 4, ki=(0.0,) * 4),
+                                            path_tolerance=1.0, goal_tolerance=1.0), ct.MODE_VELOCITY, False),
+        ("position mode", ExecutorConfig(path_tolerance=1.0, goal_tolerance=1.0), ct.MODE_POSITION, True),
+    ]
+    echo("tracking a 2 s reference move (Ruckig-timed, 4 vias) with gravity:")
+    for name, cfg, mode, stream in modes:
+        with EmulatorProcess() as emu:
+            bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode)).open()
+            traj = reference_move(bus.read_state().q)
+            rec = execute(bus, traj, cfg, position_mode=stream)
+            bus.close()
+        rms, worst = rec.tracking()
+        figures[name] = {"rms_deg": float(np.degrees(rms).max()),
+                         "max_deg": float(np.degrees(worst).max()), "rate_hz": rec.loop_rate}
+        target = "  (target RMS <= 0.5, max <= 1.5 deg)" if name == "feedforward PID" else ""
+        echo(f"  {name:17s}: RMS {figures[name]['rms_deg']:.3f} deg, max "
+             f"{figures[name]['max_deg']:.3f} deg (worst joint), loop {rec.loop_rate:.0f} Hz{target}")
+    return figures

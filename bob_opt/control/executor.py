@@ -1,0 +1,197 @@
+"""The feedforward velocity PID executor (the seed's section 2.5), with monitoring.
+
+Per joint, at the loop's own rate:
+
+    v_cmd = v_ff(t) + Kp e + Ki integral(e) + Kd de/dt,     e = q_des(t) - q_measured
+
+with the integral clamped (anti-windup) and v_cmd clamped to the velocity limit. One
+cycle is one sync read and one sync write; the gripper is commanded by position, only
+when its goal changes. While the bus holds the last good state in for failed reads
+(at most its hold window), only the feedforward is commanded and the integral is frozen.
+
+Monitoring, as ros2_control's joint trajectory controller and MoveIt's execution
+manager do it:
+
+* start-state tolerance: refuse to start (no motion commanded) when the arm is more than
+  ``start_tolerance`` from the trajectory's first point;
+* path tolerance: stop and raise :class:`TrackingError` when any |e| exceeds it;
+* goal tolerance: after the end, |e| must fall below it within ``settle_time``;
+* execution time limit: 1.1 x duration + 0.5 s.
+
+Every cycle is recorded (t, q_des, q, v_ff, v_cmd, e) for the report. Any error stops
+the arm (all goal velocities 0) before it propagates.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from bob_opt.errors import TrackingError
+from bob_opt.timing.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Per-joint gains: Kp [1/s], Ki [1/s^2], Kd [-], integral clamp [rad s]."""
+
+    kp: tuple[float, ...] = (30.0, 30.0, 30.0, 30.0)
+    ki: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0)
+    kd: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    integral_limit: tuple[float, ...] = (0.02, 0.02, 0.02, 0.02)
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """Executor settings. Angles [rad], times [s].
+
+    Attributes:
+        gains: PID gains.
+        feedforward: Add the trajectory's velocity (off for a feedback-only baseline).
+        start_tolerance, path_tolerance, goal_tolerance, settle_time: see the module doc.
+        time_factor, time_margin: the execution time limit is factor x duration + margin.
+    """
+
+    gains: PIDGains = field(default_factory=PIDGains)
+    feedforward: bool = True
+    start_tolerance: float = 0.05
+    path_tolerance: float = 0.15
+    goal_tolerance: float = 0.02
+    settle_time: float = 0.4
+    time_factor: float = 1.1
+    time_margin: float = 0.5
+
+
+@dataclass
+class ExecutionRecord:
+    """Every control cycle of one execution; arrays have one row per cycle."""
+
+    t: np.ndarray
+    q_des: np.ndarray
+    q: np.ndarray
+    v_ff: np.ndarray
+    v_cmd: np.ndarray
+    e: np.ndarray
+    stale: np.ndarray
+    gripper: np.ndarray
+    duration: float
+
+    @property
+    def loop_rate(self) -> float:
+        """Mean control-loop rate [Hz]."""
+        return float((len(self.t) - 1) / (self.t[-1] - self.t[0])) if len(self.t) > 1 else 0.0
+
+    def tracking(self, until: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Per-joint RMS and max |e| [rad] while the trajectory runs (t <= duration)."""
+        end = self.duration if until is None else until
+        mask = self.t <= end
+        e = self.e[mask] if mask.any() else self.e
+        return np.sqrt((e**2).mean(axis=0)), np.abs(e).max(axis=0)
+
+
+class _Recorder:
+    def __init__(self) -> None:
+        self.rows: list[tuple] = []
+
+    def add(self, *row) -> None:
+        self.rows.append(row)
+
+    def build(self, duration: float, n: int) -> ExecutionRecord:
+        if not self.rows:
+            empty = np.zeros((0, n))
+            return ExecutionRecord(np.zeros(0), empty, empty, empty, empty, empty,
+                                   np.zeros(0, bool), np.zeros(0), duration)
+        cols = list(zip(*self.rows))
+        return ExecutionRecord(np.array(cols[0]), np.array(cols[1]), np.array(cols[2]),
+                               np.array(cols[3]), np.array(cols[4]), np.array(cols[5]),
+                               np.array(cols[6], dtype=bool), np.array(cols[7]), duration)
+
+
+def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
+            gripper: Callable[[float], float] | None = None,
+            position_mode: bool = False) -> ExecutionRecord:
+    """Run ``traj`` on ``bus`` (a :class:`~bob_opt.hardware.bus.DynamixelBus`).
+
+    Args:
+        gripper: Gripper goal position [rad] as a function of time [s], or None.
+        position_mode: Baseline: stream q_des as goal positions instead (the joints must
+            be in position mode); the PID is unused.
+
+    Raises:
+        TrackingError: start, path, goal or time tolerance broken (the arm is stopped).
+        BusError, HardwareError: from the bus (the arm is stopped).
+    """
+    cfg = config or ExecutorConfig()
+    g = cfg.gains
+    kp, ki, kd = (np.asarray(x, dtype=float) for x in (g.kp, g.ki, g.kd))
+    i_lim = np.asarray(g.integral_limit, dtype=float)
+    v_lim = bus.model.velocity_limit
+    n = traj.n_joints
+    duration = traj.duration
+    time_limit = cfg.time_factor * duration + cfg.time_margin
+    rec = _Recorder()
+
+    state = bus.read_state()
+    start_err = traj.position(0.0) - state.q
+    worst = int(np.argmax(np.abs(start_err)))
+    if abs(start_err[worst]) > cfg.start_tolerance:
+        raise TrackingError(
+            f"refusing to start: joint {worst + 1} is {start_err[worst]:+.3f} rad from the "
+            f"trajectory's first point (start tolerance {cfg.start_tolerance} rad)",
+            "start", worst + 1, float(start_err[worst]))
+    if hasattr(bus, "arm_watchdog"):
+        bus.arm_watchdog()
+    integral = np.zeros(n)
+    e_prev = start_err
+    t0 = time.perf_counter()
+    t_prev = 0.0
+    try:
+        while True:
+            state = bus.read_state()
+            t = state.t - t0
+            dt = max(t - t_prev, 1e-4)
+            q_des = traj.position(t)
+            v_ff = traj.velocity(t) if cfg.feedforward else np.zeros(n)
+            e = q_des - state.q
+            worst = int(np.argmax(np.abs(e)))
+            if abs(e[worst]) > cfg.path_tolerance:
+                raise TrackingError(
+                    f"joint {worst + 1} left the path tolerance at t = {t:.3f} s: error "
+                    f"{e[worst]:+.3f} rad (tolerance {cfg.path_tolerance} rad)",
+                    "path", worst + 1, float(e[worst]))
+            if position_mode:
+                v_cmd = v_ff
+                bus.write_positions(q_des)
+            elif state.stale:
+                # The bus is holding the last good state in for a failed read: feedback
+                # on it would only wind up. Follow the plan open-loop until data returns.
+                v_cmd = np.clip(v_ff, -v_lim, v_lim)
+                bus.write_velocities(v_cmd)
+            else:
+                integral = np.clip(integral + e * dt, -i_lim, i_lim)
+                v_cmd = v_ff + kp * e + ki * integral + kd * (e - e_prev) / dt
+                v_cmd = np.clip(v_cmd, -v_lim, v_lim)
+                bus.write_velocities(v_cmd)
+            g_pos = np.nan
+            if gripper is not None:
+                g_pos = float(gripper(t))
+                bus.write_gripper(g_pos)
+            rec.add(t, q_des, state.q, v_ff, v_cmd, e, state.stale, g_pos)
+            e_prev, t_prev = e, t
+            if t >= duration:
+                if np.abs(e).max() <= cfg.goal_tolerance:
+                    break
+                if t > duration + cfg.settle_time:
+                    raise TrackingError(
+                        f"joint {worst + 1} did not settle within {cfg.settle_time} s of the "
+                        f"end: error {e[worst]:+.4f} rad (goal tolerance {cfg.goal_tolerance} rad)",
+                        "goal", worst + 1, float(e[worst]))
+            if t > time_limit:
+                raise TrackingError(f"execution exceeded its time limit of {time_limit:.2f} s",
+                                    "time")
+    finally:
+        bus.safe_stop()
+    return rec.build(duration, n)

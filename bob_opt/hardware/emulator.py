@@ -1,0 +1,625 @@
+"""The emulated arm: five XM430-W350 servos speaking protocol 2.0 on a pseudo-terminal.
+
+The unmodified dynamixel-sdk opens the pseudo-terminal's path just like /dev/ttyUSB0.
+The emulator runs in its own process (:class:`EmulatorProcess`, or ``bob emulator`` in
+the foreground) and serves:
+
+* **protocol**: ping, read, write, sync read, sync write, reboot (and broadcast ping),
+  byte-exact framing with CRC-16 and byte stuffing, the status error codes;
+* **control table**: the XM430-W350 registers (:mod:`.control_table`), EEPROM writes
+  refused while torque is on, operating modes, limits, Hardware Error Status, Shutdown,
+  Bus Watchdog, Status Return Level, Return Delay Time;
+* **timing**: every reply is written when its last byte would have arrived at the
+  configured baud (10 bits per byte), after the instruction's own wire time and the
+  Return Delay Time; sync-read replies follow one another as on a real bus;
+* **physics**: :mod:`.physics` on a fixed 1 ms step against the wall clock;
+* **faults**: packet drops, CRC corruption, a servo raising overload at time t (Hardware
+  Error Status bit 5, torque off, alert bit on every reply), a servo going silent, the
+  whole port vanishing. Set in :class:`EmulatorConfig` or through the test API.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import random
+import select
+import socket
+import subprocess
+import sys
+import time
+import tty
+from dataclasses import asdict, dataclass, field, replace
+from multiprocessing.connection import Connection
+
+import numpy as np
+
+from bob_opt.hardware import control_table as ct
+from bob_opt.hardware import protocol as p
+from bob_opt.hardware.physics import PWM_MAX, ArmPhysics
+from bob_opt.model.arm_model import ArmModel, default_model
+
+log = logging.getLogger(__name__)
+
+#: Velocity-loop integration rate of the emulated firmware [1/s].
+FIRMWARE_TICKS_PER_S = 8000.0
+
+#: The arm's resting pose at power-up [rad]: folded, as the OpenMANIPULATOR-X stands.
+REST_POSE = (0.0, -1.05, 0.35, 0.70)
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """Emulated arm settings.
+
+    Attributes:
+        baud: Bus speed [bit/s] used for the timing model.
+        q0: Initial joint positions [rad] (4,); the gripper starts open.
+        gravity, friction: Physics switches.
+        step: Physics step [s].
+        drop_rate: Probability that a servo does not reply to an instruction.
+        crc_rate: Probability that a reply's CRC is corrupted.
+        overload_at: {servo id: emulator time [s]} when the servo raises overload.
+        silent_at: {servo id: time [s]} after which the servo never replies.
+        vanish_at: Time [s] at which the whole port disappears.
+        seed: Random seed for the fault draws.
+        adapter_latency: Delay [s] from a reply's last byte on the bus to the host, as a
+            USB serial adapter adds (an FTDI latency timer set to 1 ms gives ~1 ms);
+            0 models the wire alone.
+    """
+
+    baud: int = 1_000_000
+    q0: tuple[float, ...] = REST_POSE
+    gravity: bool = True
+    friction: bool = True
+    step: float = 0.001
+    drop_rate: float = 0.0
+    crc_rate: float = 0.0
+    overload_at: dict = field(default_factory=dict)
+    silent_at: dict = field(default_factory=dict)
+    vanish_at: float | None = None
+    seed: int = 0
+    adapter_latency: float = 0.0
+
+
+class Servo:
+    """One XM430-W350's control table and firmware state."""
+
+    def __init__(self, dxl_id: int) -> None:
+        self.table = bytearray(ct.TABLE_SIZE)
+        for item in ct.ITEMS:
+            self._set(item, item.default)
+        self._set(ct.BY_NAME["id"], dxl_id)
+        self.integral = 0.0
+        self.profile_pos: float | None = None
+        self.profile_vel = 0.0
+        self.last_packet = 0.0
+        self.silent = False
+
+    def _set(self, item: ct.Item, value: int) -> None:
+        self.table[item.address:item.address + item.size] = p.le(value, item.size)
+
+    def get(self, name: str) -> int:
+        item = ct.BY_NAME[name]
+        return p.from_le(self.table[item.address:item.address + item.size], item.signed)
+
+    def set(self, name: str, value: int) -> None:
+        self._set(ct.BY_NAME[name], int(value))
+
+    @property
+    def id(self) -> int:
+        return self.table[7]
+
+    @property
+    def torque_on(self) -> bool:
+        return self.table[64] == 1
+
+    def error_byte(self, code: int = 0) -> int:
+        return code | (p.ALERT if self.get("hardware_error_status") else 0)
+
+    def write(self, address: int, data: bytes) -> int:
+        """Apply a write; returns the status error code (0 = success)."""
+        if address < 0 or address + len(data) > ct.TABLE_SIZE or not data:
+            return p.ERR_DATA_LENGTH
+        items = ct.item_at(address, len(data))
+        if not items:
+            return p.ERR_ACCESS
+        for item in items:
+            if not item.writable:
+                return p.ERR_ACCESS
+            if item.eeprom and self.torque_on:
+                return p.ERR_ACCESS
+        staged = bytearray(self.table)
+        staged[address:address + len(data)] = data
+        for item in items:
+            value = p.from_le(staged[item.address:item.address + item.size], item.signed)
+            code = self._check(item, value)
+            if code:
+                return code
+        if 64 in range(address, address + len(data)) and staged[64] == 1 and self.get("hardware_error_status"):
+            return p.ERR_RESULT_FAIL  # torque cannot come on with a hardware error latched
+        self.table[:] = staged
+        if any(item.name == "torque_enable" for item in items) and staged[64] == 0:
+            self.integral = 0.0
+        return 0
+
+    def _check(self, item: ct.Item, value: int) -> int:
+        name = item.name
+        if name == "operating_mode" and value not in ct.OPERATING_MODES:
+            return p.ERR_DATA_RANGE
+        if name in ("torque_enable", "led") and value not in (0, 1):
+            return p.ERR_DATA_RANGE
+        if name == "baud_rate" and value not in ct.BAUD_RATES:
+            return p.ERR_DATA_RANGE
+        if name == "bus_watchdog" and not (0 <= value <= 127 or value == 255):
+            return p.ERR_DATA_RANGE
+        if name == "goal_velocity":
+            if abs(value) > self.get("velocity_limit"):
+                return p.ERR_DATA_LIMIT
+            if self.get("bus_watchdog") == 255:
+                return p.ERR_DATA_RANGE  # watchdog tripped: clear it (write 0) first
+        if name == "goal_position" and self.get("operating_mode") in (ct.MODE_POSITION, ct.MODE_CURRENT_POSITION):
+            if not self.get("min_position_limit") <= value <= self.get("max_position_limit"):
+                return p.ERR_DATA_LIMIT
+        return 0
+
+    def raise_fault(self, bit: int) -> None:
+        self.set("hardware_error_status", self.get("hardware_error_status") | (1 << bit))
+        if self.get("shutdown") & (1 << bit):
+            self.table[64] = 0
+
+    def reboot(self) -> None:
+        keep = bytes(self.table[:ct.EEPROM_END])
+        self.__init__(self.id)
+        self.table[:ct.EEPROM_END] = keep
+
+
+class EmulatedArm:
+    """The bus and physics of five servos, driven by :meth:`serve` on a file descriptor."""
+
+    def __init__(self, config: EmulatorConfig | None = None, model: ArmModel | None = None) -> None:
+        self.config = config or EmulatorConfig()
+        self.model = model or default_model()
+        self.ids = [j.servo_id for j in self.model.joints] + [self.model.gripper.servo_id]
+        self.servos = {i: Servo(i) for i in self.ids}
+        g = self.model.gripper
+        q0 = list(self.config.q0) + [g.open_position]
+        self.physics = ArmPhysics(self.model, q0, gravity=self.config.gravity,
+                                  friction=self.config.friction)
+        units = self.model.servo
+        for k, i in enumerate(self.ids):
+            s = self.servos[i]
+            s.set("present_position", int(units.ticks_from_rad(q0[k])))
+            s.set("goal_position", int(units.ticks_from_rad(q0[k])))
+        self.rng = random.Random(self.config.seed)
+        self.parser = p.PacketParser()
+        self.sim_time = 0.0
+        self.bus_free = 0.0  # when the last scheduled byte has crossed the bus [s]
+        self.lateness: list[float] = []  # reply write time - modelled arrival time [s]
+        self.sync_writes: list[tuple[float, int, int, dict]] = []  # (t, address, length, {id: value})
+        self.overload_at = dict(self.config.overload_at)
+        self.silent_at = dict(self.config.silent_at)
+        self.vanish_at = self.config.vanish_at
+        self.drop_rate = self.config.drop_rate
+        self.crc_rate = self.config.crc_rate
+
+    # ------------------------------------------------------------------ physics
+
+    def step_physics(self) -> None:
+        dt = self.config.step
+        units = self.model.servo
+        u = np.zeros(5)
+        torque = np.zeros(5, dtype=bool)
+        for k, i in enumerate(self.ids):
+            s = self.servos[i]
+            self._watchdog(s)
+            torque[k] = s.torque_on
+            if torque[k]:
+                u[k] = self._firmware(s, k, dt) / PWM_MAX
+        self.physics.step(dt, u, torque)
+        self.sim_time += dt
+        for k, i in enumerate(self.ids):
+            s = self.servos[i]
+            s.set("present_position", int(units.ticks_from_rad(self.physics.q[k])))
+            s.set("present_velocity", int(units.velocity_units_from_rad_s(self.physics.v[k])))
+            s.set("present_pwm", int(round(u[k] * PWM_MAX)))
+            s.set("moving", int(abs(self.physics.v[k]) > units.rad_s_per_velocity_unit * s.get("moving_threshold")))
+        for i, t in list(self.overload_at.items()):
+            if self.sim_time >= t:
+                self.servos[i].raise_fault(ct.HW_OVERLOAD)
+                del self.overload_at[i]
+        for i, t in list(self.silent_at.items()):
+            if self.sim_time >= t:
+                self.servos[i].silent = True
+
+    def _watchdog(self, s: Servo) -> None:
+        wd = s.get("bus_watchdog")
+        if 0 < wd < 255 and s.torque_on and self.sim_time - s.last_packet > wd * ct.WATCHDOG_UNIT:
+            s.set("goal_velocity", 0)
+            s.set("bus_watchdog", 255)
+
+    def _firmware(self, s: Servo, k: int, dt: float) -> float:
+        """PWM [-885, 885] from the servo's own controller."""
+        units = self.model.servo
+        mode = s.get("operating_mode")
+        limit = s.get("pwm_limit")
+        v_units = self.physics.v[k] / units.rad_s_per_velocity_unit
+        if mode == ct.MODE_VELOCITY:
+            err = s.get("goal_velocity") - v_units
+            # The integral accumulates once per firmware tick, taken as 125 us: with the
+            # default gains that gives the ~25 ms velocity step response of a real servo.
+            s.integral += err * dt * FIRMWARE_TICKS_PER_S
+            ki = s.get("velocity_i_gain") / 65536.0
+            i_max = limit / max(ki, 1e-9)
+            s.integral = max(-i_max, min(i_max, s.integral))
+            pwm = s.get("velocity_p_gain") / 128.0 * err + ki * s.integral
+        elif mode in (ct.MODE_POSITION, ct.MODE_CURRENT_POSITION, ct.MODE_EXTENDED_POSITION):
+            goal = float(s.get("goal_position"))
+            target = self._profile(s, goal, dt)
+            pos = self.physics.q[k] / units.rad_per_tick + units.zero_tick
+            err = target - pos
+            s.integral += err * dt * 1000.0
+            pwm = (s.get("position_p_gain") / 128.0 * err
+                   + s.get("position_i_gain") / 65536.0 * s.integral
+                   - s.get("position_d_gain") / 16.0 * v_units)
+        else:
+            pwm = 0.0
+        return max(-limit, min(limit, pwm))
+
+    def _profile(self, s: Servo, goal: float, dt: float) -> float:
+        """Trapezoidal profile towards ``goal`` [ticks] (Profile Velocity/Acceleration;
+        0 means a step)."""
+        v_max = s.get("profile_velocity") * 0.229 * 4096 / 60.0  # ticks/s
+        a_max = s.get("profile_acceleration") * 214.577 * 4096 / 3600.0  # ticks/s^2
+        if s.profile_pos is None:
+            s.profile_pos = s.get("present_position") * 1.0
+        if v_max <= 0:
+            s.profile_pos, s.profile_vel = goal, 0.0
+            return goal
+        dist = goal - s.profile_pos
+        a = a_max if a_max > 0 else 1e9
+        stop = s.profile_vel**2 / (2 * a)
+        want = math.copysign(v_max, dist) if abs(dist) > stop else 0.0
+        dv = max(-a * dt, min(a * dt, want - s.profile_vel))
+        s.profile_vel += dv
+        s.profile_pos += s.profile_vel * dt
+        if (goal - s.profile_pos) * dist <= 0:
+            s.profile_pos, s.profile_vel = goal, 0.0
+        return s.profile_pos
+
+    # ------------------------------------------------------------------ protocol
+
+    def wire_time(self, n_bytes: int) -> float:
+        return n_bytes * 10.0 / self.config.baud
+
+    def handle(self, data: bytes, t_rx: float) -> list[tuple[float, bytes]]:
+        """Replies to the packets in ``data`` received at ``t_rx``, each with the time
+        its last byte would arrive."""
+        out = []
+        t = max(t_rx, self.bus_free)  # the bus may still carry earlier packets
+        for dxl_id, instruction, params in self.parser.feed(data):
+            n_in = 10 + len(params) + 2 if instruction is not None else 12
+            t += self.wire_time(n_in)
+            for reply_id, packet in self._dispatch(dxl_id, instruction, params):
+                s = self.servos[reply_id]
+                if s.silent or self.rng.random() < self.drop_rate:
+                    continue
+                if self.rng.random() < self.crc_rate:
+                    packet = packet[:-1] + bytes([packet[-1] ^ 0x5A])
+                t += s.get("return_delay_time") * ct.RETURN_DELAY_UNIT + self.wire_time(len(packet))
+                out.append((t + self.config.adapter_latency, packet))
+        self.bus_free = t
+        return out
+
+    def _dispatch(self, dxl_id: int, instruction: int | None, params: bytes):
+        now = self.sim_time
+        targets = self.ids if dxl_id == p.BROADCAST_ID else ([dxl_id] if dxl_id in self.servos else [])
+        if instruction is None:  # CRC error: the addressed servo says so
+            return [(i, p.status_packet(i, self.servos[i].error_byte(p.ERR_CRC))) for i in targets
+                    if dxl_id != p.BROADCAST_ID]
+        if instruction in (p.SYNC_READ, p.SYNC_WRITE, p.BULK_READ):
+            return self._group(instruction, params, now)
+        replies = []
+        for i in targets:
+            s = self.servos[i]
+            s.last_packet = now
+            level = s.get("status_return_level")
+            if instruction == p.PING:
+                replies.append((i, p.status_packet(i, s.error_byte(), p.le(ct.MODEL_NUMBER, 2)
+                                                   + bytes([s.get("firmware_version")]))))
+                continue
+            if dxl_id == p.BROADCAST_ID:
+                continue  # only ping answers a broadcast
+            if instruction == p.READ:
+                if len(params) != 4:
+                    code, body = p.ERR_DATA_LENGTH, b""
+                else:
+                    addr, length = p.from_le(params[:2]), p.from_le(params[2:])
+                    if addr + length > ct.TABLE_SIZE or length == 0:
+                        code, body = p.ERR_DATA_RANGE, b""
+                    else:
+                        code, body = 0, bytes(s.table[addr:addr + length])
+                if level >= 1:
+                    replies.append((i, p.status_packet(i, s.error_byte(code), body)))
+            elif instruction == p.WRITE:
+                code = p.ERR_DATA_LENGTH if len(params) < 3 else s.write(p.from_le(params[:2]), params[2:])
+                if level >= 2:
+                    replies.append((i, p.status_packet(i, s.error_byte(code))))
+            elif instruction == p.REBOOT:
+                if level >= 2:
+                    replies.append((i, p.status_packet(i, s.error_byte())))
+                s.reboot()
+                k = self.ids.index(i)
+                self.physics.v[k] = 0.0
+            else:
+                replies.append((i, p.status_packet(i, s.error_byte(p.ERR_INSTRUCTION))))
+        return replies
+
+    def _group(self, instruction: int, params: bytes, now: float):
+        if instruction == p.SYNC_READ:
+            if len(params) < 5:
+                return []
+            addr, length = p.from_le(params[:2]), p.from_le(params[2:4])
+            replies = []
+            for i in params[4:]:
+                if i in self.servos:
+                    s = self.servos[i]
+                    s.last_packet = now
+                    replies.append((i, p.status_packet(i, s.error_byte(), bytes(s.table[addr:addr + length]))))
+            return replies
+        if instruction == p.SYNC_WRITE:
+            if len(params) < 4:
+                return []
+            addr, length = p.from_le(params[:2]), p.from_le(params[2:4])
+            values = {}
+            body = params[4:]
+            for k in range(0, len(body) - length, length + 1):
+                i, data = body[k], body[k + 1:k + 1 + length]
+                if i in self.servos:
+                    s = self.servos[i]
+                    s.last_packet = now
+                    if s.write(addr, data) == 0 and length == 4:
+                        values[i] = p.from_le(data, signed=True)
+            self.sync_writes.append((now, addr, length, values))
+            return []
+        # bulk read: (id, addr, len) triples
+        replies = []
+        for k in range(0, len(params) - 4, 5):
+            i, addr, length = params[k], p.from_le(params[k + 1:k + 3]), p.from_le(params[k + 3:k + 5])
+            if i in self.servos:
+                s = self.servos[i]
+                s.last_packet = now
+                replies.append((i, p.status_packet(i, s.error_byte(), bytes(s.table[addr:addr + length]))))
+        return replies
+
+    # ------------------------------------------------------------------ control API
+
+    def command(self, cmd: tuple):
+        """The test and task API, also used over the process pipe."""
+        kind = cmd[0]
+        if kind == "state":
+            return {"t": self.sim_time, "q": self.physics.q.copy(), "v": self.physics.v.copy(),
+                    "torque": [self.servos[i].torque_on for i in self.ids],
+                    "hardware_error": {i: self.servos[i].get("hardware_error_status") for i in self.ids},
+                    "watchdog": {i: self.servos[i].get("bus_watchdog") for i in self.ids},
+                    "register": {i: bytes(self.servos[i].table) for i in self.ids}}
+        if kind == "sync_writes":
+            return list(self.sync_writes)
+        if kind == "lateness":
+            late = np.array(self.lateness[-5000:]) if self.lateness else np.zeros(1)
+            return {"median": float(np.median(late)), "p95": float(np.percentile(late, 95)),
+                    "n": len(self.lateness)}
+        if kind == "overload":
+            self.overload_at[cmd[1]] = self.sim_time + cmd[2]
+        elif kind == "silent":
+            self.silent_at[cmd[1]] = self.sim_time + cmd[2]
+        elif kind == "vanish":
+            self.vanish_at = self.sim_time + cmd[1]
+        elif kind == "drop_rate":
+            self.drop_rate = float(cmd[1])
+        elif kind == "crc_rate":
+            self.crc_rate = float(cmd[1])
+        elif kind == "object":  # (width [m] or None, mass [kg])
+            width, mass = cmd[1], cmd[2]
+            g = self.model.gripper
+            self.physics.object_stop = None if width is None else g.position_for_opening(width)
+            self.physics.held_mass = float(mass)
+        elif kind == "set_q":
+            self.physics.q[:4] = cmd[1]
+            self.physics.v[:] = 0.0
+        else:
+            raise ValueError(f"unknown emulator command {kind!r}")
+        return True
+
+    # ------------------------------------------------------------------ serving
+
+    def serve(self, fd: int, conn=None, stop_after: float | None = None) -> None:
+        """Serve the bus on ``fd`` (a pty master) until stopped (or the port vanishes)."""
+        t0 = time.perf_counter()
+        clock = time.perf_counter
+        pending: list[tuple[float, bytes]] = []
+        step = self.config.step
+        spin = 0.0003  # replies due sooner than this are waited for by spinning
+        quiet = 0.0  # when the port was last seen with nothing to read
+        while True:
+            now = clock() - t0
+            # Replies first, on time: spin for the last fraction of a millisecond.
+            while pending and pending[0][0] - now < spin:
+                due, packet = pending[0]
+                while clock() - t0 < due:
+                    pass
+                pending.pop(0)
+                try:
+                    os.write(fd, packet)
+                except OSError:
+                    return
+                self.lateness.append(clock() - t0 - due)
+                now = clock() - t0
+            while self.sim_time + step <= now and not (pending and pending[0][0] - now < spin):
+                self.step_physics()
+                now = clock() - t0
+            if self.vanish_at is not None and self.sim_time >= self.vanish_at:
+                log.info("emulator: the port vanishes")
+                os.close(fd)
+                return
+            if conn is not None and conn.poll():
+                cmd = conn.recv()
+                if cmd[0] == "stop":
+                    conn.send(True)
+                    return
+                try:
+                    conn.send(self.command(cmd))
+                except Exception as exc:  # report API misuse to the caller
+                    conn.send(exc)
+            if stop_after is not None and now > stop_after:
+                return
+            next_event = self.sim_time + step
+            if pending:
+                next_event = min(next_event, pending[0][0] - spin)
+            timeout = max(0.0, next_event - (clock() - t0))
+            before = clock() - t0
+            ready, _, _ = select.select([fd], [], [], min(timeout, 0.001))
+            after = clock() - t0
+            if ready:
+                try:
+                    data = os.read(fd, 4096)
+                except OSError:
+                    return
+                if data:
+                    # Arrival time: when select woke for the bytes; or, if they were
+                    # already waiting, when the port was last seen empty, but no more than
+                    # one physics step's work (0.2 ms) before now -- so the emulator's own
+                    # work does not delay the replies, and a preempted emulator does not
+                    # answer early by more than that.
+                    arrival = after if after - before > 5e-5 else max(quiet, after - 2e-4)
+                    pending.extend(self.handle(data, arrival))
+                    pending.sort(key=lambda item: item[0])
+                quiet = clock() - t0
+            else:
+                quiet = after
+
+
+def open_pty() -> tuple[int, int, str]:
+    """A raw pseudo-terminal pair: (master fd, slave fd, slave path)."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    return master, slave, os.ttyname(slave)
+
+
+def config_to_json(config: EmulatorConfig) -> str:
+    d = asdict(config)
+    d["overload_at"] = {str(k): v for k, v in config.overload_at.items()}
+    d["silent_at"] = {str(k): v for k, v in config.silent_at.items()}
+    return json.dumps(d)
+
+
+def config_from_json(text: str) -> EmulatorConfig:
+    d = json.loads(text)
+    d["overload_at"] = {int(k): v for k, v in d.get("overload_at", {}).items()}
+    d["silent_at"] = {int(k): v for k, v in d.get("silent_at", {}).items()}
+    d["q0"] = tuple(d.get("q0", REST_POSE))
+    return EmulatorConfig(**d)
+
+
+def serve_forever(config: EmulatorConfig, conn=None, announce=print) -> None:
+    """Open a pseudo-terminal, announce its path, serve until stopped."""
+    master, slave, path = open_pty()
+    arm = EmulatedArm(config)
+    announce(path)
+    try:
+        arm.serve(master, conn)
+    finally:
+        for fd in (master, slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+class EmulatorProcess:
+    """The emulated arm in its own process; ``port`` is the path to open.
+
+    Started as ``python -m bob_opt.hardware.emulator`` with a control socket, so it works
+    from any caller (no multiprocessing main-module rules). Use as a context manager;
+    ``command(...)`` reaches :meth:`EmulatedArm.command`.
+    """
+
+    def __init__(self, config: EmulatorConfig | None = None) -> None:
+        self.config = config or EmulatorConfig()
+        ours, theirs = socket.socketpair()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "bob_opt.hardware.emulator", "--control-fd",
+             str(theirs.fileno()), "--config", config_to_json(self.config)],
+            pass_fds=[theirs.fileno()], stdout=subprocess.PIPE, stdin=subprocess.DEVNULL,
+            text=True)
+        theirs.close()
+        self._conn = Connection(ours.detach())
+        line = self._proc.stdout.readline().strip()
+        if not line.startswith("/"):
+            self._proc.kill()
+            raise RuntimeError(f"the emulator process did not start ({line!r})")
+        self.port: str = line
+
+    def command(self, *cmd):
+        self._conn.send(cmd)
+        if not self._conn.poll(10):
+            raise RuntimeError("the emulator did not answer")
+        out = self._conn.recv()
+        if isinstance(out, Exception):
+            raise out
+        return out
+
+    @property
+    def alive(self) -> bool:
+        return self._proc.poll() is None
+
+    def close(self) -> None:
+        if self.alive:
+            try:
+                self._conn.send(("stop",))
+                self._conn.poll(2)
+            except (BrokenPipeError, OSError, EOFError):
+                pass
+            try:
+                self._proc.wait(2)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait(2)
+        if self._proc.stdout:
+            self._proc.stdout.close()
+        self._conn.close()
+
+    def __enter__(self) -> "EmulatorProcess":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def main(argv=None) -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="bob emulator", description="the emulated arm")
+    parser.add_argument("--baud", type=int, default=None)
+    parser.add_argument("--control-fd", type=int, default=None)
+    parser.add_argument("--config", default=None)
+    args = parser.parse_args(argv)
+    config = config_from_json(args.config) if args.config else EmulatorConfig()
+    if args.baud:
+        config = replace(config, baud=args.baud)
+    conn = Connection(args.control_fd) if args.control_fd is not None else None
+    try:
+        serve_forever(config, conn, announce=lambda path: print(path, flush=True))
+    except KeyboardInterrupt:
+        pass
+
+
+def with_faults(config: EmulatorConfig, **changes) -> EmulatorConfig:
+    return replace(config, **changes)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,125 @@
+"""Dynamixel protocol 2.0 framing: CRC-16, byte stuffing, instruction and error codes.
+
+The host side uses dynamixel-sdk itself; this module is for the emulated arm, which
+must speak the protocol byte-exactly (and for tests that look at raw packets).
+
+Packet: FF FF FD 00 | ID | LEN_L LEN_H | INSTRUCTION | PARAMETERS... | CRC_L CRC_H,
+LEN = number of bytes after LEN_H (instruction + parameters + CRC). In everything after
+the header, any FF FF FD is stuffed to FF FF FD FD; the CRC covers the stuffed packet.
+"""
+
+from __future__ import annotations
+
+HEADER = bytes([0xFF, 0xFF, 0xFD, 0x00])
+BROADCAST_ID = 0xFE
+
+PING, READ, WRITE, REG_WRITE, ACTION, FACTORY_RESET, REBOOT, CLEAR = (
+    0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x08, 0x10)
+STATUS, SYNC_READ, SYNC_WRITE, BULK_READ, BULK_WRITE = 0x55, 0x82, 0x83, 0x92, 0x93
+
+# Status packet error byte
+ERR_RESULT_FAIL, ERR_INSTRUCTION, ERR_CRC, ERR_DATA_RANGE = 0x01, 0x02, 0x03, 0x04
+ERR_DATA_LENGTH, ERR_DATA_LIMIT, ERR_ACCESS = 0x05, 0x06, 0x07
+ALERT = 0x80
+
+_CRC_TABLE = []
+for _i in range(256):
+    _crc = _i << 8
+    for _ in range(8):
+        _crc = ((_crc << 1) ^ 0x8005) if _crc & 0x8000 else (_crc << 1)
+    _CRC_TABLE.append(_crc & 0xFFFF)
+
+
+def crc16(data: bytes | bytearray) -> int:
+    """CRC-16 (polynomial 0x8005, as the e-Manual and dynamixel-sdk compute it)."""
+    crc = 0
+    for b in data:
+        crc = ((crc << 8) ^ _CRC_TABLE[((crc >> 8) ^ b) & 0xFF]) & 0xFFFF
+    return crc
+
+
+def stuff(body: bytes) -> bytes:
+    """Insert 0xFD after every FF FF FD in ``body`` (instruction and parameters)."""
+    out = bytearray()
+    for i, b in enumerate(body):
+        out.append(b)
+        if b == 0xFD and i >= 2 and body[i - 1] == 0xFF and body[i - 2] == 0xFF:
+            out.append(0xFD)
+    return bytes(out)
+
+
+def unstuff(body: bytes) -> bytes:
+    """Remove the stuffing :func:`stuff` inserted."""
+    out = bytearray()
+    i = 0
+    while i < len(body):
+        b = body[i]
+        out.append(b)
+        if (b == 0xFD and i >= 2 and body[i - 1] == 0xFF and body[i - 2] == 0xFF
+                and i + 1 < len(body) and body[i + 1] == 0xFD):
+            i += 1  # skip the stuffed 0xFD
+        i += 1
+    return bytes(out)
+
+
+def build_packet(dxl_id: int, instruction: int, params: bytes = b"") -> bytes:
+    """A complete packet: header, ID, length, instruction, stuffed parameters, CRC."""
+    body = stuff(bytes([instruction]) + bytes(params))
+    length = len(body) + 2
+    packet = HEADER + bytes([dxl_id, length & 0xFF, length >> 8]) + body
+    crc = crc16(packet)
+    return packet + bytes([crc & 0xFF, crc >> 8])
+
+
+def status_packet(dxl_id: int, error: int, params: bytes = b"") -> bytes:
+    return build_packet(dxl_id, STATUS, bytes([error]) + bytes(params))
+
+
+class PacketParser:
+    """Incremental parser: feed bytes, get complete (id, instruction, params) packets.
+
+    A packet with a bad CRC is reported as ``(id, None, b"")`` so the caller can answer
+    with a CRC error; garbage before a header is skipped.
+    """
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+
+    def feed(self, data: bytes) -> list[tuple[int, int | None, bytes]]:
+        self._buf += data
+        out = []
+        while True:
+            start = self._buf.find(HEADER)
+            if start < 0:
+                # keep a possible partial header
+                del self._buf[: max(len(self._buf) - 3, 0)]
+                return out
+            if start:
+                del self._buf[:start]
+            if len(self._buf) < 7:
+                return out
+            length = self._buf[5] | (self._buf[6] << 8)
+            total = 7 + length
+            if length < 3 or length > 1024:
+                del self._buf[:4]
+                continue
+            if len(self._buf) < total:
+                return out
+            packet = bytes(self._buf[:total])
+            del self._buf[:total]
+            dxl_id = packet[4]
+            crc = packet[-2] | (packet[-1] << 8)
+            if crc16(packet[:-2]) != crc:
+                out.append((dxl_id, None, b""))
+                continue
+            body = unstuff(packet[7:-2])
+            out.append((dxl_id, body[0], body[1:]))
+
+
+def le(value: int, size: int) -> bytes:
+    """``value`` as ``size`` little-endian bytes (two's complement when negative)."""
+    return int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
+
+
+def from_le(data: bytes, signed: bool = False) -> int:
+    return int.from_bytes(data, "little", signed=signed)
