@@ -20,8 +20,14 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log details")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="run a task file (tasks/*.toml)")
+    run = sub.add_parser("run", help="plan, verify, execute and report a task file (tasks/*.toml)")
     run.add_argument("task", type=Path)
+    run.add_argument("--timing", default=None, help="quintic-linear | quintic-velocity | "
+                     "quintic-acceleration | toppra | ruckig (default: the file's, else toppra)")
+    run.add_argument("--port", default=None, help="serial device of the real arm "
+                     "(default: the emulated arm)")
+    run.add_argument("--baud", type=int, default=1_000_000)
+    run.add_argument("--plan-only", action="store_true", help="plan and verify, do not move")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
 
     plot = sub.add_parser("plot", help="draw the arm")
@@ -62,25 +68,48 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from bob_opt.tasks.schema import load_toml
+    from bob_opt.tasks.runner import RunResult, execute_plan, plan_task, summary
 
-    kind = load_toml(args.task).string("kind", choices=("square",))
-    if kind == "square":
-        from bob_opt.report.arm_plot import plot_arm, plot_squares
-        from bob_opt.tasks.square import load_square_task, trace_squares
+    def progress(text: str) -> None:
+        print(f"bob: {text}", file=sys.stderr, flush=True)
 
-        task = load_square_task(args.task)
-        trace = trace_squares(task)
-        out: Path = args.out
-        out.mkdir(parents=True, exist_ok=True)
-        plot_arm(trace.joints[0][0], out / "arm.png", tool=task.tool)
-        plot_squares(trace.targets, trace.joints, out / "squares.png", tool=task.tool)
-        report = {"task": str(args.task), "kind": kind, "status": "ok",
-                  "squares": [{"points": len(t)} for t in trace.targets]}
-        (out / "report.json").write_text(json.dumps(report, indent=2))
-        print(f"traced {len(trace.targets)} squares; wrote {out / 'arm.png'}, "
-              f"{out / 'squares.png'}, {out / 'report.json'}")
+    if args.baud <= 0:
+        raise InputError("--baud", f"must be > 0, got {args.baud}")
+    start_q = None
+    if args.port is not None and not args.plan_only:
+        start_q = _read_start(args.port, args.baud)
+    plan = plan_task(args.task, args.timing, start_q=start_q, progress=progress)
+    if args.plan_only:
+        result = RunResult(plan, [], [], "planned", False)
+    else:
+        result = execute_plan(plan, args.port, args.baud, progress=progress)
+    report = summary(result)
+    from bob_opt.report.writer import write_outputs
+
+    if plan.kind in ("drawing", "buzz_wire") and result.records:
+        from bob_opt.tasks import figures as task_figures
+
+        report["task_figures"].update(task_figures.executed(plan, result.records))
+    written = write_outputs(args.out, report, plan, result.records)
+    line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "
+            f"({plan.timing}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
+    if result.records:
+        line += (f", loop {report.get('loop_rate_hz') or 0:.0f} Hz, tracking RMS "
+                 f"{max(report['tracking_rms_deg']):.2f} deg")
+    print(f"{line}; wrote {len(written)} files into {args.out}")
+    if result.status == "fault":
+        print(f"bob: error: {result.faults[0]}", file=sys.stderr)
+        return 4
     return 0
+
+
+def _read_start(port: str, baud: int):
+    """The real arm's joint positions, read (not moved) before planning."""
+    from bob_opt.hardware.bus import BusConfig, DynamixelBus
+
+    bus = DynamixelBus(BusConfig(port, baud=baud))
+    with bus:
+        return bus.read_state().q
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:

@@ -64,7 +64,7 @@ def motion_radii(world: CollisionWorld) -> np.ndarray:
     origins = F[:, :3, 3]
     hops = np.linalg.norm(np.diff(origins, axis=0), axis=1)  # frame k to k+1
     n = world.model.n_joints
-    radii = np.zeros(n)
+    radii = np.zeros(world.n_dof)
     for body in world._robot:
         f = body.frame
         if f == 0:
@@ -75,21 +75,25 @@ def motion_radii(world: CollisionWorld) -> np.ndarray:
         for i in range(min(f, n)):
             reach = hops[i + 1:f].sum() + r_body
             radii[i] = max(radii[i], reach)
+    if world.n_dof > n:  # the buzzer loop turning about the tool axis
+        loop = world._robot[world._loop_index]
+        local = loop.corners[:, :3] - world._loop_tip
+        radii[n] = float(np.linalg.norm(local[:, 1:], axis=1).max())
     return radii
 
 
 def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTION,
                cutoff: float = DEFAULT_CUTOFF) -> SweptResult:
     """Swept check of the piecewise-linear joint path through ``path`` (m, 4) [rad]."""
-    qs = finite_array(path, "path", last_dim=world.model.n_joints)
-    if qs.ndim != 2 or len(qs) < 1:
+    qs = finite_array(path, "path")
+    if qs.ndim != 2 or len(qs) < 1 or qs.shape[1] not in (world.model.n_joints, world.n_dof):
         raise InputError("path", f"expected shape (m, {world.model.n_joints}), got {qs.shape}")
     if not resolution > 0:
         raise InputError("resolution", f"must be > 0 m, got {resolution}")
     cutoff = max(cutoff, 2.0 * resolution)
     if len(qs) == 1:
         qs = np.vstack([qs, qs])
-    radii = motion_radii(world)
+    radii = motion_radii(world)[: qs.shape[1]]
     seg = np.abs(np.diff(qs, axis=0)) @ radii
     ell = np.concatenate([[0.0], np.cumsum(seg)])
     total = float(ell[-1])

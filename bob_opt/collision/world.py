@@ -164,9 +164,11 @@ class CollisionWorld:
                 bodies.append(_Body(label, link4, offset, meshes[finger_key], True))
                 tool_parts.append(label)
         loop_key = f"tools/{tool.name}_loop.stl"
+        self._loop_index = None
         if loop_key in meshes:
-            tip_in_4 = (np.linalg.inv(link4_home) @ home[tip_frame])[:3, 3]
-            turn = trimesh.transformations.rotation_matrix(buzzer_angle, [1, 0, 0], tip_in_4)
+            self._loop_tip = (np.linalg.inv(link4_home) @ home[tip_frame])[:3, 3]
+            turn = self._loop_offset(np.asarray(buzzer_angle, dtype=float))
+            self._loop_index = len(bodies)
             bodies.append(_Body("buzzer_loop", link4, turn, meshes[loop_key], True))
             tool_parts.append("buzzer_loop")
         for a, b in combinations(tool_parts + ["link4"], 2):
@@ -251,10 +253,38 @@ class CollisionWorld:
 
     # ------------------------------------------------------------------ per configuration
 
+    @property
+    def n_dof(self) -> int:
+        """Coordinates of a configuration: the joints, plus the buzzer loop's angle [rad]
+        when the tool has one (its turn about the tool axis, driven by the gripper servo)."""
+        return self.model.n_joints + (1 if self._loop_index is not None else 0)
+
+    def _loop_offset(self, angle: np.ndarray) -> np.ndarray:
+        """Loop body offset(s) in the link4 frame: a turn ``angle`` about the tool axis
+        (link4's x axis) through the tip, shape angle.shape + (4, 4)."""
+        c, s = np.cos(angle), np.sin(angle)
+        T = np.zeros(np.shape(angle) + (4, 4))
+        T[..., 0, 0] = 1.0
+        T[..., 1, 1], T[..., 1, 2], T[..., 2, 1], T[..., 2, 2] = c, -s, s, c
+        T[..., 3, 3] = 1.0
+        tip = self._loop_tip
+        # T(tip) R T(-tip): translation = tip - R tip
+        T[..., :3, 3] = tip - np.einsum("...ij,j->...i", T[..., :3, :3], tip)
+        return T
+
     def body_transforms(self, q) -> np.ndarray:
-        """World transforms of the robot bodies, shape (..., n_bodies, 4, 4)."""
-        F = self._frames(q)
-        return F[..., self._frame_of, :, :] @ self._offsets
+        """World transforms of the robot bodies, shape (..., n_bodies, 4, 4).
+
+        ``q`` has the joints (..., 4), and optionally the buzzer loop angle as a fifth
+        coordinate; without it the loop keeps the world's ``buzzer_angle``."""
+        q = np.asarray(q, dtype=float)
+        n = self.model.n_joints
+        F = self._frames(q[..., :n])
+        offsets = self._offsets
+        if q.shape[-1] > n and self._loop_index is not None:
+            offsets = np.broadcast_to(offsets, q.shape[:-1] + offsets.shape).copy()
+            offsets[..., self._loop_index, :, :] = self._loop_offset(q[..., n])
+        return F[..., self._frame_of, :, :] @ offsets
 
     def _boxes(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World AABBs of the robot bodies: lo, hi, each (..., nr, 3) for T (..., nr, 4, 4)."""
@@ -287,7 +317,7 @@ class CollisionWorld:
 
     def in_collision(self, q) -> CollisionResult:
         """Whether ``q`` [rad] (4,) collides, naming every colliding pair."""
-        q = finite_array(q, "q", last_dim=self.model.n_joints)
+        q = self._config(q, "q")
         if q.ndim != 1:
             raise InputError("q", f"expected shape (4,), use in_collision_batch for {q.shape}")
         return self._collide(self.body_transforms(q))
@@ -309,7 +339,8 @@ class CollisionWorld:
 
     def in_collision_batch(self, qs) -> list[CollisionResult]:
         """:meth:`in_collision` for each row of ``qs`` (m, 4); FK is done in one batch."""
-        qs = finite_array(qs, "qs", last_dim=self.model.n_joints).reshape(-1, self.model.n_joints)
+        qs = self._config(qs, "qs")
+        qs = qs.reshape(-1, qs.shape[-1])
         T = self.body_transforms(qs)
         return [self._collide(T[k]) for k in range(len(qs))]
 
@@ -318,7 +349,7 @@ class CollisionWorld:
         and witness points. Pairs whose bounding boxes are further apart than the best
         distance found so far (or than ``cutoff``) are skipped: the result is exact up
         to ``cutoff``."""
-        q = finite_array(q, "q", last_dim=self.model.n_joints)
+        q = self._config(q, "q")
         if q.ndim != 1:
             raise InputError("q", f"expected shape (4,), use clearance_batch for {q.shape}")
         return self._clearance(self.body_transforms(q), cutoff)
@@ -355,6 +386,15 @@ class CollisionWorld:
         return best
 
     def clearance_batch(self, qs, cutoff: float = np.inf) -> list[Clearance]:
-        qs = finite_array(qs, "qs", last_dim=self.model.n_joints).reshape(-1, self.model.n_joints)
+        qs = self._config(qs, "qs")
+        qs = qs.reshape(-1, qs.shape[-1])
         T = self.body_transforms(qs)
         return [self._clearance(T[k], cutoff) for k in range(len(qs))]
+
+    def _config(self, q, name: str) -> np.ndarray:
+        arr = finite_array(q, name)
+        if arr.ndim == 0 or arr.shape[-1] not in (self.model.n_joints, self.n_dof):
+            raise InputError(name, f"expected shape (..., {self.model.n_joints})"
+                             + (f" or (..., {self.n_dof})" if self.n_dof > self.model.n_joints else "")
+                             + f", got {arr.shape}")
+        return arr

@@ -115,3 +115,21 @@ def trace_squares(task: SquareTask, model: ArmModel | None = None) -> SquareTrac
 
 __all__ = ["PLANES", "Square", "SquareTask", "SquareTrace", "load_square_task",
            "parse_square_task", "trace_squares", "InputError"]
+
+
+parse = parse_square_task
+
+
+def build(task: SquareTask, model: ArmModel, seq) -> dict:
+    """Through the pipeline: a planned move to each square's first corner, then the
+    square itself as a tip path."""
+    from bob_opt.collision import geometry
+    from bob_opt.collision.world import CollisionWorld, Obstacle
+
+    world = CollisionWorld(model, task.tool, [Obstacle("table", geometry.table())])
+    for i, sq in enumerate(task.squares):
+        pts = sq.points()
+        corners = pts[:: sq.points_per_side]
+        seq.move(f"square {i + 1} ({sq.plane}): go to its first corner", world, pts[0], sq.pitch)
+        seq.path(f"square {i + 1} ({sq.plane}): trace", world, corners, np.full(len(corners), sq.pitch))
+    return {"squares": len(task.squares)}

@@ -111,3 +111,13 @@ def sample_times(duration: float, dt: float) -> np.ndarray:
     if duration - t[-1] > 1e-12:
         t = np.append(t, duration)
     return t
+
+
+def hold(q, duration: float, method: str = "hold") -> Trajectory:
+    """Stand still at ``q`` [rad] for ``duration`` [s] (a gripper action, a pause)."""
+    q = np.asarray(q, dtype=float)
+    c = np.zeros((1, 1, q.shape[0]))
+    c[0, 0] = q
+    pp = PPoly(c, np.array([0.0, float(duration)]), extrapolate=False)
+    return Trajectory(pp, np.array([0.0, float(duration)]), np.vstack([q, q]), method,
+                      {"compute_time": 0.0})

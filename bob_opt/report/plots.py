@@ -1,0 +1,88 @@
+"""PNG plots of a run: joint profiles with the vias, tracking error, the scene in 3-D."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from bob_opt.kinematics.forward import forward_kinematics
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def run_plots(out: Path, plan, samples: dict, records) -> list[Path]:
+    plt = _pyplot()
+    written = []
+    # joint position, velocity, acceleration, jerk with the via points
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
+    labels = ("position [rad]", "velocity [rad/s]", "acceleration [rad/s²]", "jerk [rad/s³]")
+    for ax, key, label in zip(axes, ("q", "v", "a", "j"), labels):
+        for j in range(4):
+            ax.plot(samples["t"], samples[key][:, j], lw=1, label=f"joint {j + 1}")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    for start, traj in zip(samples["starts"], plan.trajectories):
+        axes[0].plot(traj.via_times + start, traj.vias, "k.", ms=2)
+    axes[0].legend(ncol=4, fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"{Path(plan.source).name}: {plan.timing} timing, vias as dots")
+    fig.tight_layout()
+    fig.savefig(out / "joints.png", dpi=100)
+    plt.close(fig)
+    written.append(out / "joints.png")
+    if records:
+        fig, ax = plt.subplots(figsize=(10, 4))
+        for k, rec in enumerate(records):
+            t0 = samples["starts"][k]
+            for j in range(4):
+                ax.plot(rec.t + t0, np.degrees(rec.e[:, j]), lw=0.8, color=f"C{j}",
+                        label=f"joint {j + 1}" if k == 0 else None)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("tracking error [deg]")
+        ax.grid(alpha=0.3)
+        ax.legend(ncol=4, fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "tracking.png", dpi=100)
+        plt.close(fig)
+        written.append(out / "tracking.png")
+    # the scene and the tip path
+    fig = plt.figure(figsize=(8, 7))
+    ax = fig.add_subplot(projection="3d")
+    world = plan.phases[0].world
+    for obs in world.obstacles:
+        if obs.name == "table":
+            continue
+        v = (obs.pose @ np.column_stack([obs.mesh.vertices, np.ones(len(obs.mesh.vertices))]).T).T
+        ax.plot_trisurf(v[:, 0], v[:, 1], obs.mesh.faces, v[:, 2], alpha=0.35, color="tan",
+                        linewidth=0)
+    tip = forward_kinematics(samples["q"][::10], plan.tool)[:, :3, 3]
+    ax.plot(*tip.T, color="tab:blue", lw=1.2, label="planned tip path")
+    if records:
+        q = np.vstack([r.q for r in records if len(r.q)])
+        tip_x = forward_kinematics(q[::5], plan.tool)[:, :3, 3]
+        ax.plot(*tip_x.T, color="tab:red", lw=0.8, label="executed tip path")
+    from bob_opt.report.arm_plot import draw_arm
+
+    draw_arm(ax, plan.phases[0].vias[0], plan.tool, axis_length=0.015)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    lo, hi = tip.min(axis=0), tip.max(axis=0)
+    c, half = (lo + hi) / 2, max((hi - lo).max() / 2, 0.1)
+    ax.set_xlim(c[0] - half, c[0] + half)
+    ax.set_ylim(c[1] - half, c[1] + half)
+    ax.set_zlim(0, 2 * half)
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    fig.savefig(out / "scene.png", dpi=100)
+    plt.close(fig)
+    written.append(out / "scene.png")
+    return written

@@ -1,0 +1,69 @@
+"""The run's outputs: report.json, trajectory.csv, executed.csv and the PNG plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from bob_opt.timing.trajectory import sample_times
+
+
+def planned_samples(plan, dt: float = 1e-3) -> dict:
+    """All phases back to back at ``dt``: t, q, qd, qdd, qddd, gripper, phase index."""
+    ts, qs, vs, accs, js, grips, idx, starts = [], [], [], [], [], [], [], []
+    offset = 0.0
+    for k, (ph, traj) in enumerate(zip(plan.phases, plan.trajectories)):
+        t = sample_times(traj.duration, dt)
+        s = traj.sample(t)
+        ts.append(t + offset)
+        qs.append(s.position)
+        vs.append(s.velocity)
+        accs.append(s.acceleration)
+        js.append(s.jerk)
+        grips.append(np.full(len(t), ph.gripper))
+        idx.append(np.full(len(t), k))
+        starts.append(offset)
+        offset += traj.duration
+    return {"t": np.concatenate(ts), "q": np.vstack(qs), "v": np.vstack(vs),
+            "a": np.vstack(accs), "j": np.vstack(js), "gripper": np.concatenate(grips),
+            "phase": np.concatenate(idx), "starts": np.array(starts)}
+
+
+def write_outputs(out_dir: str | Path, report: dict, plan, records) -> list[Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json))
+    written.append(out / "report.json")
+    s = planned_samples(plan)
+    header = ("t,q1,q2,q3,q4,qd1,qd2,qd3,qd4,qdd1,qdd2,qdd3,qdd4,gripper,phase")
+    with open(out / "trajectory.csv", "w") as f:
+        f.write(header + "\n")
+        for k in range(len(s["t"])):
+            row = [s["t"][k], *s["q"][k], *s["v"][k], *s["a"][k], s["gripper"][k]]
+            f.write(",".join(f"{v:.6f}" for v in row) + f",{int(s['phase'][k])}\n")
+    written.append(out / "trajectory.csv")
+    with open(out / "executed.csv", "w") as f:
+        f.write("t,phase,q_des1,q_des2,q_des3,q_des4,q1,q2,q3,q4,v_ff1,v_ff2,v_ff3,v_ff4,"
+                "v_cmd1,v_cmd2,v_cmd3,v_cmd4,e1,e2,e3,e4,stale\n")
+        for k, rec in enumerate(records):
+            t0 = s["starts"][k] if k < len(s["starts"]) else 0.0
+            for i in range(len(rec.t)):
+                row = [rec.t[i] + t0, k, *rec.q_des[i], *rec.q[i], *rec.v_ff[i], *rec.v_cmd[i], *rec.e[i]]
+                f.write(",".join(f"{v:.6f}" if isinstance(v, float) else str(v) for v in row)
+                        + f",{int(rec.stale[i])}\n")
+    written.append(out / "executed.csv")
+    from bob_opt.report import plots
+
+    written += plots.run_plots(out, plan, s, records)
+    return written
+
+
+def _json(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return str(value)

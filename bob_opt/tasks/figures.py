@@ -1,0 +1,46 @@
+"""Task figures from the executed motion: drawing deviation, wire clearance."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bob_opt.kinematics.forward import forward_kinematics
+
+
+def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    best = np.full(len(points), np.inf)
+    for a, b in zip(line[:-1], line[1:]):
+        ab = b - a
+        t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-18), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
+    return best
+
+
+def executed(plan, records) -> dict:
+    """Deviation of the executed pen tip from the ideal strokes (drawing), clearance of the
+    executed loop from the wire (buzz wire)."""
+    out: dict = {}
+    if plan.kind == "drawing":
+        devs = []
+        for ph, rec in zip(plan.phases, records):
+            if ph.drawing and ph.ideal is not None and len(rec.q):
+                tip = forward_kinematics(rec.q, plan.tool)[:, :3, 3]
+                devs.append(_distance_to_polyline(tip, ph.ideal))
+        if devs:
+            d = np.concatenate(devs)
+            out["drawing_max_deviation_mm"] = float(d.max() * 1000)
+            out["drawing_rms_deviation_mm"] = float(np.sqrt((d**2).mean()) * 1000)
+    if plan.kind == "buzz_wire":
+        from bob_opt.collision.swept import check_path
+
+        worst = np.inf
+        for ph, rec in zip(plan.phases, records):
+            if ph.loop is not None and len(rec.q):
+                loop = np.interp(rec.t, np.linspace(0, rec.duration, len(ph.loop)), ph.loop)
+                res = check_path(ph.world, np.column_stack([rec.q, loop]))
+                worst = min(worst, res.min_clearance)
+                if not res.ok:
+                    out["executed_wire_contact"] = f"{res.contact_pair[0]} meets {res.contact_pair[1]}"
+        if np.isfinite(worst):
+            out["executed_wire_clearance_mm"] = float(worst * 1000)
+    return out

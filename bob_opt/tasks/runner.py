@@ -1,0 +1,232 @@
+"""``bob run``: task file -> phases -> timing -> verification -> execution -> report.
+
+Everything is planned, timed and verified before the arm moves. Execution is on the
+emulated arm (started for the run) unless a serial port is given.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from bob_opt.errors import BobError, ExecutionError, InputError, PlanningError
+from bob_opt.model.arm_model import ArmModel, default_model
+from bob_opt.tasks.phases import Phase, Sequence
+from bob_opt.tasks.schema import Table, load_toml
+from bob_opt.timing import METHODS, JointLimits, motion_metrics
+from bob_opt.timing.heuristics import quintic_timing
+from bob_opt.timing.trajectory import Trajectory, hold
+from bob_opt.verify import verify_trajectory
+
+log = logging.getLogger(__name__)
+
+KINDS = ("square", "pick_and_place", "drawing", "buzz_wire")
+#: Timing methods ``bob run`` accepts; the quintic heuristics are scaled to the limits.
+RUN_TIMINGS = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "toppra", "ruckig")
+#: Where every run starts when the arm's own state is not read (plan-only): the
+#: emulated arm's resting pose.
+DEFAULT_START = (0.0, -1.05, 0.35, 0.70)
+
+
+@dataclass
+class TaskPlan:
+    """A task ready to run: its phases, each timed and verified."""
+
+    source: str
+    kind: str
+    tool: str
+    timing: str
+    phases: list[Phase]
+    trajectories: list[Trajectory]
+    figures: dict = field(default_factory=dict)
+    planning_time: float = 0.0
+    timing_time: float = 0.0
+    verification: list = field(default_factory=list)
+
+
+def load_task(path: str | Path, model: ArmModel) -> tuple[Table, str, object]:
+    root = load_toml(path)
+    kind = root.string("kind", choices=KINDS)
+    if kind == "pick_and_place":
+        from bob_opt.tasks import pick_and_place as mod
+    elif kind == "drawing":
+        from bob_opt.tasks import drawing as mod
+    elif kind == "buzz_wire":
+        from bob_opt.tasks import buzz_wire as mod
+    else:
+        from bob_opt.tasks import square as mod
+    root.string("timing", "toppra", choices=RUN_TIMINGS)
+    if root.has("start_deg"):
+        root.vector("start_deg", 4)
+    spec = mod.parse(root, model)
+    root.done()
+    return root, kind, (mod, spec)
+
+
+def _time_phase(phase: Phase, method: str, limits: JointLimits) -> Trajectory:
+    if phase.kind == "hold":
+        return hold(phase.vias[0], phase.duration)
+    if len(phase.vias) < 2 or np.abs(np.diff(phase.vias, axis=0)).max() < 1e-9:
+        return hold(phase.vias[0], 0.05)
+    if method.startswith("quintic-"):
+        return quintic_timing(phase.vias, method[len("quintic-"):], limits, scale_to_limits=True)
+    from bob_opt.timing import time_path
+
+    return time_path(phase.vias, method, limits)
+
+
+def plan_task(path: str | Path, timing: str | None = None, start_q=None,
+              model: ArmModel | None = None, progress: Callable[[str], None] = lambda s: None) -> TaskPlan:
+    """Load, plan, time and verify a task file. Nothing moves.
+
+    Raises:
+        InputError: a bad task file (exit code 2).
+        UnreachableError, PlanningError: a target out of reach, no path, or a timed
+            trajectory that fails verification (exit code 3).
+    """
+    model = model or default_model()
+    root, kind, (mod, spec) = load_task(path, model)
+    timing = timing or root._data.get("timing", "toppra")
+    if timing not in RUN_TIMINGS:
+        raise InputError("--timing", f"unknown timing method {timing!r}; expected one of "
+                                     f"{', '.join(RUN_TIMINGS)}")
+    if start_q is None:
+        start_q = (np.radians(root._data["start_deg"]) if "start_deg" in root._data
+                   else np.array(DEFAULT_START))
+    start_q = np.asarray(start_q, dtype=float)
+    over = np.maximum(start_q - model.upper, model.lower - start_q)
+    if np.any(over > 1e-9):
+        j = int(np.argmax(over))
+        raise InputError("start_deg", f"joint {j + 1} starts outside its limits", str(path))
+    limits = JointLimits.from_model(model)
+    seq = Sequence(model, start_q, model.gripper.open_position)
+    progress(f"planning {kind} from {path}")
+    t0 = time.perf_counter()
+    figures = mod.build(spec, model, seq)
+    planning_time = time.perf_counter() - t0
+    progress(f"planned {len(seq.phases)} phases in {planning_time:.2f} s; timing with {timing}")
+    t1 = time.perf_counter()
+    trajectories = [_time_phase(ph, timing, limits) for ph in seq.phases]
+    timing_time = time.perf_counter() - t1
+    progress("verifying limits and swept collisions of the timed trajectories")
+    checks = []
+    for ph, traj in zip(seq.phases, trajectories):
+        loop = None
+        if ph.loop is not None and ph.kind != "hold":
+            loop = _loop_schedule(ph, traj)
+        check = verify_trajectory(traj, model, limits, ph.world, loop_angle=loop)
+        if not check.ok:
+            raise PlanningError(f"{path}: {ph.name}: the {timing}-timed trajectory fails "
+                                f"verification: {check.problems[0]}")
+        checks.append(check)
+    return TaskPlan(str(path), kind, getattr(spec, "tool", "standard"), timing, seq.phases,
+                    trajectories, figures, planning_time, timing_time, checks)
+
+
+def _loop_schedule(phase: Phase, traj: Trajectory):
+    """The buzzer loop angle as a function of time: interpolated at the via times."""
+    times = traj.via_times
+    loop = phase.loop
+    if len(times) != len(loop):
+        times = np.linspace(0.0, traj.duration, len(loop))
+    return lambda t: float(np.interp(t, times, loop))
+
+
+# ------------------------------------------------------------------ execution
+
+
+@dataclass
+class RunResult:
+    plan: TaskPlan
+    records: list  # one ExecutionRecord per phase (executed ones)
+    faults: list[str]
+    status: str
+    executed: bool
+
+
+def execute_plan(plan: TaskPlan, port: str | None = None, baud: int = 1_000_000,
+                 progress: Callable[[str], None] = lambda s: None, emulator_config=None) -> RunResult:
+    """Run the planned phases on the emulated arm (default) or the real one at ``port``."""
+    from bob_opt.control import execute
+    from bob_opt.hardware.bus import BusConfig, DynamixelBus
+
+    model = default_model()
+    emu = None
+    records, faults = [], []
+    status = "ok"
+    try:
+        if port is None:
+            from bob_opt.hardware.emulator import EmulatorConfig, EmulatorProcess
+
+            config = emulator_config or EmulatorConfig(baud=baud, q0=tuple(plan.phases[0].vias[0]))
+            emu = EmulatorProcess(config)
+            port, latency = emu.port, 0.003
+        else:
+            latency = 0.016
+        bus = DynamixelBus(BusConfig(port, baud=baud, latency=latency), model)
+        progress(f"opening {port} at {baud} bit/s")
+        with bus:
+            state = bus.read_state()
+            err = np.abs(state.q - plan.phases[0].vias[0]).max()
+            if err > 0.05:
+                raise ExecutionError(f"the arm is {err:.3f} rad from the planned start; re-plan "
+                                     f"from its current position")
+            bus.write_gripper(plan.phases[0].gripper)
+            for k, (ph, traj) in enumerate(zip(plan.phases, plan.trajectories)):
+                progress(f"[{k + 1}/{len(plan.phases)}] {ph.name} ({traj.duration:.2f} s)")
+                if ph.event and emu is not None:
+                    if ph.event[0] == "grasp":
+                        emu.command("object", ph.event[1], ph.event[2])
+                    else:
+                        emu.command("object", None, 0.0)
+                rec = execute(bus, traj, gripper=lambda t, g=ph.gripper: g)
+                records.append(rec)
+    except BobError as exc:
+        faults.append(str(exc))
+        status = "fault"
+        if emu is not None:
+            emu.close()
+        return RunResult(plan, records, faults, status, True)
+    if emu is not None:
+        emu.close()
+    return RunResult(plan, records, faults, status, True)
+
+
+def summary(result: RunResult, model: ArmModel | None = None) -> dict:
+    """The report's figures."""
+    model = model or default_model()
+    plan = result.plan
+    limits = JointLimits.from_model(model)
+    moving = [(ph, tr) for ph, tr in zip(plan.phases, plan.trajectories) if ph.kind != "hold"]
+    metrics = [motion_metrics(tr, limits) for _, tr in moving]
+    clearances = [c.swept.min_clearance for c in plan.verification if c.swept is not None]
+    out = {
+        "task": plan.source, "kind": plan.kind, "tool": plan.tool, "timing": plan.timing,
+        "status": result.status, "executed": result.executed,
+        "planning_time_s": plan.planning_time, "timing_time_s": plan.timing_time,
+        "phases": len(plan.phases),
+        "moves": sum(1 for ph in plan.phases if ph.kind == "move"),
+        "duration_s": float(sum(tr.duration for tr in plan.trajectories)),
+        "peak_velocity": np.max([m.peak_velocity for m in metrics], axis=0).tolist() if metrics else [],
+        "peak_acceleration": np.max([m.peak_acceleration for m in metrics], axis=0).tolist() if metrics else [],
+        "peak_jerk": np.max([m.peak_jerk for m in metrics], axis=0).tolist() if metrics else [],
+        "integrated_squared_jerk": float(sum(m.integrated_squared_jerk for m in metrics)),
+        "max_limit_ratio": float(max((max(m.velocity_ratio.max(), m.acceleration_ratio.max())
+                                      for m in metrics), default=0.0)),
+        "min_clearance_m": float(min(clearances)) if clearances else None,
+        "faults": result.faults,
+        "task_figures": dict(plan.figures),
+    }
+    if result.records:
+        e = np.vstack([r.e for r in result.records if len(r.e)])
+        rates = [r.loop_rate for r in result.records if len(r.t) > 10]
+        out["loop_rate_hz"] = float(np.mean(rates)) if rates else None
+        out["tracking_rms_deg"] = np.degrees(np.sqrt((e**2).mean(axis=0))).tolist()
+        out["tracking_max_deg"] = np.degrees(np.abs(e).max(axis=0)).tolist()
+    return out
