@@ -15,12 +15,13 @@ def bob(*args, cwd=None):
                           capture_output=True, text=True, cwd=cwd or ROOT, timeout=300)
 
 
-def test_run_square_writes_plots(tmp_path):
-    res = bob("run", ROOT / "tasks" / "square.toml", "--out", tmp_path)
+def test_run_square_plan_only_writes_outputs(tmp_path):
+    res = bob("run", ROOT / "tasks" / "square.toml", "--plan-only", "--out", tmp_path)
     assert res.returncode == 0, res.stderr
-    for name in ("arm.png", "squares.png", "report.json"):
+    for name in ("squares.png", "joints.png", "scene.png", "report.json", "trajectory.csv"):
         assert (tmp_path / name).stat().st_size > 0
-    assert json.loads((tmp_path / "report.json").read_text())["status"] == "ok"
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["status"] == "planned" and report["executed"] is False
 
 
 def test_plot_arm(tmp_path):
@@ -42,9 +43,16 @@ def test_errors_are_one_line(args, code, text):
     assert "Traceback" not in res.stderr
 
 
+def test_bad_timing_option(tmp_path):
+    res = bob("run", ROOT / "tasks" / "square.toml", "--timing", "fast", "--plan-only", "--out", tmp_path)
+    assert res.returncode == 2 and "--timing" in res.stderr and "Traceback" not in res.stderr
+
+
 def test_unreachable_exit_code(tmp_path):
     bad = tmp_path / "far.toml"
     bad.write_text('kind = "square"\n[[squares]]\nplane = "xz"\ncentre = [0.7, 0, 0.2]\nside = 0.05\n')
-    res = bob("run", bad, "--out", tmp_path)
+    res = bob("run", bad, "--plan-only", "--out", tmp_path)
     assert res.returncode == 3
-    assert len(res.stderr.strip().splitlines()) == 1 and "out of reach" in res.stderr
+    errors = [line for line in res.stderr.splitlines() if line.startswith("bob: error")]
+    assert len(errors) == 1 and "out of reach" in errors[0] and str(bad) in errors[0]
+    assert "Traceback" not in res.stderr

@@ -158,7 +158,9 @@ def tool_design(model: ArmModel, tool: Tool) -> dict[str, trimesh.Trimesh]:
     if tool.name == "buzzer":
         rod_end = tip[0] - LOOP_RADIUS
         parts["body"] = _join(servo, _cylinder([palm_x, 0, tip[2]], [rod_end + 0.001, 0, tip[2]], 0.003))
-        ring = trimesh.creation.torus(LOOP_RADIUS, LOOP_WIRE, 32, 12)  # in the x-y plane
+        # At loop angle 0 the ring stands in the vertical plane of the tool axis (its
+        # normal horizontal, across the arm); the gripper servo turns it about the axis.
+        ring = trimesh.creation.torus(LOOP_RADIUS, LOOP_WIRE, 32, 12)
         ring.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
         ring.apply_translation(tip)
         parts["loop"] = ring

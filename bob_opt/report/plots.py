@@ -85,4 +85,37 @@ def run_plots(out: Path, plan, samples: dict, records) -> list[Path]:
     fig.savefig(out / "scene.png", dpi=100)
     plt.close(fig)
     written.append(out / "scene.png")
+    if plan.kind == "drawing":
+        written.append(_drawing_plot(plt, out, plan, records))
+    if plan.kind == "square":
+        from bob_opt.report.arm_plot import plot_squares
+
+        traced = [ph for ph in plan.phases if ph.ideal is not None]
+        written.append(plot_squares([ph.ideal for ph in traced], [ph.vias for ph in traced],
+                                    out / "squares.png", tool=plan.tool))
     return written
+
+
+def _drawing_plot(plt, out: Path, plan, records) -> Path:
+    """The executed pen-tip path while drawing, over the ideal strokes (top view)."""
+    fig, ax = plt.subplots(figsize=(6, 6))
+    for k, ph in enumerate(p for p in plan.phases if p.drawing):
+        ax.plot(ph.ideal[:, 0], ph.ideal[:, 1], color="0.6", lw=4, alpha=0.6,
+                label="ideal strokes" if k == 0 else None)
+    first = True
+    for ph, rec in zip(plan.phases, records):
+        if ph.drawing and len(rec.q):
+            tip = forward_kinematics(rec.q, plan.tool)[:, :3, 3]
+            ax.plot(tip[:, 0], tip[:, 1], color="tab:red", lw=1,
+                    label="executed pen tip" if first else None)
+            first = False
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("drawing: executed pen tip over the ideal strokes")
+    fig.tight_layout()
+    fig.savefig(out / "drawing.png", dpi=100)
+    plt.close(fig)
+    return out / "drawing.png"

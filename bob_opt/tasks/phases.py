@@ -28,6 +28,7 @@ from bob_opt.planning.planner import Planner, PlannerConfig
 
 LINE_STEP = 0.005  # [m] between IK samples on a straight line
 HOLD_TIME = 0.6  # [s] for the gripper to open or close
+MAX_PATH_LENGTH = 5.0  # [m] a sanity bound on one tip path
 
 
 @dataclass
@@ -96,6 +97,10 @@ class Sequence:
         t0 = time.perf_counter()
         points = np.asarray(points, dtype=float)
         pitches = np.asarray(pitches, dtype=float)
+        total = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+        if total > MAX_PATH_LENGTH:
+            raise PlanningError(f"{name}: the tip path is {total:.1f} m long, more than the arm "
+                                f"can reach across ({MAX_PATH_LENGTH} m)")
         dense, dense_pitch, dense_loop = [points[:1]], [pitches[:1]], [] if loop is None else [np.asarray(loop[:1])]
         for k in range(len(points) - 1):
             length = float(np.linalg.norm(points[k + 1] - points[k]))

@@ -108,7 +108,12 @@ def plan_task(path: str | Path, timing: str | None = None, start_q=None,
     seq = Sequence(model, start_q, model.gripper.open_position)
     progress(f"planning {kind} from {path}")
     t0 = time.perf_counter()
-    figures = mod.build(spec, model, seq)
+    try:
+        figures = mod.build(spec, model, seq)
+    except BobError as exc:  # say which file the unreachable target or failed plan is in
+        if str(path) not in str(exc):
+            exc.args = (f"{path}: {exc}",)
+        raise
     planning_time = time.perf_counter() - t0
     progress(f"planned {len(seq.phases)} phases in {planning_time:.2f} s; timing with {timing}")
     t1 = time.perf_counter()
@@ -125,8 +130,21 @@ def plan_task(path: str | Path, timing: str | None = None, start_q=None,
             raise PlanningError(f"{path}: {ph.name}: the {timing}-timed trajectory fails "
                                 f"verification: {check.problems[0]}")
         checks.append(check)
+    if kind == "buzz_wire":
+        wire = [c.swept.min_clearance for ph, c in zip(seq.phases, checks)
+                if ph.loop is not None and c.swept is not None]
+        figures["planned_wire_clearance_mm"] = float(min(wire) * 1000)
     return TaskPlan(str(path), kind, getattr(spec, "tool", "standard"), timing, seq.phases,
                     trajectories, figures, planning_time, timing_time, checks)
+
+
+def _gripper_schedule(phase: Phase, traj: Trajectory):
+    """The gripper servo goal [rad] over the phase: constant, or (buzzer) per via."""
+    servo = phase.info.get("servo")
+    if servo is None:
+        return lambda t, g=phase.gripper: g
+    times = traj.via_times if len(traj.via_times) == len(servo) else np.linspace(0.0, traj.duration, len(servo))
+    return lambda t: float(np.interp(t, times, servo))
 
 
 def _loop_schedule(phase: Phase, traj: Trajectory):
@@ -185,7 +203,7 @@ def execute_plan(plan: TaskPlan, port: str | None = None, baud: int = 1_000_000,
                         emu.command("object", ph.event[1], ph.event[2])
                     else:
                         emu.command("object", None, 0.0)
-                rec = execute(bus, traj, gripper=lambda t, g=ph.gripper: g)
+                rec = execute(bus, traj, gripper=_gripper_schedule(ph, traj))
                 records.append(rec)
     except BobError as exc:
         faults.append(str(exc))

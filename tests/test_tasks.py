@@ -1,0 +1,174 @@
+"""The shipped tasks end to end, and a fuzz set of broken task files."""
+
+import copy
+import io
+import json
+import math
+import random
+import tomllib
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bob_opt import cli
+from bob_opt.tasks import runner
+from bob_opt.tasks.drawing import arc_points
+
+from tomlgen import dumps
+
+TASKS = Path(__file__).resolve().parent.parent / "tasks"
+SHIPPED = ("square", "pick_and_place", "drawing", "buzz_wire")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_task_plans_and_verifies(name):
+    plan = runner.plan_task(TASKS / f"{name}.toml")
+    assert plan.phases and len(plan.trajectories) == len(plan.phases)
+    for check in plan.verification:
+        assert check.ok
+        assert check.metrics.velocity_ratio.max() <= 1 + 1e-6
+        assert check.metrics.acceleration_ratio.max() <= 1 + 1e-6
+        assert check.swept is None or check.swept.ok
+
+
+@pytest.mark.parametrize("timing", runner.RUN_TIMINGS)
+def test_every_timing_method_plans_pick_and_place(timing):
+    plan = runner.plan_task(TASKS / "pick_and_place.toml", timing)
+    assert all(c.ok for c in plan.verification)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_task_runs_on_the_emulator(name, tmp_path):
+    out = io.StringIO()
+    with redirect_stdout(out), redirect_stderr(io.StringIO()):
+        code = cli.main(["run", str(TASKS / f"{name}.toml"), "--out", str(tmp_path)])
+    assert code == 0, out.getvalue()
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["status"] == "ok" and report["executed"] and not report["faults"]
+    assert report["min_clearance_m"] > 0.001
+    assert report["max_limit_ratio"] <= 1.0 + 1e-6
+    assert max(report["tracking_rms_deg"]) <= 0.5
+    for f in ("report.json", "trajectory.csv", "executed.csv", "joints.png", "tracking.png", "scene.png"):
+        assert (tmp_path / f).stat().st_size > 0
+    header = (tmp_path / "trajectory.csv").read_text().splitlines()[0]
+    assert header.startswith("t,q1,q2,q3,q4") and header.endswith("gripper,phase")
+    figures = report["task_figures"]
+    if name == "drawing":
+        assert figures["drawing_max_deviation_mm"] <= 2.0
+        assert (tmp_path / "drawing.png").exists()
+    if name == "buzz_wire":
+        assert figures["planned_wire_clearance_mm"] > 1.0
+        assert figures["executed_wire_clearance_mm"] > 0.0
+        assert "executed_wire_contact" not in figures
+
+
+def test_semicircle_helper():
+    pts = arc_points((0.0, 0.0), (0.1, 0.0), math.pi, 5)
+    np.testing.assert_allclose(pts[[0, 2, 4]], [[0.1, 0], [0, 0.1], [-0.1, 0]], atol=1e-12)
+    np.testing.assert_allclose(np.hypot(*pts.T), 0.1)
+    gaps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    np.testing.assert_allclose(gaps, gaps[0])  # linearly spaced along the arc
+
+
+# ----------------------------------------------------------------- bad task files
+
+def _numeric_paths(data, prefix=()):
+    for k, v in data.items() if isinstance(data, dict) else enumerate(data):
+        path = prefix + (k,)
+        if isinstance(v, bool):
+            continue
+        if isinstance(v, (int, float)):
+            yield path
+        elif isinstance(v, (dict, list)):
+            yield from _numeric_paths(v, path)
+
+
+def _get(data, path):
+    for k in path[:-1]:
+        data = data[k]
+    return data, path[-1]
+
+
+REQUIRED = {
+    "pick_and_place": [("holders", 0, "name"), ("holders", 1, "x"), ("steps", 0, "to"), ("holders",), ("steps",)],
+    "drawing": [("pen_holder",), ("whiteboard",), ("strokes",), ("strokes", 0, "kind"), ("pen_holder", "x")],
+    "buzz_wire": [("wire",), ("wire", "origin"), ("wire", "bends"), ("wire", "angle_deg")],
+    "square": [("squares",), ("squares", 0, "plane"), ("squares", 0, "centre"), ("squares", 0, "side")],
+}
+
+
+def broken_files(n_per_task: int = 55, seed: int = 7):
+    """(label, text) of task files that are each broken in one way."""
+    rng = random.Random(seed)
+    out = []
+    for name in SHIPPED:
+        base = tomllib.loads((TASKS / f"{name}.toml").read_text())
+        numeric = list(_numeric_paths(base))
+        for i in range(n_per_task):
+            data = copy.deepcopy(base)
+            kind = i % 9
+            if kind == 0:  # an unknown key somewhere
+                target = rng.choice([data] + [v for v in data.values() if isinstance(v, dict)]
+                                    + [x for v in data.values() if isinstance(v, list) for x in v if isinstance(x, dict)])
+                target[f"bogus_{i}"] = 1
+            elif kind == 1:  # a required key missing
+                d, k = _get(data, rng.choice(REQUIRED[name]))
+                del d[k]
+            elif kind == 2:  # a number turned into text, a bool or a table
+                d, k = _get(data, rng.choice(numeric))
+                d[k] = rng.choice(["fast", True, {"x": 1}])
+            elif kind == 3:  # NaN or inf
+                d, k = _get(data, rng.choice(numeric))
+                d[k] = rng.choice([float("nan"), float("inf"), float("-inf")])
+            elif kind == 4:  # far out of range
+                d, k = _get(data, rng.choice(numeric))
+                d[k] = rng.choice([1e6, -1e6]) if isinstance(d[k], float) else 10**6
+            elif kind == 5:  # a wrong kind or timing name
+                data[rng.choice(["kind", "timing", "tool"])] = rng.choice(["teleport", "", "quintic"])
+            elif kind == 6:  # an empty list of what the task is about
+                key = {"pick_and_place": "steps", "drawing": "strokes", "buzz_wire": "wire",
+                       "square": "squares"}[name]
+                data[key] = [] if key != "wire" else {"origin": [0.2, 0, 0.1], "angle_deg": 90, "bends": []}
+            elif kind == 7:  # task-specific: unreachable or overlapping or inconsistent
+                if name == "pick_and_place":
+                    h = data["holders"]
+                    if i % 2:
+                        h[1]["x"], h[1]["y"] = h[0]["x"] + 0.005, h[0]["y"]  # overlap
+                    else:
+                        h[0]["x"], h[0]["y"] = 0.38, 0.05  # out of reach
+                elif name == "drawing":
+                    data["strokes"][0]["to"] = [5.0, 5.0]
+                elif name == "buzz_wire":
+                    data["wire"]["origin"] = [0.45, 0.3, 0.4]  # out of reach
+                else:
+                    data["squares"][0]["centre"] = [0.45, 0.0, 0.3]
+            else:  # not TOML at all
+                out.append((f"{name}#{i}:syntax", dumps(data)[: rng.randint(5, 60)] + " = = ["))
+                continue
+            out.append((f"{name}#{i}:{kind}", dumps(data)))
+    return out
+
+
+BROKEN = broken_files()
+
+
+def test_fuzz_set_is_large_enough():
+    assert len(BROKEN) >= 200
+
+
+@pytest.mark.parametrize("label, text", BROKEN, ids=[b[0] for b in BROKEN])
+def test_broken_task_file_fails_cleanly(label, text, tmp_path, monkeypatch):
+    def never(*args, **kwargs):
+        raise AssertionError("a broken task file reached the bus")
+
+    monkeypatch.setattr(runner, "execute_plan", never)
+    path = tmp_path / "task.toml"
+    path.write_text(text)
+    err, out = io.StringIO(), io.StringIO()
+    with redirect_stderr(err), redirect_stdout(out):
+        code = cli.main(["run", str(path), "--out", str(tmp_path / "out")])
+    message = [line for line in err.getvalue().splitlines() if line.startswith("bob: error")]
+    assert code in (2, 3), (label, code, err.getvalue())
+    assert len(message) == 1 and "Traceback" not in err.getvalue(), err.getvalue()
