@@ -59,11 +59,17 @@ def _parser() -> argparse.ArgumentParser:
     plan = bench_sub.add_parser("plan", help="the planner against OMPL's RRTConnect")
     plan.add_argument("--layouts", type=int, default=50, help="random holder layouts")
     plan.add_argument("--seed", type=int, default=0)
-    timing = bench_sub.add_parser("timing", help="timing methods on fixed via sets")
-    timing.add_argument("--repeat", type=int, default=15, help="timed repetitions per figure")
-    timing.add_argument("--bless", type=Path, nargs="?", const=Path("tests/golden/timing.json"),
-                        metavar="FILE", help="rewrite the golden timing baseline "
-                        "(default tests/golden/timing.json) instead of benchmarking")
+    timing = bench_sub.add_parser("timing", help="timing methods across whole tasks")
+    timing.add_argument("--random", type=int, default=100, help="random pick-and-place layouts")
+    timing.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    timing.add_argument("--seed", type=int, default=0)
+    timing.add_argument("--out", type=Path, default=Path("out/bench_timing"))
+    timing.add_argument("--execute", action="store_true",
+                        help="also run the shipped tasks on the emulated arm (real time)")
+    timing.add_argument("--repeat", type=int, default=15, help="repetitions per component figure")
+    timing.add_argument("--bless", action="store_true",
+                        help="rewrite the golden baselines tests/golden/{timing,tasks}.json "
+                        "instead of benchmarking")
     return parser
 
 
@@ -181,14 +187,21 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.bless:
             from bob_opt.bench.golden import write_golden
 
-            write_golden(args.bless)
-            print(f"wrote the golden timing baseline {args.bless}")
+            golden = Path(__file__).resolve().parents[1] / "tests" / "golden"
+            write_golden(golden / "timing.json", golden / "tasks.json")
+            print(f"wrote the golden baselines {golden / 'timing.json'} and {golden / 'tasks.json'}")
             return 0
-        from bob_opt.bench import timing_bench
+        from bob_opt.bench import task_timing, timing_bench
 
-        if args.repeat < 1:
-            raise InputError("--repeat", "must be >= 1")
+        for name, value, low in (("--repeat", args.repeat, 1), ("--jobs", args.jobs, 1),
+                                 ("--random", args.random, 0)):
+            if value < low:
+                raise InputError(name, f"must be >= {low}")
+        print("component figures on fixed via sets:")
         timing_bench.run(repeat=args.repeat)
+        print("")
+        task_timing.run(n_random=args.random, jobs=args.jobs, seed=args.seed, out=args.out,
+                        execute=args.execute)
     return 0
 
 

@@ -1,8 +1,15 @@
-"""Golden timing metrics for the fixed via sets: compute, compare, re-bless.
+"""Golden metrics: compute, compare, re-bless.
 
-The committed baseline is ``tests/golden/timing.json``. ``bob bench timing --bless``
-rewrites it after an intended change; the test suite fails when a method's duration or
-integrated squared jerk on any via set is more than 5 % worse than the baseline.
+Two committed baselines:
+
+* ``tests/golden/timing.json`` -- every timing method on the fixed via sets;
+* ``tests/golden/tasks.json`` -- every timing method on every shipped task (the whole
+  task, planned once, timed per method), with its min clearance and limit ratios.
+
+``bob bench timing --bless`` rewrites both after an intended change. The suite fails when
+a duration or integrated squared jerk is more than 5 % worse than its baseline, when a
+limit-aware method (quintic-scaled, toppra, ruckig) exceeds a limit, or when any
+trajectory ``bob run`` could execute collides.
 """
 
 from __future__ import annotations
@@ -52,8 +59,52 @@ def regressions(current: dict, baseline: dict, tol: float = TOLERANCE) -> list[s
     return found
 
 
-def write_golden(path: str | Path) -> dict:
+LIMIT_AWARE = ("quintic-scaled", "toppra", "ruckig")
+
+
+def compute_task_golden() -> dict:
+    """{task: {method: figures}} for the shipped tasks."""
+    from bob_opt.bench.task_timing import METHODS as TASK_METHODS
+    from bob_opt.bench.task_timing import SHIPPED, evaluate, plan_scene
+
+    out: dict = {}
+    for name in SHIPPED:
+        _, phases, why = plan_scene(("shipped", name))
+        if phases is None:
+            raise RuntimeError(f"shipped task {name} does not plan: {why}")
+        out[name] = {}
+        for method in TASK_METHODS:
+            r = evaluate(phases, method)
+            out[name][method] = {
+                "duration": r["duration"], "integrated_squared_jerk": r["isj"],
+                "peak_jerk": r["peak_jerk"], "min_clearance": r["min_clearance"],
+                "collisions": r["collisions"], "max_limit_ratio": max(r["v_ratio"], r["a_ratio"]),
+                "jerk_ratio": r["j_ratio"],
+            }
+    return out
+
+
+def task_problems(current: dict, baseline: dict, tol: float = TOLERANCE) -> list[str]:
+    """Regressions against the task baseline, plus collisions and broken limits."""
+    found = regressions(current, baseline, tol)
+    for name, methods in current.items():
+        for method, f in methods.items():
+            if method in LIMIT_AWARE:
+                if f["collisions"]:
+                    found.append(f"{name}/{method}: {f['collisions']} phases collide")
+                if f["max_limit_ratio"] > 1.0 + 1e-6:
+                    found.append(f"{name}/{method}: velocity or acceleration reaches "
+                                 f"{f['max_limit_ratio']:.3f} x its limit")
+                if method != "toppra" and f["jerk_ratio"] > 1.0 + 1e-6:
+                    found.append(f"{name}/{method}: jerk reaches {f['jerk_ratio']:.3f} x its limit")
+    return found
+
+
+def write_golden(path: str | Path, tasks_path: str | Path | None = None) -> dict:
     data = compute_golden()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    if tasks_path is not None:
+        tasks = compute_task_golden()
+        Path(tasks_path).write_text(json.dumps(tasks, indent=2, sort_keys=True) + "\n")
     return data

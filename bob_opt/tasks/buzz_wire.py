@@ -36,6 +36,7 @@ from bob_opt.tasks.phases import Sequence
 from bob_opt.tasks.schema import Table
 
 PITCH = 0.0
+WIRE_STEP = 0.002  # [m] between vias along the wire
 
 
 @dataclass(frozen=True)
@@ -138,7 +139,9 @@ def build(task: BuzzWireTask, model: ArmModel, seq: Sequence) -> dict:
     seq.move("go beyond the wire's start", world, pts[0] - task.standoff * t_start, PITCH)
     seq.path("thread the loop onto the wire", world, [pts[0] - task.standoff * t_start, pts[0]],
              [PITCH, PITCH], loop=[loop[0], loop[0]])
-    phase = seq.path("follow the wire", world, pts, np.full(len(pts), PITCH), loop=loop)
+    # 2 mm vias: the timed trajectory may not stray between them with 3 mm to spare
+    phase = seq.path("follow the wire", world, pts, np.full(len(pts), PITCH), loop=loop,
+                     step=WIRE_STEP)
     phase.info["servo"] = servo
     end = CollisionWorld(model, task.tool, [Obstacle("table", geometry.table()), wire],
                          buzzer_angle=float(loop[-1]))

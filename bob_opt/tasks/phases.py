@@ -89,9 +89,9 @@ class Sequence:
                          drawing=drawing)
 
     def path(self, name: str, world: CollisionWorld, points, pitches, loop=None,
-             drawing: bool = False) -> Phase:
+             drawing: bool = False, step: float = LINE_STEP) -> Phase:
         """The tip along the polyline ``points`` (k, 3) [m] with ``pitches`` (k,) [rad]
-        (and the buzzer loop at ``loop`` (k,) [rad]), sampled every 5 mm."""
+        (and the buzzer loop at ``loop`` (k,) [rad]), sampled every ``step`` [m]."""
         import time
 
         t0 = time.perf_counter()
@@ -104,7 +104,7 @@ class Sequence:
         dense, dense_pitch, dense_loop = [points[:1]], [pitches[:1]], [] if loop is None else [np.asarray(loop[:1])]
         for k in range(len(points) - 1):
             length = float(np.linalg.norm(points[k + 1] - points[k]))
-            n = max(int(math.ceil(length / LINE_STEP)), 1)
+            n = max(int(math.ceil(length / step)), 1)
             n = max(n, int(math.ceil(15 * abs(pitches[k + 1] - pitches[k]) / (math.pi / 2))))
             s = np.linspace(0.0, 1.0, n + 1)[1:, None]
             dense.append(points[k] + s * (points[k + 1] - points[k]))
