@@ -3,12 +3,10 @@
 import numpy as np
 import pytest
 
-from bob_opt import forward_kinematics, inverse_kinematics
+from bob_opt import inverse_kinematics
 from bob_opt.collision.swept import check_path, check_trajectory, motion_radii
-from bob_opt.collision.world import CollisionWorld, Obstacle
-from bob_opt.collision import geometry
+from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import InputError
-from bob_opt.scene.library import pose
 from bob_opt.timing import time_path
 
 from scenes import block, pick_world, thin_plate

@@ -126,7 +126,7 @@ def test_heuristics():
     acc = allocation_weights(vias, "acceleration", LIMITS)
     assert acc.sum() == pytest.approx(1.0) and np.all(acc > 0)
     T = total_time(vias, LIMITS)
-    assert T == pytest.approx(1.875 / 4.8 * 0.7)
+    assert T == pytest.approx(1.875 / LIMITS.velocity.min() * 0.7)
     assert total_time(vias, LIMITS, constant=2.0) == pytest.approx(1.4)
     t = via_times(vias, "velocity", LIMITS)
     assert t[0] == 0 and t[-1] == pytest.approx(T)

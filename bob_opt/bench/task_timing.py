@@ -100,8 +100,8 @@ def plan_scene(scene: tuple) -> tuple[str, list[Phase] | None, str]:
     try:
         if scene[0] == "shipped":
             name = scene[1]
-            _, _, (mod, spec) = load_task(TASKS_DIR / f"{name}.toml", model)
-            mod.build(spec, model, seq)
+            loaded = load_task(TASKS_DIR / f"{name}.toml", model)
+            loaded.module.build(loaded.spec, model, seq)
         else:
             index, seed = scene[1], scene[2]
             name = f"random_{index:03d}"

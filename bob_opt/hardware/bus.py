@@ -20,6 +20,7 @@ Safety rules, enforced here and nowhere else:
 from __future__ import annotations
 
 import logging
+import select
 import time
 from dataclasses import dataclass
 
@@ -91,6 +92,16 @@ def _make_classes():
         def setPacketTimeout(self, packet_length):  # noqa: N802 (SDK name)
             self.packet_start_time = self.getCurrentTime()
             self.packet_timeout = self.tx_time_per_byte * packet_length + 2 * self.latency_ms + 2.0
+
+        def readPort(self, length):  # noqa: N802 (SDK name)
+            """As the SDK's, but wait up to 0.2 ms for bytes instead of returning at
+            once: the SDK polls this in a loop, and sleeping in select rather than
+            spinning leaves the CPU to the other processes (the emulator among them)."""
+            data = self.ser.read(length)
+            if not data:
+                select.select([self.ser.fileno()], [], [], 0.0002)
+                data = self.ser.read(length)
+            return data
 
     class SyncRead(sdk.GroupSyncRead):
         """GroupSyncRead that reads every servo's reply even after one fails, and keeps

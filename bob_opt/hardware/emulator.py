@@ -20,6 +20,7 @@ the foreground) and serves:
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import math
@@ -31,6 +32,7 @@ import subprocess
 import sys
 import time
 import tty
+from collections import deque
 from dataclasses import asdict, dataclass, field, replace
 from multiprocessing.connection import Connection
 
@@ -197,8 +199,9 @@ class EmulatedArm:
         self.parser = p.PacketParser()
         self.sim_time = 0.0
         self.bus_free = 0.0  # when the last scheduled byte has crossed the bus [s]
-        self.lateness: list[float] = []  # reply write time - modelled arrival time [s]
-        self.sync_writes: list[tuple[float, int, int, dict]] = []  # (t, address, length, {id: value})
+        self.lateness: deque[float] = deque(maxlen=20_000)  # reply write - modelled arrival [s]
+        # (t, address, length, {id: value}), the last 100 000 sync writes
+        self.sync_writes: deque[tuple[float, int, int, dict]] = deque(maxlen=100_000)
         self.overload_at = dict(self.config.overload_at)
         self.silent_at = dict(self.config.silent_at)
         self.vanish_at = self.config.vanish_at
@@ -408,7 +411,7 @@ class EmulatedArm:
         if kind == "sync_writes":
             return list(self.sync_writes)
         if kind == "lateness":
-            late = np.array(self.lateness[-5000:]) if self.lateness else np.zeros(1)
+            late = np.array(self.lateness) if self.lateness else np.zeros(1)
             return {"median": float(np.median(late)), "p95": float(np.percentile(late, 95)),
                     "n": len(self.lateness)}
         if kind == "overload":
@@ -528,6 +531,10 @@ def serve_forever(config: EmulatorConfig, conn=None, announce=print) -> None:
     """Open a pseudo-terminal, announce its path, serve until stopped."""
     master, slave, path = open_pty()
     arm = EmulatedArm(config)
+    # The serving loop makes no reference cycles; a collector pause of tens of ms would
+    # be a bus stall the real servos never have.
+    gc.collect()
+    gc.disable()
     announce(path)
     try:
         arm.serve(master, conn)

@@ -9,7 +9,9 @@ Per servo, on a fixed step (1 ms):
 * a DC-motor model at 12 V turns PWM into output torque:
   tau = tau_stall * (u - omega / omega_no_load), u = PWM / 885, clamped to +-tau_stall;
 * the joint integrates J domega/dt = tau + tau_gravity - tau_friction, with Coulomb and
-  viscous friction and stiction below 0.02 rad/s; hard stops at the joint limits.
+  viscous friction and stiction below 0.02 rad/s (much higher with torque off: the
+  353.5:1 gear train is hard to back-drive, so a resting arm stays put); hard stops at
+  the joint limits.
 
 Gravity uses the ROBOTIS URDF link masses: upper arm 0.138 kg with its COM at (0.010, 0,
 0.102) m from joint 2 at q = 0, forearm 0.133 kg at 0.091 m along it, wrist and gripper
@@ -42,6 +44,7 @@ class MotorParams:
     stiction: float = 0.09  # [N m] breakaway torque below stiction_speed
     stiction_speed: float = 0.02  # [rad/s]
     viscous: float = 0.02  # [N m s/rad]
+    backdrive_stiction: float = 1.0  # [N m] the 353.5:1 gear train holds a free motor still
 
 
 #: (mass [kg], COM in the base frame at q = 0 relative to the carrying joint's origin,
@@ -117,9 +120,11 @@ class ArmPhysics:
         if self.friction:
             moving = np.abs(self.v) > m.stiction_speed
             drive = tau
-            stuck = ~moving & (np.abs(drive) <= m.stiction)
+            # A motor with torque off is back-driven through the whole gear train.
+            hold = np.where(torque_on, m.stiction, m.backdrive_stiction)
+            stuck = ~moving & (np.abs(drive) <= hold)
             fric = np.where(moving, m.coulomb * np.sign(self.v) + m.viscous * self.v,
-                            np.clip(drive, -m.stiction, m.stiction))
+                            np.clip(drive, -hold, hold))
             tau = tau - fric
             self.v = np.where(stuck, 0.0, self.v)
         acc = tau / self.inertia

@@ -55,6 +55,12 @@ class Joint:
     velocity_limit: float
     acceleration_limit: float
     jerk_limit: float
+    trajectory_velocity: float = 0.0  # [rad/s] timing limit; velocity_limit when 0
+
+    @property
+    def timing_velocity(self) -> float:
+        """The velocity [rad/s] trajectories are timed to (at most velocity_limit)."""
+        return self.trajectory_velocity or self.velocity_limit
 
 
 @dataclass(frozen=True)
@@ -167,6 +173,11 @@ class ArmModel:
         return np.array([j.velocity_limit for j in self.joints])
 
     @property
+    def timing_velocity(self) -> np.ndarray:
+        """Per-joint velocity [rad/s] that timing plans to, shape (n_joints,)."""
+        return np.array([j.timing_velocity for j in self.joints])
+
+    @property
     def acceleration_limit(self) -> np.ndarray:
         return np.array([j.acceleration_limit for j in self.joints])
 
@@ -262,7 +273,11 @@ def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
             velocity_limit=num(jt, "velocity_limit", where, positive=True),
             acceleration_limit=num(jt, "acceleration_limit", where, positive=True),
             jerk_limit=num(jt, "jerk_limit", where, positive=True),
+            trajectory_velocity=(num(jt, "trajectory_velocity", where, positive=True)
+                                 if "trajectory_velocity" in jt else 0.0),
         )
+        if joint.trajectory_velocity > joint.velocity_limit:
+            raise ModelError(f"{where}.trajectory_velocity", "must not exceed velocity_limit", src)
         if joint.lower >= joint.upper:
             raise ModelError(f"{where}", f"lower {joint.lower} >= upper {joint.upper}", src)
         joints.append(joint)

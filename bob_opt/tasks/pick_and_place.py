@@ -90,7 +90,7 @@ def parse(root: Table, model: ArmModel) -> PickAndPlaceTask:
         if abs(off) > 10.0:
             raise t.error("angle_deg", f"holder {name!r} is turned {off:+.0f} deg from facing the "
                                        f"arm; the gripper needs its faces within 10 deg of that")
-        cube_value = t._get("cube", False)
+        cube_value = t.raw("cube", False)
         if isinstance(cube_value, bool):
             cube = f"cube_{name}" if cube_value else None
         elif isinstance(cube_value, str) and cube_value:

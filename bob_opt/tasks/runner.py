@@ -7,7 +7,6 @@ emulated arm (started for the run) unless a serial port is given.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,8 +17,8 @@ import numpy as np
 from bob_opt.errors import BobError, ExecutionError, InputError, PlanningError
 from bob_opt.model.arm_model import ArmModel, default_model
 from bob_opt.tasks.phases import Phase, Sequence
-from bob_opt.tasks.schema import Table, load_toml
-from bob_opt.timing import METHODS, JointLimits, motion_metrics
+from bob_opt.tasks.schema import load_toml
+from bob_opt.timing import JointLimits, motion_metrics
 from bob_opt.timing.heuristics import quintic_timing
 from bob_opt.timing.trajectory import Trajectory, hold
 from bob_opt.verify import verify_trajectory
@@ -50,7 +49,19 @@ class TaskPlan:
     verification: list = field(default_factory=list)
 
 
-def load_task(path: str | Path, model: ArmModel) -> tuple[Table, str, object]:
+@dataclass(frozen=True)
+class LoadedTask:
+    """A validated task file: its kind, the module that builds it, its spec, and the
+    file's own timing method and start configuration [rad] (None: the default)."""
+
+    kind: str
+    module: object
+    spec: object
+    timing: str
+    start: np.ndarray | None
+
+
+def load_task(path: str | Path, model: ArmModel) -> LoadedTask:
     root = load_toml(path)
     kind = root.string("kind", choices=KINDS)
     if kind == "pick_and_place":
@@ -61,12 +72,11 @@ def load_task(path: str | Path, model: ArmModel) -> tuple[Table, str, object]:
         from bob_opt.tasks import buzz_wire as mod
     else:
         from bob_opt.tasks import square as mod
-    root.string("timing", "toppra", choices=RUN_TIMINGS)
-    if root.has("start_deg"):
-        root.vector("start_deg", 4)
+    timing = root.string("timing", "toppra", choices=RUN_TIMINGS)
+    start = np.radians(root.vector("start_deg", 4)) if root.has("start_deg") else None
     spec = mod.parse(root, model)
     root.done()
-    return root, kind, (mod, spec)
+    return LoadedTask(kind, mod, spec, timing, start)
 
 
 def _time_phase(phase: Phase, method: str, limits: JointLimits) -> Trajectory:
@@ -91,14 +101,14 @@ def plan_task(path: str | Path, timing: str | None = None, start_q=None,
             trajectory that fails verification (exit code 3).
     """
     model = model or default_model()
-    root, kind, (mod, spec) = load_task(path, model)
-    timing = timing or root._data.get("timing", "toppra")
+    loaded = load_task(path, model)
+    kind, mod, spec = loaded.kind, loaded.module, loaded.spec
+    timing = timing or loaded.timing
     if timing not in RUN_TIMINGS:
         raise InputError("--timing", f"unknown timing method {timing!r}; expected one of "
                                      f"{', '.join(RUN_TIMINGS)}")
     if start_q is None:
-        start_q = (np.radians(root._data["start_deg"]) if "start_deg" in root._data
-                   else np.array(DEFAULT_START))
+        start_q = loaded.start if loaded.start is not None else np.array(DEFAULT_START)
     start_q = np.asarray(start_q, dtype=float)
     over = np.maximum(start_q - model.upper, model.lower - start_q)
     if np.any(over > 1e-9):

@@ -62,6 +62,10 @@ class Table:
             raise self.error(name, "missing required key")
         return default
 
+    def raw(self, name: str, default: Any = _MISSING) -> Any:
+        """The value as written, marked as read (for keys of more than one type)."""
+        return self._get(name, default)
+
     def number(
         self,
         name: str,

@@ -35,7 +35,8 @@ class JointLimits:
 
     @classmethod
     def from_model(cls, model: ArmModel | None = None, scale: float = 1.0) -> "JointLimits":
-        """The model's joint limits, optionally all scaled by ``scale``."""
+        """The model's timing limits (velocity: each joint's ``trajectory_velocity``),
+        optionally all scaled by ``scale``."""
         model = model or default_model()
-        return cls(model.velocity_limit * scale, model.acceleration_limit * scale,
+        return cls(model.timing_velocity * scale, model.acceleration_limit * scale,
                    model.jerk_limit * scale)
