@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
     coll = bench_sub.add_parser("collision", help="collision queries on the pick-and-place scene")
     coll.add_argument("--n", type=int, default=2000, help="configurations")
     bus = bench_sub.add_parser("bus", help="loop rate and tracking on the emulated arm")
-    bus.add_argument("--seconds", type=float, default=2.0, help="per loop-rate figure")
+    bus.add_argument("--seconds", type=float, default=5.0, help="per loop-rate figure")
     plan = bench_sub.add_parser("plan", help="the planner against OMPL's RRTConnect")
     plan.add_argument("--layouts", type=int, default=50, help="random holder layouts")
     plan.add_argument("--seed", type=int, default=0)

@@ -48,21 +48,25 @@ def reference_move(q0: np.ndarray):
     return time_path(vias, "ruckig")
 
 
-def run(seconds: float = 2.0, echo=print) -> dict:
+def run(seconds: float = 5.0, echo=print) -> dict:
     figures: dict = {}
     for baud, latency in ((1_000_000, 0.0), (3_000_000, 0.0), (1_000_000, 0.001)):
         limit = wire_limited_rate(4, baud)
         with EmulatorProcess(EmulatorConfig(baud=baud, adapter_latency=latency)) as emu:
             bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003 + latency)).open()
             _sync_loop(bus, 0.2)
-            rate = _sync_loop(bus, seconds)
-            seed = _seed_loop(bus, seconds) if baud == 1_000_000 else None
+            # five windows: the median, so that one scheduling hiccup does not decide it
+            windows = [_sync_loop(bus, seconds / 5) for _ in range(5)]
+            rate = float(np.median(windows))
+            seed = float(np.median([_seed_loop(bus, seconds / 5) for _ in range(5)])) \
+                if baud == 1_000_000 else None
             late = emu.command("lateness")
             bus.close()
         figures[(baud, latency)] = {"sync_hz": rate, "limit_hz": limit, "seed_hz": seed}
         where = ("wire only" if latency == 0 else
                  f"with a {latency * 1e3:.0f} ms USB adapter latency per reply")
-        echo(f"{baud / 1e6:.0f} Mbps, 4 joints, {where}: sync loop {rate:.0f} Hz = "
+        echo(f"{baud / 1e6:.0f} Mbps, 4 joints, {where}: sync loop {rate:.0f} Hz (median of 5 "
+             f"windows, {min(windows):.0f}-{max(windows):.0f}) = "
              f"{rate / limit:.0%} of the wire-limited {limit:.0f} Hz"
              f"{' (target >= 80 %)' if latency == 0 else ''}; emulator reply timing error "
              f"median {late['median'] * 1e6:.0f} us, p95 {late['p95'] * 1e6:.0f} us")
