@@ -31,7 +31,7 @@ def _parser() -> argparse.ArgumentParser:
 
     plot = sub.add_parser("plot", help="draw the arm")
     plot_sub = plot.add_subparsers(dest="what", required=True)
-    arm = plot_sub.add_parser("arm", help="the arm and every frame, like the seed's Figure 2")
+    arm = plot_sub.add_parser("arm", help="the arm and every frame, like the BOB report's Figure 2")
     arm.add_argument("--q", type=float, nargs=4, default=[0.0, 0.0, 0.0, 0.0],
                      metavar=("Q1", "Q2", "Q3", "Q4"), help="joint angles [rad]")
     arm.add_argument("--tool", default="standard")

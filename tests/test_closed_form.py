@@ -36,7 +36,7 @@ def test_both_elbow_branches_reach_the_target(rng, model):
     q = rng.uniform(model.lower, model.upper, size=(800, 4))
     p = forward_kinematics(q)[:, :3, 3]
     # Keep tips in front of the z axis in the arm's plane: the closed form (like the
-    # seed's) takes q1 = atan2(y, x) and does not reach back over the base.
+    # BOB report's) takes q1 = atan2(y, x) and does not reach back over the base.
     front = p[:, 0] * np.cos(q[:, 0]) + p[:, 1] * np.sin(q[:, 0]) > 1e-3
     q, p = q[front], p[front]
     assert len(q) > 300

@@ -1,4 +1,4 @@
-"""``bob bench bus``: control-loop rate against the bus limit, the seed's per-servo loop,
+"""``bob bench bus``: control-loop rate against the bus limit, the BOB report's per-servo loop,
 and tracking on the emulated arm."""
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def _sync_loop(bus: DynamixelBus, seconds: float) -> float:
 
 
 def _seed_loop(bus: DynamixelBus, seconds: float) -> float:
-    """The seed's way: a separate read or write per servo and item (12 per cycle)."""
+    """The BOB report's way: a separate read or write per servo and item (12 per cycle)."""
     ph, port = bus.packet, bus.port
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -71,7 +71,7 @@ def run(seconds: float = 5.0, echo=print) -> dict:
              f"{' (target >= 80 %)' if latency == 0 else ''}; emulator reply timing error "
              f"median {late['median'] * 1e6:.0f} us, p95 {late['p95'] * 1e6:.0f} us")
         if seed is not None:
-            echo(f"  the seed's loop (12 separate reads/writes per cycle): {seed:.0f} Hz; "
+            echo(f"  the BOB report's loop (12 separate reads/writes per cycle): {seed:.0f} Hz; "
                  f"the sync loop is {rate / seed:.1f}x faster (target >= 3x)")
     modes = [
         ("feedforward PID", ExecutorConfig(), ct.MODE_VELOCITY, False),

@@ -4,7 +4,7 @@ Both plan the same moves in the same scenes with the same FCL world: OMPL's stat
 validity checker is ``CollisionWorld.in_collision``. Every returned path, from either
 planner, must then pass the same 1 mm swept check to count as a success.
 
-Scenes: the seed's Task-2 layout and seeded random holder layouts. Moves: from above one
+Scenes: the BOB report's Task-2 layout and seeded random holder layouts. Moves: from above one
 holder to above another, 5 cm over the cube tops (high transfers) and 12 mm over them
 (low transfers, which have to go round the cubes in between).
 """
@@ -134,7 +134,7 @@ def run(n_layouts: int = 50, seed: int = 0, ompl_time: float = 2.0, echo=print) 
                            "tip_length": tip, "min_clearance": check.min_clearance}
                 rows["ompl RRTConnect"].append(row)
     figures = {name: _summary(r) for name, r in rows.items() if r}
-    echo(f"{len(layouts)} scenes (the seed's Task-2 layout + {n_layouts} random), "
+    echo(f"{len(layouts)} scenes (the BOB report's Task-2 layout + {n_layouts} random), "
          f"{len(rows['bob_opt'])} moves between holder approach poses")
     echo(f"{'planner':18s} {'success':>8s} {'median ms':>10s} {'p95 ms':>8s} {'joint rad':>10s} "
          f"{'tip m':>7s} {'min clear mm':>13s}")

@@ -1,4 +1,4 @@
-"""The feedforward velocity PID executor (the seed's section 2.5), with monitoring.
+"""The feedforward velocity PID executor (the BOB report's section 2.5), with monitoring.
 
 Per joint, at the loop's own rate:
 

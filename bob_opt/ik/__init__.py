@@ -1,4 +1,4 @@
-"""Inverse kinematics: the seed's closed form and a CasADi NLP, on one model."""
+"""Inverse kinematics: the BOB report's closed form and a CasADi NLP, on one model."""
 
 from bob_opt.ik.closed_form import ClosedFormSolution, inverse_kinematics, solve_closed_form
 from bob_opt.ik.nlp import IKResult, NlpIK, solve_ik

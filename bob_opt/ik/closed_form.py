@@ -1,10 +1,10 @@
-"""Closed-form, gripper-aware inverse kinematics: the seed's section 1.3 and 2.1.
+"""Closed-form, gripper-aware inverse kinematics: the BOB report's section 1.3 and 2.1.
 
-The seed writes joints 2-4 and the tool angle with the opposite sign to ours:
+The BOB report writes joints 2-4 and the tool angle with the opposite sign to ours:
 
     seed theta_2, theta_3, theta_4 = -q2, -q3, -q4        seed theta_g = -phi
 
-Its formulas are implemented below in the seed's angles and mapped back at the end.
+Its formulas are implemented below in the BOB report's angles and mapped back at the end.
 Steps, for a tip target (x, y, z) and tool pitch phi:
 
 1. theta_1 = atan2(y, x); planar reduction x' = sqrt(x^2 + y^2), y' = z - 0.077.
@@ -15,7 +15,7 @@ Steps, for a tip target (x, y, z) and tool pitch phi:
    R = sqrt(L1^2 + L2^2), alpha = atan2(L2, L1); the sign of cos(theta_3 + alpha)
    picks the elbow branch (positive is "up", the branch that holds q = 0).
 4. theta_2 from (x', y') = Rot(theta_2) (k1, k2), k1 = L3 c3 + L2, k2 = L3 s3 + L1,
-   with atan2 on both sides (the seed's R-formula, valid in every quadrant).
+   with atan2 on both sides (the BOB report's R-formula, valid in every quadrant).
 5. theta_4 = theta_g - theta_2 - theta_3, i.e. q4 = phi - q2 - q3.
 
 Example (standard tool)::
@@ -101,7 +101,7 @@ def solve_closed_form(
     r = np.hypot(x, y)
     h = z - arm.shoulder_height
 
-    # Step back from the tip to the wrist along the tool (seed's theta_go, D_go).
+    # Step back from the tip to the wrist along the tool (BOB report's theta_go, D_go).
     theta_g = -phi
     d_go = np.hypot(tool.L4, tool.L5)
     theta_go = theta_g - np.arctan2(tool.L5, tool.L4)

@@ -22,10 +22,10 @@ _TOL = 1e-9
 
 @dataclass(frozen=True)
 class PlanarArm:
-    """Lengths of the planar chain [m], in the seed's names.
+    """Lengths of the planar chain [m], in the BOB report's names.
 
     Attributes:
-        shoulder_height: Height of the joint-2 axis above the base (the seed's 77 mm).
+        shoulder_height: Height of the joint-2 axis above the base (the BOB report's 77 mm).
         L1: Upward part of the upper arm at q = 0 (128 mm).
         L2: Forward part of the upper arm at q = 0, the elbow offset (24 mm).
         L3: Forearm, joint 3 to joint 4 (124 mm).

@@ -97,7 +97,7 @@ class Tool:
     description: str = ""
 
     def dh_rows(self) -> tuple[DHRow, ...]:
-        """The tool as DH rows appended to the arm chain (the seed's Table 2 entries).
+        """The tool as DH rows appended to the arm chain (the BOB report's Table 2 entries).
 
         Out along the tool axis by L4, turn 90 deg down, out by L5, turn back, then a
         final twist so that the tip frame is aligned with the base frame at q = 0

@@ -1,4 +1,4 @@
-"""Planning: the seed's (x', y', theta1) occupancy grid, A*, and FCL refinement."""
+"""Planning: the BOB report's (x', y', theta1) occupancy grid, A*, and FCL refinement."""
 
 from bob_opt.planning.astar import GridPath, astar
 from bob_opt.planning.grid import GridSpec, OccupancyGrid, build_grid

@@ -1,4 +1,4 @@
-"""The seed's occupancy grid over (x', y', theta1) (section 2.3, Figure 6).
+"""The BOB report's occupancy grid over (x', y', theta1) (section 2.3, Figure 6).
 
 Cells index the tool tip in the arm's own coordinates: x' = r, the radial distance from
 the joint-1 axis; y' = h, the height above the shoulder (joint-2) axis; theta1, the base
@@ -6,7 +6,7 @@ angle. A cell is occupied when
 
 * it lies inside the bounding volume of a scene object, inflated by the size of the tool
   and of any held object: the r and h bounds of the object's corners, and theta1 between
-  the angles to its corners around its own angle (the seed's Figure 6), widened by the
+  the angles to its corners around its own angle (the BOB report's Figure 6), widened by the
   inflation over the object's nearest radius;
 * the tip there would be below the table top plus the inflation;
 * the closed-form IK (elbow up) cannot reach it at the pitches the move needs.

@@ -1,9 +1,9 @@
-"""Grid A* planning refined with full-arm FCL checks (the seed's section 2.3, made whole).
+"""Grid A* planning refined with full-arm FCL checks (the BOB report's section 2.3, made whole).
 
 1. **Grid**: the (x', y', theta1) occupancy grid for this move (see :mod:`.grid`).
 2. **Search**: A* from the start tip's cell to the goal tip's cell (:mod:`.astar`).
 3. **Pitch**: the tool pitch is not searched; it is interpolated along the path by arc
-   length, with at least 15 waypoints per 90 deg of pitch change (the seed's rule).
+   length, with at least 15 waypoints per 90 deg of pitch change (the BOB report's rule).
 4. **IK**: task-space points go through the closed form on one elbow branch.
 5. **Refinement**: the grid knows only the tip. Straight task-space segments between
    grid-path nodes are swept-checked against the full arm, tool and held object;

@@ -1,4 +1,4 @@
-"""3-D drawings of the arm and its frames (the seed's Figure 2) and of traced squares."""
+"""3-D drawings of the arm and its frames (the BOB report's Figure 2) and of traced squares."""
 
 from __future__ import annotations
 

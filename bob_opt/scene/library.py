@@ -41,7 +41,7 @@ class Holder:
         return pose(self.x, self.y, self.height + self.cube_edge / 2, self.yaw)
 
 
-#: The seed's Task 2 layout: three holders in front of the arm, two with cubes.
+#: The BOB report's Task 2 layout: three holders in front of the arm, two with cubes.
 SEED_HOLDERS = (
     Holder("holder_a", 0.20, 0.10, math.radians(26.6)),
     Holder("holder_b", 0.225, -0.075, math.radians(-18.4)),

@@ -1,13 +1,13 @@
-"""The buzz-wire game (the seed's section 4): the loop follows the wire without touching.
+"""The buzz-wire game (the BOB report's section 4): the loop follows the wire without touching.
 
 The wire is a 2-D polyline of bends (u, v) in a vertical plane placed at ``origin``,
 its u axis heading ``angle_deg`` in the horizontal plane and v up; the path is the
 linear interpolation between bends. The buzzer works at pitch 0 with the tool axis
 through the plane.
 
-Buzzer orientation (the seed's 4.3): theta_B is the direction between adjacent path
+Buzzer orientation (the BOB report's 4.3): theta_B is the direction between adjacent path
 points -- in the plane, plus 90 deg, so that a level wire seen square on reads 90 deg as
-the seed's wire "parallel to the y axis" -- and theta_bz = theta_B - theta_1, with
+the BOB report's wire "parallel to the y axis" -- and theta_bz = theta_B - theta_1, with
 theta_1 the base angle measured from the plane's facing direction. It is smoothed with a
 moving average (np.convolve) and read ``lookahead`` points ahead so the loop turns before
 a corner. The gripper servo turns the loop by theta_bz - neutral (default neutral
@@ -15,7 +15,7 @@ a corner. The gripper servo turns the loop by theta_bz - neutral (default neutra
 after a half turn, and maps that linearly onto its range: neutral at mid range,
 +-``range_deg`` at the ends, respected as a joint limit.
 
-The seed's wire lay flat under a vertical buzzer, where the base angle turns the loop
+The BOB report's wire lay flat under a vertical buzzer, where the base angle turns the loop
 about the tool axis one for one. With the wire in a vertical plane the base angle only
 tilts the tool axis against the plane, so the -theta_1 term here is an approximation the
 swept check of loop against wire keeps honest.

@@ -1,4 +1,4 @@
-"""Drawing with a pen (the seed's section 3).
+"""Drawing with a pen (the BOB report's section 3).
 
 Pick the pen from its holder (hover, grip, hover), go to the whiteboard, draw the
 strokes -- lines, and arcs from the semicircle helper -- lift between them, then return
@@ -27,7 +27,7 @@ PITCH = 0.0  # the pen gripper holds the pen upright with the tool axis horizont
 def arc_points(centre, start, sweep: float, samples: int) -> np.ndarray:
     """Points on the arc about ``centre`` from ``start`` through ``sweep`` [rad]
     (counterclockwise positive), ``samples`` of them, linearly spaced in angle
-    (x = r cos(theta) + x_c, y = r sin(theta) + y_c, as the seed's helper)."""
+    (x = r cos(theta) + x_c, y = r sin(theta) + y_c, as the BOB report's helper)."""
     cx, cy = centre
     r = math.hypot(start[0] - cx, start[1] - cy)
     theta0 = math.atan2(start[1] - cy, start[0] - cx)

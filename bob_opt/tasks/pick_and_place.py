@@ -1,10 +1,10 @@
-"""Pick and place of cubes between holders (the seed's section 2), declaratively.
+"""Pick and place of cubes between holders (the BOB report's section 2), declaratively.
 
 The task file names the holders (position, angle, height), the cubes on them at the
 start, and the steps: which cube (or which holder's cube) goes to which holder, at
 which tool pitch it is picked and placed -- picking at 0 deg and placing at 90 deg turns
 the cube a quarter turn on the way. Pitches are this project's: the tool axis's angle
-below the horizontal (90 = pointing down); the seed's theta_g is minus that.
+below the horizontal (90 = pointing down); the BOB report's theta_g is minus that.
 
 Each step is: approach above, descend, close the gripper, lift, transfer, descend, open,
 retreat. Moves between holders are planned with the held cube attached to the gripper in

@@ -1,4 +1,4 @@
-"""The seed's Task 1 (section 1.4): tracing squares in the three planes with IK.
+"""The BOB report's Task 1 (section 1.4): tracing squares in the three planes with IK.
 
 Tip positions are interpolated linearly along each square's edges; each is solved with
 the closed-form IK at the square's tool pitch. ``tasks/square.toml`` defines the squares.

@@ -1,4 +1,4 @@
-"""Trajectory timing: the seed's quintic via-point solver and heuristics, TOPP-RA and
+"""Trajectory timing: the BOB report's quintic via-point solver and heuristics, TOPP-RA and
 Ruckig retiming, one :class:`Trajectory` type, and motion metrics.
 
     >>> traj = time_path(vias, "toppra")          # vias: (k, 4) joint configurations
@@ -28,7 +28,7 @@ METHODS = (
 def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -> Trajectory:
     """Time a joint path with one of :data:`METHODS`.
 
-    ``quintic-*`` are the seed's heuristics as they are (limits not enforced);
+    ``quintic-*`` are the BOB report's heuristics as they are (limits not enforced);
     ``quintic-scaled`` is the acceleration heuristic scaled to just meet the velocity,
     acceleration and jerk limits; ``toppra`` is time-optimal under velocity and
     acceleration limits; ``ruckig`` adds the jerk limit.

@@ -1,4 +1,4 @@
-"""The seed's via-time heuristics (section 2.4) and the limit-aware option.
+"""The BOB report's via-time heuristics (section 2.4) and the limit-aware option.
 
 * **Total time** T = c * sum over segments of the largest joint displacement. By default
   c = 1.875 / v_max (v_max the smallest joint velocity limit): 1.875 is the peak-to-mean
@@ -52,7 +52,7 @@ def segment_displacements(vias: np.ndarray) -> np.ndarray:
 
 
 def total_time(vias, limits: JointLimits, constant: float | None = None) -> float:
-    """The seed's total time [s]: ``constant`` [s/rad] times the summed largest joint
+    """The BOB report's total time [s]: ``constant`` [s/rad] times the summed largest joint
     displacements. ``constant`` defaults to 1.875 / min(velocity limit)."""
     v = check_vias(vias)
     if constant is None:
@@ -106,7 +106,7 @@ def via_times(vias, allocation: str, limits: JointLimits,
 
 def quintic_timing(vias, allocation: str = "acceleration", limits: JointLimits | None = None,
                    scale_to_limits: bool = False, constant: float | None = None) -> Trajectory:
-    """Time ``vias`` with the seed's heuristics and the C4 quintic spline.
+    """Time ``vias`` with the BOB report's heuristics and the C4 quintic spline.
 
     Args:
         vias: Joint configurations [rad], shape (k, n).

@@ -1,6 +1,6 @@
-"""The seed's quintic via-point solver (section 2.4), closed as a C4 quintic spline.
+"""The BOB report's quintic via-point solver (section 2.4), closed as a C4 quintic spline.
 
-One quintic per segment per joint. The constraints the seed states -- pass every via,
+One quintic per segment per joint. The constraints the BOB report states -- pass every via,
 zero velocity and acceleration at both ends, continuous position, velocity and
 acceleration at every via -- leave two degrees of freedom per interior via. We close the
 system with **jerk and snap continuity** at every interior via, which makes the whole

@@ -9,7 +9,7 @@ The state (velocity, acceleration) at each interior via comes from a smooth path
 the vias: the C4 quintic spline through the vias at TOPP-RA's via times (the time-optimal
 speed profile along the path, without a jerk limit), scaled uniformly until it meets the
 velocity, acceleration and jerk limits. Those via times put the speed where the path
-allows it; the seed's heuristics, scaled the same way, gave 1.3-4x longer trajectories. When Ruckig rejects a via state (it can
+allows it; the BOB report's heuristics, scaled the same way, gave 1.3-4x longer trajectories. When Ruckig rejects a via state (it can
 when a velocity near the limit meets an acceleration that would overshoot it), that via
 is retried with zero acceleration, then half the velocity, then at rest, and the
 fallback is recorded. Every Result code is checked.

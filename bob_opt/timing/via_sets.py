@@ -31,7 +31,7 @@ VIA_SETS = {
     "reach_2": lambda: np.array([[0.0, -0.3, 0.4, 0.5], [0.8, 0.4, 0.1, 0.9]]),
     # a transfer between two holders, up and over: 20 vias
     "transfer_20": lambda: _smooth_move(20, [-0.6, 0.5, 0.2, 0.9], [0.7, 0.4, 0.3, 0.8], 0.25, 1),
-    # the wrist turning a cube a quarter turn in place: 15 vias per 90 deg (the seed's rule)
+    # the wrist turning a cube a quarter turn in place: 15 vias per 90 deg (the BOB report's rule)
     "rotate_16": lambda: np.column_stack([
         np.full(16, 0.3), np.linspace(0.2, 0.6, 16), np.linspace(0.1, -0.3, 16),
         np.linspace(0.0, 1.5707963, 16)]),
