@@ -128,7 +128,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_emulator(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from bob_opt.hardware.emulator import EmulatorConfig, serve_forever
+    from bob_opt.hardware.emulator import EmulatorConfig
+    from bob_opt.hardware.emulator_process import serve_forever
 
     print("emulated OpenMANIPULATOR-X (servos 11-15) on the port below; Ctrl-C stops it",
           file=sys.stderr)

@@ -12,7 +12,8 @@ from bob_opt.errors import BusError, HardwareError, TrackingError
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware import protocol as p
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
-from bob_opt.hardware.emulator import EmulatorConfig, EmulatorProcess
+from bob_opt.hardware.emulator import EmulatorConfig
+from bob_opt.hardware.emulator_process import EmulatorProcess
 from bob_opt.timing import time_path
 
 IDS = (11, 12, 13, 14, 15)

@@ -10,7 +10,8 @@ import numpy as np
 from bob_opt.control import ExecutorConfig, PIDGains, execute
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
-from bob_opt.hardware.emulator import EmulatorConfig, EmulatorProcess
+from bob_opt.hardware.emulator import EmulatorConfig
+from bob_opt.hardware.emulator_process import EmulatorProcess
 from bob_opt.timing import time_path
 
 

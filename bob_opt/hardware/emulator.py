@@ -1,7 +1,7 @@
 """The emulated arm: five XM430-W350 servos speaking protocol 2.0 on a pseudo-terminal.
 
 The unmodified dynamixel-sdk opens the pseudo-terminal's path just like /dev/ttyUSB0.
-The emulator runs in its own process (:class:`EmulatorProcess`, or ``bob emulator`` in
+The emulator runs in its own process (:mod:`.emulator_process`, or ``bob emulator`` in
 the foreground) and serves:
 
 * **protocol**: ping, read, write, sync read, sync write, reboot (and broadcast ping),
@@ -20,26 +20,21 @@ the foreground) and serves:
 
 from __future__ import annotations
 
-import gc
-import json
 import logging
 import math
 import os
 import random
 import select
-import socket
-import subprocess
-import sys
 import time
 import tty
 from collections import deque
-from dataclasses import asdict, dataclass, field, replace
-from multiprocessing.connection import Connection
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware import protocol as p
+from bob_opt.hardware.emulated_servo import Servo
 from bob_opt.hardware.physics import PWM_MAX, ArmPhysics
 from bob_opt.model.arm_model import ArmModel, default_model
 
@@ -84,98 +79,6 @@ class EmulatorConfig:
     vanish_at: float | None = None
     seed: int = 0
     adapter_latency: float = 0.0
-
-
-class Servo:
-    """One XM430-W350's control table and firmware state."""
-
-    def __init__(self, dxl_id: int) -> None:
-        self.table = bytearray(ct.TABLE_SIZE)
-        for item in ct.ITEMS:
-            self._set(item, item.default)
-        self._set(ct.BY_NAME["id"], dxl_id)
-        self.integral = 0.0
-        self.profile_pos: float | None = None
-        self.profile_vel = 0.0
-        self.last_packet = 0.0
-        self.silent = False
-
-    def _set(self, item: ct.Item, value: int) -> None:
-        self.table[item.address:item.address + item.size] = p.le(value, item.size)
-
-    def get(self, name: str) -> int:
-        item = ct.BY_NAME[name]
-        return p.from_le(self.table[item.address:item.address + item.size], item.signed)
-
-    def set(self, name: str, value: int) -> None:
-        self._set(ct.BY_NAME[name], int(value))
-
-    @property
-    def id(self) -> int:
-        return self.table[7]
-
-    @property
-    def torque_on(self) -> bool:
-        return self.table[64] == 1
-
-    def error_byte(self, code: int = 0) -> int:
-        return code | (p.ALERT if self.get("hardware_error_status") else 0)
-
-    def write(self, address: int, data: bytes) -> int:
-        """Apply a write; returns the status error code (0 = success)."""
-        if address < 0 or address + len(data) > ct.TABLE_SIZE or not data:
-            return p.ERR_DATA_LENGTH
-        items = ct.item_at(address, len(data))
-        if not items:
-            return p.ERR_ACCESS
-        for item in items:
-            if not item.writable:
-                return p.ERR_ACCESS
-            if item.eeprom and self.torque_on:
-                return p.ERR_ACCESS
-        staged = bytearray(self.table)
-        staged[address:address + len(data)] = data
-        for item in items:
-            value = p.from_le(staged[item.address:item.address + item.size], item.signed)
-            code = self._check(item, value)
-            if code:
-                return code
-        if 64 in range(address, address + len(data)) and staged[64] == 1 and self.get("hardware_error_status"):
-            return p.ERR_RESULT_FAIL  # torque cannot come on with a hardware error latched
-        self.table[:] = staged
-        if any(item.name == "torque_enable" for item in items) and staged[64] == 0:
-            self.integral = 0.0
-        return 0
-
-    def _check(self, item: ct.Item, value: int) -> int:
-        name = item.name
-        if name == "operating_mode" and value not in ct.OPERATING_MODES:
-            return p.ERR_DATA_RANGE
-        if name in ("torque_enable", "led") and value not in (0, 1):
-            return p.ERR_DATA_RANGE
-        if name == "baud_rate" and value not in ct.BAUD_RATES:
-            return p.ERR_DATA_RANGE
-        if name == "bus_watchdog" and not (0 <= value <= 127 or value == 255):
-            return p.ERR_DATA_RANGE
-        if name == "goal_velocity":
-            if abs(value) > self.get("velocity_limit"):
-                return p.ERR_DATA_LIMIT
-            if self.get("bus_watchdog") == 255:
-                return p.ERR_DATA_RANGE  # watchdog tripped: clear it (write 0) first
-        if name == "goal_position" and self.get("operating_mode") in (ct.MODE_POSITION, ct.MODE_CURRENT_POSITION):
-            if not self.get("min_position_limit") <= value <= self.get("max_position_limit"):
-                return p.ERR_DATA_LIMIT
-        return 0
-
-    def raise_fault(self, bit: int) -> None:
-        self.set("hardware_error_status", self.get("hardware_error_status") | (1 << bit))
-        if self.get("shutdown") & (1 << bit):
-            self.table[64] = 0
-
-    def reboot(self) -> None:
-        keep = bytes(self.table[:ct.EEPROM_END])
-        self.__init__(self.id)
-        self.table[:ct.EEPROM_END] = keep
 
 
 class EmulatedArm:
@@ -510,123 +413,3 @@ def open_pty() -> tuple[int, int, str]:
     tty.setraw(slave)
     tty.setraw(master)
     return master, slave, os.ttyname(slave)
-
-
-def config_to_json(config: EmulatorConfig) -> str:
-    d = asdict(config)
-    d["overload_at"] = {str(k): v for k, v in config.overload_at.items()}
-    d["silent_at"] = {str(k): v for k, v in config.silent_at.items()}
-    return json.dumps(d)
-
-
-def config_from_json(text: str) -> EmulatorConfig:
-    d = json.loads(text)
-    d["overload_at"] = {int(k): v for k, v in d.get("overload_at", {}).items()}
-    d["silent_at"] = {int(k): v for k, v in d.get("silent_at", {}).items()}
-    d["q0"] = tuple(d.get("q0", REST_POSE))
-    return EmulatorConfig(**d)
-
-
-def serve_forever(config: EmulatorConfig, conn=None, announce=print) -> None:
-    """Open a pseudo-terminal, announce its path, serve until stopped."""
-    master, slave, path = open_pty()
-    arm = EmulatedArm(config)
-    # The serving loop makes no reference cycles; a collector pause of tens of ms would
-    # be a bus stall the real servos never have.
-    gc.collect()
-    gc.disable()
-    announce(path)
-    try:
-        arm.serve(master, conn)
-    finally:
-        for fd in (master, slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-
-
-class EmulatorProcess:
-    """The emulated arm in its own process; ``port`` is the path to open.
-
-    Started as ``python -m bob_opt.hardware.emulator`` with a control socket, so it works
-    from any caller (no multiprocessing main-module rules). Use as a context manager;
-    ``command(...)`` reaches :meth:`EmulatedArm.command`.
-    """
-
-    def __init__(self, config: EmulatorConfig | None = None) -> None:
-        self.config = config or EmulatorConfig()
-        ours, theirs = socket.socketpair()
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "bob_opt.hardware.emulator", "--control-fd",
-             str(theirs.fileno()), "--config", config_to_json(self.config)],
-            pass_fds=[theirs.fileno()], stdout=subprocess.PIPE, stdin=subprocess.DEVNULL,
-            text=True)
-        theirs.close()
-        self._conn = Connection(ours.detach())
-        line = self._proc.stdout.readline().strip()
-        if not line.startswith("/"):
-            self._proc.kill()
-            raise RuntimeError(f"the emulator process did not start ({line!r})")
-        self.port: str = line
-
-    def command(self, *cmd):
-        self._conn.send(cmd)
-        if not self._conn.poll(10):
-            raise RuntimeError("the emulator did not answer")
-        out = self._conn.recv()
-        if isinstance(out, Exception):
-            raise out
-        return out
-
-    @property
-    def alive(self) -> bool:
-        return self._proc.poll() is None
-
-    def close(self) -> None:
-        if self.alive:
-            try:
-                self._conn.send(("stop",))
-                self._conn.poll(2)
-            except (BrokenPipeError, OSError, EOFError):
-                pass
-            try:
-                self._proc.wait(2)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait(2)
-        if self._proc.stdout:
-            self._proc.stdout.close()
-        self._conn.close()
-
-    def __enter__(self) -> "EmulatorProcess":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def main(argv=None) -> None:
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="bob emulator", description="the emulated arm")
-    parser.add_argument("--baud", type=int, default=None)
-    parser.add_argument("--control-fd", type=int, default=None)
-    parser.add_argument("--config", default=None)
-    args = parser.parse_args(argv)
-    config = config_from_json(args.config) if args.config else EmulatorConfig()
-    if args.baud:
-        config = replace(config, baud=args.baud)
-    conn = Connection(args.control_fd) if args.control_fd is not None else None
-    try:
-        serve_forever(config, conn, announce=lambda path: print(path, flush=True))
-    except KeyboardInterrupt:
-        pass
-
-
-def with_faults(config: EmulatorConfig, **changes) -> EmulatorConfig:
-    return replace(config, **changes)
-
-
-if __name__ == "__main__":
-    main()

@@ -190,7 +190,8 @@ def execute_plan(plan: TaskPlan, port: str | None = None, baud: int = 1_000_000,
     status = "ok"
     try:
         if port is None:
-            from bob_opt.hardware.emulator import EmulatorConfig, EmulatorProcess
+            from bob_opt.hardware.emulator import EmulatorConfig
+            from bob_opt.hardware.emulator_process import EmulatorProcess
 
             config = emulator_config or EmulatorConfig(baud=baud, q0=tuple(plan.phases[0].vias[0]))
             emu = EmulatorProcess(config)
