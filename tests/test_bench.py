@@ -1,0 +1,48 @@
+"""The benchmarks run and print their figures (small sizes; the figures themselves are
+measured with the full commands, not asserted here)."""
+
+import io
+from contextlib import redirect_stderr, redirect_stdout
+
+import pytest
+
+from bob_opt import cli
+
+
+def _bob(*args):
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        code = cli.main(list(map(str, args)))
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_bench_ik():
+    code, out, _ = _bob("bench", "ik", "--n", 20)
+    assert code == 0 and "poses/s" in out and "success 20/20" in out
+
+
+def test_bench_collision():
+    code, out, _ = _bob("bench", "collision", "--n", 50)
+    assert code == 0 and "in_collision: median" in out and "configurations/s" in out
+
+
+def test_bench_plan_without_or_with_ompl():
+    code, out, _ = _bob("bench", "plan", "--layouts", 1)
+    assert code == 0 and "bob_opt" in out and "success" in out
+
+
+def test_bench_timing_writes_tables_and_plots(tmp_path):
+    code, out, err = _bob("bench", "timing", "--random", 2, "--repeat", 1, "--out", tmp_path)
+    assert code == 0, err
+    assert "| toppra |" in out and "TOPP-RA, 20-via move" in out
+    for name in ("results.csv", "summary.md", "jerk_vs_duration.png", "profiles_pick_and_place.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    rows = (tmp_path / "results.csv").read_text().splitlines()
+    assert len(rows) == 1 + 6 * 6  # header, (4 shipped + 2 random) scenes x 6 methods
+    assert "bob bench timing [" in err  # the progress bar
+
+
+@pytest.mark.parametrize("args", [("bench", "timing", "--jobs", 0), ("bench", "ik", "--n", 0)])
+def test_bench_bad_options(args):
+    code, _, err = _bob(*args)
+    assert code == 2 and "must be >=" in err
