@@ -26,7 +26,7 @@ def via_arrays(max_vias: int = 10):
         lambda v: np.abs(np.diff(v, axis=0)).max() > 1e-3)
 
 
-property_settings = settings(max_examples=40, deadline=None,
+property_settings = settings(max_examples=40, deadline=None, derandomize=True,
                              suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -58,10 +58,11 @@ def test_limited_methods_hold_limits_at_1ms(vias):
     for method in LIMITED:
         traj = time_path(vias, method)
         assert_within_limits(traj, LIMITS, dt=1e-3, jerk=(method != "toppra"))
-        np.testing.assert_allclose(traj.position(traj.via_times), vias, atol=1e-9)
+        # the retimers merge vias within SAME_VIA (1e-6 rad) of the one before
+        np.testing.assert_allclose(traj.position(traj.via_times), vias, atol=2e-6)
         s = traj.sample([0.0, traj.duration])
         assert np.abs(s.velocity).max() < 1e-6
-        np.testing.assert_allclose(s.position, vias[[0, -1]], atol=1e-9)
+        np.testing.assert_allclose(s.position, vias[[0, -1]], atol=2e-6)
 
 
 @pytest.mark.parametrize("name", list(VIA_SETS))

@@ -34,9 +34,9 @@ def check_vias(vias, name: str = "vias") -> np.ndarray:
     return v
 
 
-def distinct_vias(vias: np.ndarray, tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
-    """Drop vias equal to their predecessor. Returns the distinct vias and, for every
-    original via, the index of its distinct twin."""
+def distinct_vias(vias: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Drop vias within ``tol`` [rad] of their predecessor. Returns the distinct vias and,
+    for every original via, the index of its distinct twin."""
     step = np.abs(np.diff(vias, axis=0)).max(axis=1)
     keep = np.concatenate([[True], step > tol])
     return vias[keep], np.cumsum(keep) - 1

@@ -34,15 +34,19 @@ log = logging.getLogger(__name__)
 GRID_SPACING = 0.05  # [rad] of joint-space path length per grid interval, at most
 MIN_PER_SEGMENT = 3  # grid intervals per via-to-via span, at least
 MIN_GRIDPOINTS = 50
+SAME_VIA = 1e-6  # [rad] vias closer than this are one (a spline knot there would blow up)
 _MARGIN = 0.999
 
 
 def path_parameter(vias: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cumulative chord length s [rad] at each via, and the indices of distinct vias."""
+    """Cumulative chord length s [rad] at each via, and the indices of distinct vias.
+
+    A via within ``SAME_VIA`` of the one before counts as that one: it gets its s."""
     step = np.linalg.norm(np.diff(vias, axis=0), axis=1)
-    keep = np.concatenate([[True], step > 1e-12])
-    s = np.concatenate([[0.0], np.cumsum(step)])
-    return s, np.flatnonzero(keep)
+    keep = np.concatenate([[True], step > SAME_VIA])
+    distinct = np.flatnonzero(keep)
+    s_distinct = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(vias[distinct], axis=0), axis=1))])
+    return s_distinct[np.cumsum(keep) - 1], distinct
 
 
 def gridpoints_for(s_via: np.ndarray, spacing: float = GRID_SPACING) -> np.ndarray:
