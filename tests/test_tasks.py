@@ -33,6 +33,15 @@ def test_shipped_task_plans_and_verifies(name):
         assert check.swept is None or check.swept.ok
 
 
+def test_pick_and_place_with_the_offset_gripper(tmp_path):
+    text = (TASKS / "pick_and_place.toml").read_text().replace('tool = "standard"', 'tool = "offset"', 1)
+    path = tmp_path / "offset.toml"
+    path.write_text(text)
+    plan = runner.plan_task(path)
+    assert plan.tool == "offset" and all(c.ok for c in plan.verification)
+    assert all(ph.world.tool.name == "offset" for ph in plan.phases)
+
+
 @pytest.mark.parametrize("timing", runner.RUN_TIMINGS)
 def test_every_timing_method_plans_pick_and_place(timing):
     plan = runner.plan_task(TASKS / "pick_and_place.toml", timing)
