@@ -46,3 +46,10 @@ def test_bench_timing_writes_tables_and_plots(tmp_path):
 def test_bench_bad_options(args):
     code, _, err = _bob(*args)
     assert code == 2 and "must be >=" in err
+
+
+def test_bench_bus():
+    code, out, err = _bob("bench", "bus", "--seconds", 0.5)
+    assert code == 0, err
+    assert "of the wire-limited 781 Hz" in out and "faster" in out
+    assert "feedforward PID" in out and "position mode" in out
