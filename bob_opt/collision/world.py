@@ -82,6 +82,13 @@ def _bvh(mesh: trimesh.Trimesh):
     return model
 
 
+def box_corners(mesh: trimesh.Trimesh) -> np.ndarray:
+    """The 8 corners of a mesh's axis-aligned bounding box, homogeneous, shape (8, 4)."""
+    lo, hi = mesh.bounds
+    return np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                     for z in (lo[2], hi[2])])
+
+
 class _Body:
     __slots__ = ("name", "frame", "offset", "obj", "corners", "moving")
 
@@ -93,9 +100,7 @@ class _Body:
         self.frame = frame
         self.offset = offset
         self.obj = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
-        lo, hi = mesh.bounds
-        self.corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                                 for z in (lo[2], hi[2])])
+        self.corners = box_corners(mesh)
         self.moving = moving
 
 
@@ -194,9 +199,7 @@ class CollisionWorld:
             names.add(obs.name)
             pose = finite_array(obs.pose, f"{obs.name}.pose")
             o = fcl.CollisionObject(_bvh(obs.mesh), fcl.Transform(pose[:3, :3], pose[:3, 3]))
-            lo, hi = obs.mesh.bounds
-            corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                                for z in (lo[2], hi[2])]) @ pose.T
+            corners = box_corners(obs.mesh) @ pose.T
             self._obstacles.append((obs.name, o, corners[:, :3].min(0), corners[:, :3].max(0)))
         if "table" in names:
             allowed_pairs.add(_pair("base", "table"))

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bob_opt.collision.world import Obstacle
+from bob_opt.collision.world import Obstacle, box_corners
 from bob_opt.errors import InputError
 from bob_opt.ik.closed_form import solve_closed_form
 from bob_opt.kinematics.planar import planar_arm
@@ -130,8 +130,7 @@ def object_bounds(obstacle: Obstacle, shoulder_height: float) -> tuple[float, fl
     """(r_lo, r_hi, h_lo, h_hi, theta_lo, theta_hi) of an obstacle's oriented bounding
     box corners; theta bounds around the object's own angle (Figure 6)."""
     lo, hi = obstacle.mesh.bounds
-    corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                        for z in (lo[2], hi[2])]) @ np.asarray(obstacle.pose).T
+    corners = box_corners(obstacle.mesh) @ np.asarray(obstacle.pose).T
     xyz = corners[:, :3]
     centre = xyz.mean(axis=0)
     r = np.hypot(xyz[:, 0], xyz[:, 1])

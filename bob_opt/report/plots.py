@@ -7,15 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from bob_opt.kinematics.forward import forward_kinematics
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from bob_opt.report.arm_plot import _pyplot
 
 
 def run_plots(out: Path, plan, samples: dict, records) -> list[Path]:
