@@ -29,7 +29,7 @@ import numpy as np
 from bob_opt.errors import BobError
 from bob_opt.model.arm_model import default_model
 from bob_opt.tasks.phases import Phase, Sequence
-from bob_opt.timing import JointLimits, motion_metrics, time_path
+from bob_opt.timing import JointLimits, motion_metrics
 from bob_opt.timing.heuristics import quintic_timing
 from bob_opt.timing.trajectory import hold
 
@@ -113,11 +113,10 @@ def plan_scene(scene: tuple) -> tuple[str, list[Phase] | None, str]:
 
 
 def _time(phase: Phase, method: str, limits: JointLimits):
-    if phase.kind == "hold" or np.abs(np.diff(phase.vias, axis=0)).max(initial=0.0) < 1e-9:
-        return None
-    if method in RAW:
-        return quintic_timing(phase.vias, method[len("quintic-"):], limits)
-    return time_path(phase.vias, method, limits)
+    """The phase timed by ``method`` (raw quintic heuristics), or None if it does not move."""
+    from bob_opt.tasks.runner import moves, time_phase
+
+    return time_phase(phase, method, limits, raw=method in RAW) if moves(phase) else None
 
 
 def evaluate(phases: list[Phase], method: str, with_clearance: bool = True) -> dict:

@@ -79,13 +79,19 @@ def load_task(path: str | Path, model: ArmModel) -> LoadedTask:
     return LoadedTask(kind, mod, spec, timing, start)
 
 
-def _time_phase(phase: Phase, method: str, limits: JointLimits) -> Trajectory:
-    if phase.kind == "hold":
-        return hold(phase.vias[0], phase.duration)
-    if len(phase.vias) < 2 or np.abs(np.diff(phase.vias, axis=0)).max() < 1e-9:
-        return hold(phase.vias[0], 0.05)
-    if method.startswith("quintic-"):
-        return quintic_timing(phase.vias, method[len("quintic-"):], limits, scale_to_limits=True)
+def moves(phase: Phase) -> bool:
+    """Whether the phase moves the arm (holds and zero-length paths do not)."""
+    return phase.kind != "hold" and np.abs(np.diff(phase.vias, axis=0)).max(initial=0.0) >= 1e-9
+
+
+def time_phase(phase: Phase, method: str, limits: JointLimits, raw: bool = False) -> Trajectory:
+    """A phase's trajectory by ``method``. The quintic heuristics are scaled to the
+    limits, as ``bob run`` executes them, unless ``raw`` (for comparing them as the BOB
+    report used them). A phase that does not move is a hold."""
+    if not moves(phase):
+        return hold(phase.vias[0], phase.duration if phase.kind == "hold" else 0.05)
+    if method.startswith("quintic-") and method != "quintic-scaled":
+        return quintic_timing(phase.vias, method[len("quintic-"):], limits, scale_to_limits=not raw)
     from bob_opt.timing import time_path
 
     return time_path(phase.vias, method, limits)
@@ -127,7 +133,7 @@ def plan_task(path: str | Path, timing: str | None = None, start_q=None,
     planning_time = time.perf_counter() - t0
     progress(f"planned {len(seq.phases)} phases in {planning_time:.2f} s; timing with {timing}")
     t1 = time.perf_counter()
-    trajectories = [_time_phase(ph, timing, limits) for ph in seq.phases]
+    trajectories = [time_phase(ph, timing, limits) for ph in seq.phases]
     timing_time = time.perf_counter() - t1
     progress("verifying limits and swept collisions of the timed trajectories")
     checks = []

@@ -34,7 +34,12 @@ def check_vias(vias, name: str = "vias") -> np.ndarray:
     return v
 
 
-def distinct_vias(vias: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+#: Vias closer than this [rad] (largest joint difference) to the one before count as
+#: that via: a spline knot between them would blow up the retimers.
+SAME_VIA = 1e-6
+
+
+def distinct_vias(vias: np.ndarray, tol: float = SAME_VIA) -> tuple[np.ndarray, np.ndarray]:
     """Drop vias within ``tol`` [rad] of their predecessor. Returns the distinct vias and,
     for every original via, the index of its distinct twin."""
     step = np.abs(np.diff(vias, axis=0)).max(axis=1)

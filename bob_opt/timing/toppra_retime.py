@@ -26,7 +26,7 @@ from scipy.interpolate import CubicSpline, PPoly
 from bob_opt.errors import InputError, TimingError
 from bob_opt.timing.limits import JointLimits
 from bob_opt.timing.metrics import limit_scale_factor
-from bob_opt.timing.quintic import check_vias
+from bob_opt.timing.quintic import SAME_VIA, check_vias, distinct_vias
 from bob_opt.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -34,19 +34,17 @@ log = logging.getLogger(__name__)
 GRID_SPACING = 0.05  # [rad] of joint-space path length per grid interval, at most
 MIN_PER_SEGMENT = 3  # grid intervals per via-to-via span, at least
 MIN_GRIDPOINTS = 50
-SAME_VIA = 1e-6  # [rad] vias closer than this are one (a spline knot there would blow up)
 _MARGIN = 0.999
 
 
 def path_parameter(vias: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cumulative chord length s [rad] at each via, and the indices of distinct vias.
 
-    A via within ``SAME_VIA`` of the one before counts as that one: it gets its s."""
-    step = np.linalg.norm(np.diff(vias, axis=0), axis=1)
-    keep = np.concatenate([[True], step > SAME_VIA])
-    distinct = np.flatnonzero(keep)
-    s_distinct = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(vias[distinct], axis=0), axis=1))])
-    return s_distinct[np.cumsum(keep) - 1], distinct
+    A via within ``SAME_VIA`` of the one before counts as that one (see
+    :func:`~bob_opt.timing.quintic.distinct_vias`): it gets its s."""
+    kept, twin = distinct_vias(vias, SAME_VIA)
+    s_distinct = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(kept, axis=0), axis=1))])
+    return s_distinct[twin], np.unique(twin, return_index=True)[1]
 
 
 def gridpoints_for(s_via: np.ndarray, spacing: float = GRID_SPACING) -> np.ndarray:
