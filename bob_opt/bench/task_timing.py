@@ -121,7 +121,7 @@ def _time(phase: Phase, method: str, limits: JointLimits):
 
 def evaluate(phases: list[Phase], method: str, with_clearance: bool = True) -> dict:
     """Whole-scene figures for one timing method (holds excluded)."""
-    from bob_opt.tasks.runner import _loop_schedule
+    from bob_opt.tasks.runner import via_schedule
     from bob_opt.verify import verify_trajectory
 
     limits = JointLimits.from_model()
@@ -151,7 +151,7 @@ def evaluate(phases: list[Phase], method: str, with_clearance: bool = True) -> d
         clear, collisions = math.inf, 0
         model = default_model()
         for ph, tr in timed:
-            loop = _loop_schedule(ph, tr) if ph.loop is not None else None
+            loop = via_schedule(tr, ph.loop) if ph.loop is not None else None
             res = verify_trajectory(tr, model, limits, ph.world, loop_angle=loop, dt=2e-3).swept
             clear = min(clear, res.min_clearance)
             collisions += not res.ok

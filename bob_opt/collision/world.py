@@ -90,10 +90,9 @@ def box_corners(mesh: trimesh.Trimesh) -> np.ndarray:
 
 
 class _Body:
-    __slots__ = ("name", "frame", "offset", "obj", "corners", "moving")
+    __slots__ = ("name", "frame", "offset", "obj", "corners")
 
-    def __init__(self, name: str, frame: int, offset: np.ndarray, mesh: trimesh.Trimesh,
-                 moving: bool) -> None:
+    def __init__(self, name: str, frame: int, offset: np.ndarray, mesh: trimesh.Trimesh) -> None:
         import fcl
 
         self.name = name
@@ -101,7 +100,6 @@ class _Body:
         self.offset = offset
         self.obj = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
         self.corners = box_corners(mesh)
-        self.moving = moving
 
 
 def _pair(a: str, b: str) -> frozenset:
@@ -149,9 +147,9 @@ class CollisionWorld:
         meshes = self._robot_meshes(mesh_dir)
         bodies: list[_Body] = []
         for k, name in enumerate(ROBOT_LINKS):
-            bodies.append(_Body(name, k, np.eye(4), meshes[f"robot/{name}.stl"], moving=k > 0))
+            bodies.append(_Body(name, k, np.eye(4), meshes[f"robot/{name}.stl"]))
         link4 = ROBOT_LINKS.index("link4")
-        bodies.append(_Body("tool", link4, np.eye(4), meshes[f"tools/{tool.name}.stl"], True))
+        bodies.append(_Body("tool", link4, np.eye(4), meshes[f"tools/{tool.name}.stl"]))
         allowed_pairs = {_pair(a, b) for a, b in zip(ROBOT_LINKS[:-1], ROBOT_LINKS[1:])}
         allowed_pairs |= {_pair("link4", "tool"), _pair("link3", "tool")}
         tool_parts = ["tool"]
@@ -166,7 +164,7 @@ class CollisionWorld:
             for label, sign in (("finger_left", 1.0), ("finger_right", -1.0)):
                 offset = np.eye(4)
                 offset[:3, 3] = sign * half * side
-                bodies.append(_Body(label, link4, offset, meshes[finger_key], True))
+                bodies.append(_Body(label, link4, offset, meshes[finger_key]))
                 tool_parts.append(label)
         loop_key = f"tools/{tool.name}_loop.stl"
         self._loop_index = None
@@ -174,7 +172,7 @@ class CollisionWorld:
             self._loop_tip = (np.linalg.inv(link4_home) @ home[tip_frame])[:3, 3]
             turn = self._loop_offset(np.asarray(buzzer_angle, dtype=float))
             self._loop_index = len(bodies)
-            bodies.append(_Body("buzzer_loop", link4, turn, meshes[loop_key], True))
+            bodies.append(_Body("buzzer_loop", link4, turn, meshes[loop_key]))
             tool_parts.append("buzzer_loop")
         for a, b in combinations(tool_parts + ["link4"], 2):
             allowed_pairs.add(_pair(a, b))
@@ -184,7 +182,7 @@ class CollisionWorld:
                 raise InputError("attached", f"name {attached.name!r} is taken by a robot body")
             tip = len(self._frame_names) - 1
             offset = finite_array(attached.tip_to_object, "attached.tip_to_object")
-            bodies.append(_Body(attached.name, tip, offset, attached.mesh, True))
+            bodies.append(_Body(attached.name, tip, offset, attached.mesh))
             for part in tool_parts:
                 allowed_pairs.add(_pair(part, attached.name))
         self._robot = bodies

@@ -183,9 +183,9 @@ class DynamixelBus:
     def _io(self, fn):
         try:
             return fn()
-        except (OSError, Exception) as exc:
-            if isinstance(exc, (BusError, HardwareError)):
-                raise
+        except (BusError, HardwareError):
+            raise
+        except Exception as exc:  # pyserial's SerialException, OSError from a vanished port
             raise BusError(f"port {self.config.port}: {type(exc).__name__}: {exc}") from None
 
     def open(self) -> "DynamixelBus":

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bob_opt.collision.swept import check_path, motion_radii
+from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import GoalInCollision, PlanningError, StartInCollision, UnreachableError
 from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
@@ -109,7 +109,6 @@ class Planner:
         self.world = world
         self.config = config or PlannerConfig()
         self.arm = planar_arm(world.model)
-        self._radii = motion_radii(world)
         held = 0.0
         if world.attached is not None:
             held = float(np.linalg.norm(world.attached.mesh.bounds, axis=1).max())

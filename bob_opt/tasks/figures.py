@@ -32,11 +32,12 @@ def executed(plan, records) -> dict:
             out["drawing_rms_deviation_mm"] = float(np.sqrt((d**2).mean()) * 1000)
     if plan.kind == "buzz_wire":
         from bob_opt.collision.swept import check_path
+        from bob_opt.tasks.runner import via_schedule
 
         worst = np.inf
-        for ph, rec in zip(plan.phases, records):
+        for ph, traj, rec in zip(plan.phases, plan.trajectories, records):
             if ph.loop is not None and len(rec.q):
-                loop = np.interp(rec.t, np.linspace(0, rec.duration, len(ph.loop)), ph.loop)
+                loop = via_schedule(traj, ph.loop)(rec.t)  # as it was commanded
                 res = check_path(ph.world, np.column_stack([rec.q, loop]))
                 worst = min(worst, res.min_clearance)
                 if not res.ok:

@@ -140,7 +140,7 @@ def plan_task(path: str | Path, timing: str | None = None, start_q=None,
     for ph, traj in zip(seq.phases, trajectories):
         loop = None
         if ph.loop is not None and ph.kind != "hold":
-            loop = _loop_schedule(ph, traj)
+            loop = via_schedule(traj, ph.loop)
         check = verify_trajectory(traj, model, limits, ph.world, loop_angle=loop)
         if not check.ok:
             raise PlanningError(f"{path}: {ph.name}: the {timing}-timed trajectory fails "
@@ -154,22 +154,21 @@ def plan_task(path: str | Path, timing: str | None = None, start_q=None,
                     trajectories, figures, planning_time, timing_time, checks)
 
 
-def _gripper_schedule(phase: Phase, traj: Trajectory):
+def via_schedule(traj: Trajectory, values) -> Callable:
+    """Per-via ``values`` as a function of time (vectorised), interpolated at the
+    trajectory's via times (evenly over its duration when the counts differ)."""
+    times = traj.via_times
+    if len(times) != len(values):
+        times = np.linspace(0.0, traj.duration, len(values))
+    return lambda t: np.interp(t, times, values)
+
+
+def _gripper_schedule(phase: Phase, traj: Trajectory) -> Callable:
     """The gripper servo goal [rad] over the phase: constant, or (buzzer) per via."""
     servo = phase.info.get("servo")
     if servo is None:
         return lambda t, g=phase.gripper: g
-    times = traj.via_times if len(traj.via_times) == len(servo) else np.linspace(0.0, traj.duration, len(servo))
-    return lambda t: float(np.interp(t, times, servo))
-
-
-def _loop_schedule(phase: Phase, traj: Trajectory):
-    """The buzzer loop angle as a function of time: interpolated at the via times."""
-    times = traj.via_times
-    loop = phase.loop
-    if len(times) != len(loop):
-        times = np.linspace(0.0, traj.duration, len(loop))
-    return lambda t: float(np.interp(t, times, loop))
+    return via_schedule(traj, servo)
 
 
 # ------------------------------------------------------------------ execution
@@ -225,11 +224,9 @@ def execute_plan(plan: TaskPlan, port: str | None = None, baud: int = 1_000_000,
     except BobError as exc:
         faults.append(str(exc))
         status = "fault"
+    finally:
         if emu is not None:
             emu.close()
-        return RunResult(plan, records, faults, status, True)
-    if emu is not None:
-        emu.close()
     return RunResult(plan, records, faults, status, True)
 
 

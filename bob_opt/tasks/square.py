@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bob_opt.errors import InputError, UnreachableError
+from bob_opt.errors import UnreachableError
 from bob_opt.ik.closed_form import ELBOWS, inverse_kinematics
 from bob_opt.model.arm_model import ArmModel, default_model
 from bob_opt.tasks.schema import Table, load_toml
@@ -85,8 +85,7 @@ def parse_square_task(root: Table, model: ArmModel | None = None) -> SquareTask:
 
 def load_square_task(path: str | Path, model: ArmModel | None = None) -> SquareTask:
     root = load_toml(path)
-    kind = root.string("kind", choices=("square",))
-    assert kind == "square"
+    root.string("kind", choices=("square",))
     task = parse_square_task(root, model)
     root.done()
     return task
@@ -114,7 +113,7 @@ def trace_squares(task: SquareTask, model: ArmModel | None = None) -> SquareTrac
 
 
 __all__ = ["PLANES", "Square", "SquareTask", "SquareTrace", "load_square_task",
-           "parse_square_task", "trace_squares", "InputError"]
+           "parse_square_task", "trace_squares"]
 
 
 parse = parse_square_task

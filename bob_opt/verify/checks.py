@@ -42,8 +42,8 @@ def verify_trajectory(traj: Trajectory, model: ArmModel, limits: JointLimits,
     """Check ``traj`` against the limits and, when ``world`` is given, for collisions.
 
     Args:
-        loop_angle: The buzzer loop angle [rad] as a function of time, for tools with a
-            loop (None keeps the world's fixed angle).
+        loop_angle: The buzzer loop angle [rad] as a vectorised function of time, for
+            tools with a loop (None keeps the world's fixed angle).
     """
     problems = []
     t = sample_times(traj.duration, dt)
@@ -61,7 +61,7 @@ def verify_trajectory(traj: Trajectory, model: ArmModel, limits: JointLimits,
     if world is not None:
         path = q
         if loop_angle is not None:
-            path = np.column_stack([q, np.vectorize(loop_angle)(t)])
+            path = np.column_stack([q, loop_angle(t)])
         swept = check_path(world, path, resolution)
         if not swept.ok:
             k = int(swept.contact_index)
