@@ -2,8 +2,21 @@
 
 from __future__ import annotations
 
+import struct
+
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware import protocol as p
+
+_UNSIGNED = {1: "<B", 2: "<H", 4: "<I"}
+_SIGNED = {1: "<b", 2: "<h", 4: "<i"}
+#: name -> (address, reader, writer, mask): struct-based access, the emulator's hot path.
+_ACCESS = {
+    item.name: (item.address,
+                struct.Struct((_SIGNED if item.signed else _UNSIGNED)[item.size]).unpack_from,
+                struct.Struct(_UNSIGNED[item.size]).pack_into,
+                (1 << (8 * item.size)) - 1)
+    for item in ct.ITEMS
+}
 
 
 class Servo:
@@ -24,11 +37,12 @@ class Servo:
         self.table[item.address:item.address + item.size] = p.le(value, item.size)
 
     def get(self, name: str) -> int:
-        item = ct.BY_NAME[name]
-        return p.from_le(self.table[item.address:item.address + item.size], item.signed)
+        address, read, _, _ = _ACCESS[name]
+        return read(self.table, address)[0]
 
     def set(self, name: str, value: int) -> None:
-        self._set(ct.BY_NAME[name], int(value))
+        address, _, write, mask = _ACCESS[name]
+        write(self.table, address, int(value) & mask)
 
     @property
     def id(self) -> int:

@@ -60,6 +60,13 @@ class ArmPhysics:
     """State and integration of the four joints and the gripper servo.
 
     Joint positions [rad], velocities [rad/s]; index 4 is the gripper servo.
+
+    Gravity is the gradient of the potential energy. Joint 1 turns about the vertical
+    and joints 2-4 about parallel horizontal axes, so every height in the arm is
+    ``c + sum_m A_m cos(S_m) + B_m sin(S_m)`` with ``S_m = sum_{j <= m} s_j q_j`` over
+    joints 2..m (``s_j`` = +-1, the axis's sense). The coefficients are fitted once from
+    the model's FK and checked exact; a step then costs a few sines, not a chain of
+    4x4 products (the emulator must answer the bus between steps).
     """
 
     def __init__(self, model: ArmModel, q0, motor: MotorParams | None = None,
@@ -84,60 +91,119 @@ class ArmPhysics:
         self._carrier = np.array([names.index(f) for _, _, f in LINK_MASSES])
         self._local = np.array([np.linalg.inv(home[f]) @ np.append(home[f][:3, 3] + com, 1.0)
                                 for _, com, f in LINK_MASSES])
-        # carried[j, i]: joint j moves mass i (the mass rides on frame >= j)
-        self._carried = (self._carrier[None, :] >= np.arange(4)[:, None]).astype(float)
-        self._carried_held = np.hstack([self._carried, np.ones((4, 1))])
+        self._sense, self._links_ab, self._tip_ab = self._fit_potential()
+        g = model.gripper
+        self._closing = float(np.sign(g.closed_position - g.open_position))
 
-    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
-        """Torque [N m] gravity puts on each joint about its axis, shape (4,)."""
+    # ------------------------------------------------------------------ gravity
+
+    def heights(self, q: np.ndarray) -> tuple[np.ndarray, float]:
+        """Heights [m] of the link COMs (3,) and of the tool tip, from the full FK."""
+        F = self._frames(np.asarray(q, dtype=float)[:4])
+        P = np.einsum("kij,kj->ki", F[self._carrier, :3, :], self._local)
+        return P[:, 2], float(F[4, 2, 3])
+
+    def _fit_potential(self):
+        """Per-joint axis sense and the (A_m, B_m) coefficients (m = joints 2..4) of the
+        link masses' potential height sum and of the tip's height, fitted from the FK."""
+        F0 = self._frames(np.zeros(4))
+        axes = F0[:4, :3, 2]
+        if abs(abs(axes[0, 2]) - 1.0) > 1e-9:
+            raise ValueError("the arm's gravity model needs joint 1 to turn about the vertical")
+        ref = axes[1]
+        sense = np.array([0.0] + [float(np.sign(ref @ a)) for a in axes[1:]])
+        if np.any(np.abs(np.abs(axes[1:] @ ref) - 1.0) > 1e-9) or abs(ref[2]) > 1e-9:
+            raise ValueError("the arm's gravity model needs joints 2-4 about parallel horizontal axes")
+        rng = np.random.default_rng(0)
+        Q = rng.uniform(-np.pi, np.pi, size=(64, 4))
+
+        def basis(q):
+            S = np.cumsum(sense[1:] * q[..., 1:4], axis=-1)
+            return np.concatenate([np.ones(q.shape[:-1] + (1,)), np.cos(S), np.sin(S)], axis=-1)
+
+        X = basis(Q)
+        zs = np.array([self.heights(q)[0] for q in Q])  # (64, 3)
+        zt = np.array([self.heights(q)[1] for q in Q])
+        # links: sum_i m_i z_i; the tip: z_tip (times the held mass at run time)
+        y_links = zs @ self._mass
+        coef_links, *_ = np.linalg.lstsq(X, y_links, rcond=None)
+        coef_tip, *_ = np.linalg.lstsq(X, zt, rcond=None)
+        worst = max(np.abs(X @ coef_links - y_links).max() / self._mass.sum(),
+                    np.abs(X @ coef_tip - zt).max())
+        if worst > 1e-9:
+            raise ValueError(f"the arm is not planar enough for its gravity model ({worst:.2e} m)")
+        split = lambda c: (tuple(c[1:4]), tuple(c[4:7]))  # noqa: E731
+        return tuple(sense), split(coef_links), split(coef_tip)
+
+    def gravity_torque(self, q) -> list[float]:
+        """Torque [N m] gravity puts on each joint about its axis (4,)."""
         if not self.gravity:
-            return np.zeros(4)
-        F = self._frames(q[:4])  # link1..link4, tip; joint j turns about F[j]'s z axis
-        P = np.einsum("kij,kj->ki", F[self._carrier, :3, :], self._local)  # (nm, 3) COMs
-        mass = self._mass.copy()
-        if self.held_mass > 0:
-            P = np.vstack([P, F[4, :3, 3]])
-            mass = np.append(mass, self.held_mass)
-            carried = self._carried_held
-        else:
-            carried = self._carried
-        D = P[None, :, :] - F[:, None, :3, 3][:4]  # (4, nm, 3)
-        A = F[:4, :3, 2]
-        # axis . (d x (0, 0, -m g)) = -m g (a_x d_y - a_y d_x)
-        lever = A[:, None, 0] * D[:, :, 1] - A[:, None, 1] * D[:, :, 0]
-        return (-G * mass[None, :] * lever * carried).sum(axis=1)
+            return [0.0, 0.0, 0.0, 0.0]
+        (a_l, b_l), (a_t, b_t) = self._links_ab, self._tip_ab
+        held = self.held_mass
+        sense = self._sense
+        s = 0.0
+        dv = [0.0, 0.0, 0.0]  # dV/dS_m / g
+        for m in range(3):
+            s += sense[m + 1] * float(q[m + 1])
+            c, sn = math.cos(s), math.sin(s)
+            a, b = a_l[m] + held * a_t[m], b_l[m] + held * b_t[m]
+            dv[m] = -a * sn + b * c
+        # dV/dq_j = s_j * sum_{m >= j} dV/dS_m; tau = -dV/dq
+        return [0.0,
+                -G * sense[1] * (dv[0] + dv[1] + dv[2]),
+                -G * sense[2] * (dv[1] + dv[2]),
+                -G * sense[3] * dv[2]]
+
+    # ------------------------------------------------------------------ integration
 
     def motor_torque(self, u: np.ndarray) -> np.ndarray:
         m = self.motor
         tau = m.stall_torque * (np.clip(u, -1.0, 1.0) - self.v / m.no_load_speed)
         return np.clip(tau, -m.stall_torque, m.stall_torque)
 
-    def step(self, dt: float, u: np.ndarray, torque_on: np.ndarray) -> None:
-        """Advance by ``dt`` [s] with PWM fractions ``u`` (5,); torque-off motors are free."""
+    def step(self, dt: float, u, torque_on) -> None:
+        """Advance by ``dt`` [s] with PWM fractions ``u`` (5,); torque-off motors are free.
+
+        Scalar Python on purpose: for five joints it is several times faster than
+        numpy's per-call overhead."""
         m = self.motor
-        tau = np.where(torque_on, self.motor_torque(u), 0.0)
-        tau[:4] += self.gravity_torque(self.q)
-        if self.friction:
-            moving = np.abs(self.v) > m.stiction_speed
-            drive = tau
-            # A motor with torque off is back-driven through the whole gear train.
-            hold = np.where(torque_on, m.stiction, m.backdrive_stiction)
-            stuck = ~moving & (np.abs(drive) <= hold)
-            fric = np.where(moving, m.coulomb * np.sign(self.v) + m.viscous * self.v,
-                            np.clip(drive, -hold, hold))
-            tau = tau - fric
-            self.v = np.where(stuck, 0.0, self.v)
-        acc = tau / self.inertia
-        self.v = self.v + acc * dt
-        self.q = self.q + self.v * dt
-        # hard stops: inelastic
-        low, high = self.q < self.lower, self.q > self.upper
-        self.q = np.clip(self.q, self.lower, self.upper)
-        self.v = np.where((low & (self.v < 0)) | (high & (self.v > 0)), 0.0, self.v)
-        if self.object_stop is not None:
-            g = self.model.gripper
-            closing = np.sign(g.closed_position - g.open_position)
-            if (self.q[4] - self.object_stop) * closing > 0:
-                self.q[4] = self.object_stop
-                if self.v[4] * closing > 0:
-                    self.v[4] = 0.0
+        stall, no_load = m.stall_torque, m.no_load_speed
+        grav = self.gravity_torque(self.q)
+        q, v = self.q.tolist(), self.v.tolist()
+        lower, upper, inertia = self.lower.tolist(), self.upper.tolist(), self.inertia.tolist()
+        for k in range(5):
+            vk = v[k]
+            on = bool(torque_on[k])
+            if on:
+                uk = min(1.0, max(-1.0, float(u[k])))
+                tau = min(stall, max(-stall, stall * (uk - vk / no_load)))
+            else:
+                tau = 0.0
+            if k < 4:
+                tau += grav[k]
+            if self.friction:
+                if abs(vk) > m.stiction_speed:
+                    tau -= math.copysign(m.coulomb, vk) + m.viscous * vk
+                else:
+                    hold = m.stiction if on else m.backdrive_stiction
+                    if abs(tau) <= hold:
+                        tau, vk = 0.0, 0.0  # static friction takes it all
+                    else:
+                        tau -= math.copysign(hold, tau)
+            vk += tau / inertia[k] * dt
+            qk = q[k] + vk * dt
+            # hard stops: inelastic
+            if qk < lower[k]:
+                qk = lower[k]
+                vk = max(vk, 0.0)
+            elif qk > upper[k]:
+                qk = upper[k]
+                vk = min(vk, 0.0)
+            q[k], v[k] = qk, vk
+        if self.object_stop is not None and (q[4] - self.object_stop) * self._closing > 0:
+            q[4] = self.object_stop
+            if v[4] * self._closing > 0:
+                v[4] = 0.0
+        self.q[:] = q
+        self.v[:] = v
