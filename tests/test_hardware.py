@@ -87,6 +87,39 @@ def test_every_instruction_round_trips(raw, emulator):
     assert ph.read1ByteTxRx(port, 14, 65)[0] == 0
 
 
+def test_replies_never_beat_the_wire(emulator):
+    """A sync write then a sync read, as one control cycle sends them: the last reply
+    cannot reach the host before every byte of the cycle has crossed the 1 Mbps bus."""
+    import serial
+
+    write = p.build_packet(p.BROADCAST_ID, p.SYNC_WRITE, bytes([104, 0, 4, 0])
+                           + b"".join(bytes([i, 0, 0, 0, 0]) for i in IDS[:4]))
+    read = p.build_packet(p.BROADCAST_ID, p.SYNC_READ, bytes([128, 0, 8, 0]) + bytes(IDS[:4]))
+    replies = 4 * (11 + 8)
+    wire = (len(write) + len(read) + replies) * 10 / 1_000_000
+    assert len(write) == 14 + 5 * 4 and len(read) == 14 + 4  # the bench's packet sizes
+    with serial.Serial(emulator.port, 1_000_000, timeout=0.1) as port:
+        elapsed = []
+        for _ in range(20):
+            port.reset_input_buffer()
+            t0 = time.perf_counter()
+            port.write(write + read)
+            got = b""
+            while len(got) < replies and time.perf_counter() - t0 < 0.1:
+                got += port.read(replies - len(got))
+            elapsed.append(time.perf_counter() - t0)
+            assert len(got) == replies
+            time.sleep(0.002)
+    assert min(elapsed) >= wire
+
+
+def test_physics_keeps_to_the_wall_clock_with_an_idle_host(emulator):
+    t_sim0, t0 = emulator.command("state")["t"], time.perf_counter()
+    time.sleep(0.2)
+    t_sim1, t1 = emulator.command("state")["t"], time.perf_counter()
+    assert abs((t_sim1 - t_sim0) - (t1 - t0)) < 0.01  # physics at most a few steps behind
+
+
 def test_eeprom_write_refused_with_torque_on(raw):
     port, ph = raw
     assert ph.write1ByteTxRx(port, 12, 64, 0)[0] == sdk.COMM_SUCCESS

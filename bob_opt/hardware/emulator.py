@@ -102,7 +102,7 @@ class EmulatedArm:
         self.parser = p.PacketParser()
         self.sim_time = 0.0
         self.bus_free = 0.0  # when the last scheduled byte has crossed the bus [s]
-        self.lateness: deque[float] = deque(maxlen=20_000)  # reply write - modelled arrival [s]
+        self.lateness: deque[float] = deque(maxlen=20_000)  # reply write - when it was due [s]
         # (t, address, length, {id: value}), the last 100 000 sync writes
         self.sync_writes: deque[tuple[float, int, int, dict]] = deque(maxlen=100_000)
         self.overload_at = dict(self.config.overload_at)
@@ -116,29 +116,33 @@ class EmulatedArm:
     def step_physics(self) -> None:
         dt = self.config.step
         units = self.model.servo
-        u = np.zeros(5)
-        torque = np.zeros(5, dtype=bool)
-        for k, i in enumerate(self.ids):
-            s = self.servos[i]
+        rad_per_tick, zero = units.rad_per_tick, units.zero_tick
+        per_unit = units.rad_s_per_velocity_unit
+        u = [0.0] * 5
+        torque = [False] * 5
+        servos = [self.servos[i] for i in self.ids]
+        for k, s in enumerate(servos):
             self._watchdog(s)
             torque[k] = s.torque_on
             if torque[k]:
                 u[k] = self._firmware(s, k, dt) / PWM_MAX
         self.physics.step(dt, u, torque)
         self.sim_time += dt
-        for k, i in enumerate(self.ids):
-            s = self.servos[i]
-            s.set("present_position", int(units.ticks_from_rad(self.physics.q[k])))
-            s.set("present_velocity", int(units.velocity_units_from_rad_s(self.physics.v[k])))
-            s.set("present_pwm", int(round(u[k] * PWM_MAX)))
-            s.set("moving", int(abs(self.physics.v[k]) > units.rad_s_per_velocity_unit * s.get("moving_threshold")))
-        for i, t in list(self.overload_at.items()):
-            if self.sim_time >= t:
-                self.servos[i].raise_fault(ct.HW_OVERLOAD)
-                del self.overload_at[i]
-        for i, t in list(self.silent_at.items()):
-            if self.sim_time >= t:
-                self.servos[i].silent = True
+        q, v = self.physics.q.tolist(), self.physics.v.tolist()
+        for k, s in enumerate(servos):
+            s.set("present_position", round(q[k] / rad_per_tick + zero))
+            s.set("present_velocity", round(v[k] / per_unit))
+            s.set("present_pwm", round(u[k] * PWM_MAX))
+            s.set("moving", abs(v[k]) > per_unit * s.get("moving_threshold"))
+        if self.overload_at:
+            for i, t in list(self.overload_at.items()):
+                if self.sim_time >= t:
+                    self.servos[i].raise_fault(ct.HW_OVERLOAD)
+                    del self.overload_at[i]
+        if self.silent_at:
+            for i, t in list(self.silent_at.items()):
+                if self.sim_time >= t:
+                    self.servos[i].silent = True
 
     def _watchdog(self, s: Servo) -> None:
         wd = s.get("bus_watchdog")
@@ -151,7 +155,7 @@ class EmulatedArm:
         units = self.model.servo
         mode = s.get("operating_mode")
         limit = s.get("pwm_limit")
-        v_units = self.physics.v[k] / units.rad_s_per_velocity_unit
+        v_units = float(self.physics.v[k]) / units.rad_s_per_velocity_unit
         if mode == ct.MODE_VELOCITY:
             err = s.get("goal_velocity") - v_units
             # The integral accumulates once per firmware tick, taken as 125 us: with the
@@ -164,7 +168,7 @@ class EmulatedArm:
         elif mode in (ct.MODE_POSITION, ct.MODE_CURRENT_POSITION, ct.MODE_EXTENDED_POSITION):
             goal = float(s.get("goal_position"))
             target = self._profile(s, goal, dt)
-            pos = self.physics.q[k] / units.rad_per_tick + units.zero_tick
+            pos = float(self.physics.q[k]) / units.rad_per_tick + units.zero_tick
             err = target - pos
             s.integral += err * dt * 1000.0
             pwm = (s.get("position_p_gain") / 128.0 * err
@@ -342,29 +346,60 @@ class EmulatedArm:
     # ------------------------------------------------------------------ serving
 
     def serve(self, fd: int, conn=None, stop_after: float | None = None) -> None:
-        """Serve the bus on ``fd`` (a pty master) until stopped (or the port vanishes)."""
+        """Serve the bus on ``fd`` (a pty master) until stopped (or the port vanishes).
+
+        Timing: the replies to an instruction are due at its arrival plus the wire times
+        (:meth:`handle`); the arrival is when the emulator saw the bytes, never earlier,
+        so the pseudo-terminal's own delivery delay (tens of microseconds each way) is
+        charged to the host, as an adapter's would be.
+
+        Scheduling: the emulator is one Python process, blind to the port while it steps
+        the physics. So physics steps go where they cannot delay a packet: while the
+        host waits for replies (protocol 2.0 is half duplex; the host sends nothing
+        then), in the room before the next reply is due. With no reply pending the host
+        may send at any moment: the port is polled for ``watch`` after each reply (a
+        host mid-cycle answers within that, and a sleeping reader wakes late), then
+        watched in ``select``. The physics steps then only once it has fallen
+        ``max_lag`` behind the wall clock (a host that stops asking for replies), so the
+        physics state is at most that old.
+        """
         t0 = time.perf_counter()
         clock = time.perf_counter
-        pending: list[tuple[float, bytes]] = []
+        pending: list[tuple[float, bytes]] = []  # (due, packet)
         step = self.config.step
         spin = 0.0003  # replies due sooner than this are waited for by spinning
-        quiet = 0.0  # when the port was last seen with nothing to read
+        watch = 0.001  # the port is polled for this long after each reply
+        max_lag = 4 * step
+        step_cost = 2e-4  # running estimate of one physics step's duration [s]
+        room = 1.5 * step_cost + 5e-5  # time before a reply's due time that a step needs
+        last_reply = -1.0
         while True:
             now = clock() - t0
             # Replies first, on time: spin for the last fraction of a millisecond.
             while pending and pending[0][0] - now < spin:
                 due, packet = pending[0]
+                if self.sim_time + step <= now and due - now > room:
+                    break  # a physics step fits first
                 while clock() - t0 < due:
                     pass
                 pending.pop(0)
+                self.lateness.append(clock() - t0 - due)
                 try:
                     os.write(fd, packet)
                 except OSError:
                     return
-                self.lateness.append(clock() - t0 - due)
-                now = clock() - t0
-            while self.sim_time + step <= now and not (pending and pending[0][0] - now < spin):
+                now = last_reply = clock() - t0
+            while self.sim_time + step <= now:
+                if pending:
+                    if pending[0][0] - now < room:
+                        break  # no room before the next reply
+                elif now - self.sim_time < max_lag:
+                    break  # keep watching the port
+                began = clock()
                 self.step_physics()
+                took = clock() - began
+                step_cost = 0.9 * step_cost + 0.1 * took if took < 4 * step_cost else step_cost
+                room = 1.5 * step_cost + 5e-5
                 now = clock() - t0
             if self.vanish_at is not None and self.sim_time >= self.vanish_at:
                 log.info("emulator: the port vanishes")
@@ -381,9 +416,12 @@ class EmulatedArm:
                     conn.send(exc)
             if stop_after is not None and now > stop_after:
                 return
-            next_event = self.sim_time + step
             if pending:
-                next_event = min(next_event, pending[0][0] - spin)
+                next_event = min(pending[0][0] - spin, max(self.sim_time + step, now))
+            elif now - last_reply < watch:
+                next_event = now  # poll
+            else:
+                next_event = self.sim_time + max_lag
             timeout = max(0.0, next_event - (clock() - t0))
             before = clock() - t0
             ready, _, _ = select.select([fd], [], [], min(timeout, 0.001))
@@ -394,17 +432,11 @@ class EmulatedArm:
                 except OSError:
                     return
                 if data:
-                    # Arrival time: when select woke for the bytes; or, if they were
-                    # already waiting, when the port was last seen empty, but no more than
-                    # one physics step's work (0.2 ms) before now -- so the emulator's own
-                    # work does not delay the replies, and a preempted emulator does not
-                    # answer early by more than that.
-                    arrival = after if after - before > 5e-5 else max(quiet, after - 2e-4)
+                    # Arrival: when select woke for the bytes, or, if they were already
+                    # waiting, when select was entered -- never earlier than they were.
+                    arrival = after if after - before > 1e-5 else before
                     pending.extend(self.handle(data, arrival))
                     pending.sort(key=lambda item: item[0])
-                quiet = clock() - t0
-            else:
-                quiet = after
 
 
 def open_pty() -> tuple[int, int, str]:
