@@ -20,7 +20,9 @@ Safety rules, enforced here and nowhere else:
 from __future__ import annotations
 
 import logging
+import os
 import select
+import struct
 import time
 from dataclasses import dataclass
 
@@ -33,6 +35,7 @@ from bob_opt.model.arm_model import ArmModel, default_model
 log = logging.getLogger(__name__)
 
 PRESENT_BLOCK = (128, 8)  # Present Velocity (4) + Present Position (4)
+_PRESENT = struct.Struct("<ii")
 
 
 @dataclass(frozen=True)
@@ -85,23 +88,42 @@ def _make_classes():
     sdk = _sdk()
 
     class Port(sdk.PortHandler):
-        """PortHandler with a configurable adapter latency in the reply timeout."""
+        """PortHandler with a configurable adapter latency in the reply timeout, and a
+        reply wait that polls only while the reply can be on the wire."""
 
         latency_ms = 16.0
+        _poll_until = 0.0
 
         def setPacketTimeout(self, packet_length):  # noqa: N802 (SDK name)
             self.packet_start_time = self.getCurrentTime()
-            self.packet_timeout = self.tx_time_per_byte * packet_length + 2 * self.latency_ms + 2.0
+            wire = self.tx_time_per_byte * packet_length  # [ms]
+            self.packet_timeout = wire + 2 * self.latency_ms + 2.0
+            self._poll_until = time.perf_counter() + (wire + 2.0) * 1e-3
 
         def readPort(self, length):  # noqa: N802 (SDK name)
-            """As the SDK's, but wait up to 0.2 ms for bytes instead of returning at
-            once: the SDK polls this in a loop, and sleeping in select rather than
-            spinning leaves the CPU to the other processes (the emulator among them)."""
+            """As the SDK's (which the SDK calls in a loop until the reply is in): poll
+            while the reply can still be on the wire (its wire time plus 2 ms), so it
+            is seen the moment it lands; after that, wait up to 0.2 ms in select
+            instead of returning at once, so a reply held up by an adapter's latency
+            timer (up to 16 ms) does not cost a core spinning."""
             data = self.ser.read(length)
-            if not data:
+            if not data and time.perf_counter() > self._poll_until:
                 select.select([self.ser.fileno()], [], [], 0.0002)
                 data = self.ser.read(length)
             return data
+
+        def writePort(self, packet):  # noqa: N802 (SDK name)
+            """As the SDK's (pyserial's write), less pyserial's per-write select and
+            byte-by-byte copy; waits for the port to take any remainder."""
+            data = bytes(packet)
+            fd = self.ser.fd
+            written = 0
+            while written < len(data):
+                try:
+                    written += os.write(fd, data[written:])
+                except BlockingIOError:
+                    select.select([], [fd], [], 0.01)
+            return written
 
     class SyncRead(sdk.GroupSyncRead):
         """GroupSyncRead that reads every servo's reply even after one fails, and keeps
@@ -242,9 +264,9 @@ class DynamixelBus:
             self._alerts()
             ok = [self._read.isAvailable(i, *PRESENT_BLOCK) for i in self.joint_ids]
             if all(ok):
-                raw = [bytes(self._read.data_dict[i]) for i in self.joint_ids]
-                vel = [int.from_bytes(b[0:4], "little", signed=True) for b in raw]
-                ticks = [int.from_bytes(b[4:8], "little", signed=True) for b in raw]
+                raw = [_PRESENT.unpack(bytes(self._read.data_dict[i])) for i in self.joint_ids]
+                vel = [r[0] for r in raw]
+                ticks = [r[1] for r in raw]
                 state = BusState(self.units.rad_from_ticks(ticks),
                                  self.units.rad_s_from_velocity_units(vel), now, False)
                 self._last_good, self._fail_since = state, None
@@ -280,31 +302,29 @@ class DynamixelBus:
                                     f"(Hardware Error Status {value:#04x}); stopped the arm",
                                     dxl_id, value, names)
 
+    def _sync_write(self, group, values: list[int], what: str) -> None:
+        """One sync write of a 4-byte item to the joints (``values`` in servo units)."""
+        for dxl_id, u in zip(self.joint_ids, values):
+            data = list((u & 0xFFFFFFFF).to_bytes(4, "little"))
+            if not group.changeParam(dxl_id, data):
+                group.addParam(dxl_id, data)
+        result = self._io(group.txPacket)
+        if result != self._sdk.COMM_SUCCESS:
+            raise BusError(f"sync write of {what} failed: {self._text(result)}", None,
+                           self._text(result))
+
     def write_velocities(self, v) -> None:
         """Goal Velocity [rad/s] for the four joints, in one sync write."""
         per_unit = self.units.rad_s_per_velocity_unit
         limit = self._velocity_limit_units
-        write = self._write
-        for dxl_id, value in zip(self.joint_ids, np.asarray(v, dtype=float).tolist()):
-            u = max(-limit, min(limit, int(round(value / per_unit))))
-            data = list((u & 0xFFFFFFFF).to_bytes(4, "little"))
-            if not write.changeParam(dxl_id, data):
-                write.addParam(dxl_id, data)
-        result = self._io(write.txPacket)
-        if result != self._sdk.COMM_SUCCESS:
-            raise BusError(f"sync write of goal velocities failed: {self._text(result)}", None,
-                           self._text(result))
+        units = [max(-limit, min(limit, round(value / per_unit)))
+                 for value in np.asarray(v, dtype=float).tolist()]
+        self._sync_write(self._write, units, "goal velocities")
 
     def write_positions(self, q) -> None:
         """Goal Position [rad] for the four joints in one sync write (position mode)."""
-        for dxl_id, ticks in zip(self.joint_ids, self.units.ticks_from_rad(np.asarray(q, float)).tolist()):
-            data = list((int(ticks) & 0xFFFFFFFF).to_bytes(4, "little"))
-            if not self._write_pos.changeParam(dxl_id, data):
-                self._write_pos.addParam(dxl_id, data)
-        result = self._io(self._write_pos.txPacket)
-        if result != self._sdk.COMM_SUCCESS:
-            raise BusError(f"sync write of goal positions failed: {self._text(result)}", None,
-                           self._text(result))
+        ticks = self.units.ticks_from_rad(np.asarray(q, float)).tolist()
+        self._sync_write(self._write_pos, ticks, "goal positions")
 
     def write_gripper(self, position: float) -> None:
         """Goal Position [rad] of the gripper servo (written only when it changes)."""
