@@ -159,6 +159,32 @@ def test_startup_configures_the_servos():
         assert all(regs[i][64] == 1 for i in IDS)  # torque held by default
 
 
+def test_wire_limits_count_the_bytes_the_sdk_really_moves():
+    """The bench's wire-limited rates, the denominators of its loop-rate figures, from
+    the bytes the bus actually writes and reads in a cycle."""
+    from bob_opt.bench.bus_bench import seed_cycle, seed_wire_limited_rate, wire_limited_rate
+
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        moved = [0]
+        write, read = bus.port.writePort, bus.port.readPort
+        bus.port.writePort = lambda packet: moved.__setitem__(0, moved[0] + len(packet)) or write(packet)
+
+        def counting_read(length):
+            data = read(length)
+            moved[0] += len(data)
+            return data
+
+        bus.port.readPort = counting_read
+        bus.read_state()
+        bus.write_velocities([0.0] * 4)
+        assert moved[0] * 10 == pytest.approx(1_000_000 / wire_limited_rate(4, 1_000_000))
+        moved[0] = 0
+        seed_cycle(bus)
+        assert moved[0] * 10 == pytest.approx(1_000_000 / seed_wire_limited_rate(4, 1_000_000))
+        bus.close()
+
+
 def test_release_on_close():
     with EmulatorProcess() as emu:
         _bus(emu, torque_on_close="release").close()

@@ -22,6 +22,14 @@ def wire_limited_rate(n_servos: int, baud: int) -> float:
     return baud / (10.0 * n_bytes)
 
 
+def seed_wire_limited_rate(n_servos: int, baud: int) -> float:
+    """The same for the BOB report's loop: per servo a read of Present Position and of
+    Present Velocity (14 bytes out, 15 back each) and a write of Goal Velocity (16 out,
+    11 back)."""
+    n_bytes = n_servos * (2 * (14 + 15) + (16 + 11))
+    return baud / (10.0 * n_bytes)
+
+
 def _sync_loop(bus: DynamixelBus, seconds: float) -> float:
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -31,15 +39,20 @@ def _sync_loop(bus: DynamixelBus, seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def _seed_loop(bus: DynamixelBus, seconds: float) -> float:
-    """The BOB report's way: a separate read or write per servo and item (12 per cycle)."""
+def seed_cycle(bus: DynamixelBus) -> None:
+    """One cycle the BOB report's way: a separate read or write per servo and item."""
     ph, port = bus.packet, bus.port
+    for dxl_id in bus.joint_ids:
+        ph.read4ByteTxRx(port, dxl_id, 132)
+        ph.read4ByteTxRx(port, dxl_id, 128)
+        ph.write4ByteTxRx(port, dxl_id, 104, 0)
+
+
+def _seed_loop(bus: DynamixelBus, seconds: float) -> float:
+    """The BOB report's loop (12 transactions per cycle), cycles per second."""
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        for dxl_id in bus.joint_ids:
-            ph.read4ByteTxRx(port, dxl_id, 132)
-            ph.read4ByteTxRx(port, dxl_id, 128)
-            ph.write4ByteTxRx(port, dxl_id, 104, 0)
+        seed_cycle(bus)
         n += 1
     return n / (time.perf_counter() - t0)
 
@@ -69,11 +82,13 @@ def run(seconds: float = 5.0, echo=print) -> dict:
         echo(f"{baud / 1e6:.0f} Mbps, 4 joints, {where}: sync loop {rate:.0f} Hz (median of 5 "
              f"windows, {min(windows):.0f}-{max(windows):.0f}) = "
              f"{rate / limit:.0%} of the wire-limited {limit:.0f} Hz"
-             f"{' (target >= 80 %)' if latency == 0 else ''}; emulator reply timing error "
+             f"{' (target >= 80 %)' if (baud, latency) == (1_000_000, 0.0) else ''}; emulator reply timing error "
              f"median {late['median'] * 1e6:.0f} us, p95 {late['p95'] * 1e6:.0f} us")
         if seed is not None:
+            wire_ratio = limit / seed_wire_limited_rate(4, baud)
             echo(f"  the BOB report's loop (12 separate reads/writes per cycle): {seed:.0f} Hz; "
-                 f"the sync loop is {rate / seed:.1f}x faster (target >= 3x)")
+                 f"the sync loop is {rate / seed:.1f}x faster (target >= 3x; the wire alone "
+                 f"allows {wire_ratio:.2f}x, the rest is per-transaction overhead)")
     modes = [
         ("feedforward PID", ExecutorConfig(), ct.MODE_VELOCITY, False),
         ("feedforward only", ExecutorConfig(gains=PIDGains(kp=(0.0,) * 4, ki=(0.0,) * 4),

@@ -423,6 +423,8 @@ class EmulatedArm:
             else:
                 next_event = self.sim_time + max_lag
             timeout = max(0.0, next_event - (clock() - t0))
+            if timeout <= 0.0:
+                os.sched_yield()  # polling: let the kernel's pty work run on this core
             before = clock() - t0
             ready, _, _ = select.select([fd], [], [], min(timeout, 0.001))
             after = clock() - t0
