@@ -359,9 +359,8 @@ class EmulatedArm:
         then), in the room before the next reply is due. With no reply pending the host
         may send at any moment: the port is polled for ``watch`` after each reply (a
         host mid-cycle answers within that, and a sleeping reader wakes late), then
-        watched in ``select``. The physics steps then only once it has fallen
-        ``max_lag`` behind the wall clock (a host that stops asking for replies), so the
-        physics state is at most that old.
+        watched in ``select``. Whatever the traffic, the physics steps once it has
+        fallen ``max_lag`` behind the wall clock, so its state is at most that old.
         """
         t0 = time.perf_counter()
         clock = time.perf_counter
@@ -390,11 +389,11 @@ class EmulatedArm:
                     return
                 now = last_reply = clock() - t0
             while self.sim_time + step <= now:
-                if pending:
+                if now - self.sim_time < max_lag:
+                    if not pending:
+                        break  # keep watching the port
                     if pending[0][0] - now < room:
                         break  # no room before the next reply
-                elif now - self.sim_time < max_lag:
-                    break  # keep watching the port
                 began = clock()
                 self.step_physics()
                 took = clock() - began
