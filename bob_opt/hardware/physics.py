@@ -132,8 +132,10 @@ class ArmPhysics:
                     np.abs(X @ coef_tip - zt).max())
         if worst > 1e-9:
             raise ValueError(f"the arm is not planar enough for its gravity model ({worst:.2e} m)")
-        split = lambda c: (tuple(c[1:4]), tuple(c[4:7]))  # noqa: E731
-        return tuple(sense), split(coef_links), split(coef_tip)
+        def cos_sin(c):  # (A_2..A_4), (B_2..B_4)
+            return tuple(c[1:4]), tuple(c[4:7])
+
+        return tuple(sense), cos_sin(coef_links), cos_sin(coef_tip)
 
     def gravity_torque(self, q) -> list[float]:
         """Torque [N m] gravity puts on each joint about its axis (4,)."""
@@ -156,11 +158,6 @@ class ArmPhysics:
                 -G * sense[3] * dv[2]]
 
     # ------------------------------------------------------------------ integration
-
-    def motor_torque(self, u: np.ndarray) -> np.ndarray:
-        m = self.motor
-        tau = m.stall_torque * (np.clip(u, -1.0, 1.0) - self.v / m.no_load_speed)
-        return np.clip(tau, -m.stall_torque, m.stall_torque)
 
     def step(self, dt: float, u, torque_on) -> None:
         """Advance by ``dt`` [s] with PWM fractions ``u`` (5,); torque-off motors are free.
