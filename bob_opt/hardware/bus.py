@@ -116,7 +116,9 @@ def _make_classes():
             """As the SDK's (pyserial's write), less pyserial's per-write select and
             byte-by-byte copy; waits for the port to take any remainder."""
             data = bytes(packet)
-            fd = self.ser.fd
+            fd = getattr(self.ser, "fd", None)
+            if fd is None:  # not a POSIX serial port: pyserial's own write
+                return self.ser.write(data)
             written = 0
             while written < len(data):
                 try:
