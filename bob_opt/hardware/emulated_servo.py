@@ -25,16 +25,13 @@ class Servo:
     def __init__(self, dxl_id: int) -> None:
         self.table = bytearray(ct.TABLE_SIZE)
         for item in ct.ITEMS:
-            self._set(item, item.default)
-        self._set(ct.BY_NAME["id"], dxl_id)
+            self.set(item.name, item.default)
+        self.set("id", dxl_id)
         self.integral = 0.0
         self.profile_pos: float | None = None
         self.profile_vel = 0.0
         self.last_packet = 0.0
         self.silent = False
-
-    def _set(self, item: ct.Item, value: int) -> None:
-        self.table[item.address:item.address + item.size] = p.le(value, item.size)
 
     def get(self, name: str) -> int:
         address, read, _, _ = _ACCESS[name]

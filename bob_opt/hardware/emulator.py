@@ -89,6 +89,7 @@ class EmulatedArm:
         self.model = model or default_model()
         self.ids = [j.servo_id for j in self.model.joints] + [self.model.gripper.servo_id]
         self.servos = {i: Servo(i) for i in self.ids}
+        self._servo_list = [self.servos[i] for i in self.ids]  # in physics order
         g = self.model.gripper
         q0 = list(self.config.q0) + [g.open_position]
         self.physics = ArmPhysics(self.model, q0, gravity=self.config.gravity,
@@ -120,7 +121,7 @@ class EmulatedArm:
         per_unit = units.rad_s_per_velocity_unit
         u = [0.0] * 5
         torque = [False] * 5
-        servos = [self.servos[i] for i in self.ids]
+        servos = self._servo_list
         for k, s in enumerate(servos):
             self._watchdog(s)
             torque[k] = s.torque_on

@@ -77,9 +77,10 @@ class ArmPhysics:
         self.friction = friction
         self.q = np.array(q0, dtype=float)
         self.v = np.zeros(5)
-        self.lower = np.append(model.lower, min(model.gripper.closed_position, model.gripper.open_position) - 0.1)
-        self.upper = np.append(model.upper, max(model.gripper.closed_position, model.gripper.open_position) + 0.1)
-        self.inertia = np.array([self.motor.inertia] * 4 + [self.motor.inertia * 0.5])
+        # per joint and the gripper, as lists: the step is scalar Python
+        self.lower = model.lower.tolist() + [min(model.gripper.closed_position, model.gripper.open_position) - 0.1]
+        self.upper = model.upper.tolist() + [max(model.gripper.closed_position, model.gripper.open_position) + 0.1]
+        self.inertia = [self.motor.inertia] * 4 + [self.motor.inertia * 0.5]
         self.held_mass = 0.0
         self.object_stop: float | None = None  # gripper position where the fingers meet an object
         tool = model.tool_names[0]
@@ -122,8 +123,9 @@ class ArmPhysics:
             return np.concatenate([np.ones(q.shape[:-1] + (1,)), np.cos(S), np.sin(S)], axis=-1)
 
         X = basis(Q)
-        zs = np.array([self.heights(q)[0] for q in Q])  # (64, 3)
-        zt = np.array([self.heights(q)[1] for q in Q])
+        z = [self.heights(q) for q in Q]
+        zs = np.array([links for links, _ in z])  # (64, 3)
+        zt = np.array([tip for _, tip in z])
         # links: sum_i m_i z_i; the tip: z_tip (times the held mass at run time)
         y_links = zs @ self._mass
         coef_links, *_ = np.linalg.lstsq(X, y_links, rcond=None)
@@ -168,7 +170,7 @@ class ArmPhysics:
         stall, no_load = m.stall_torque, m.no_load_speed
         grav = self.gravity_torque(self.q)
         q, v = self.q.tolist(), self.v.tolist()
-        lower, upper, inertia = self.lower.tolist(), self.upper.tolist(), self.inertia.tolist()
+        lower, upper, inertia = self.lower, self.upper, self.inertia
         for k in range(5):
             vk = v[k]
             on = bool(torque_on[k])
