@@ -41,13 +41,18 @@ def generate(model: ArmModel | None = None) -> dict[str, trimesh.Trimesh]:
     return out
 
 
+def _stl_files(model: ArmModel | None = None) -> dict[str, bytes]:
+    """A fresh generation, as STL bytes per path relative to the mesh directory."""
+    return {rel: trimesh.exchange.stl.export_stl(mesh) for rel, mesh in generate(model).items()}
+
+
 def write_meshes(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[Path]:
     directory = Path(directory)
     written = []
-    for rel, mesh in generate(model).items():
+    for rel, data in _stl_files(model).items():
         path = directory / rel
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(trimesh.exchange.stl.export_stl(mesh))
+        path.write_bytes(data)
         written.append(path)
     return written
 
@@ -73,9 +78,8 @@ def stale_files(directory: str | Path = MESH_DIR, model: ArmModel | None = None)
     """Files in ``directory`` that differ from a fresh generation (or are missing)."""
     directory = Path(directory)
     stale = []
-    for rel, mesh in generate(model).items():
+    for rel, fresh in _stl_files(model).items():
         path = directory / rel
-        fresh = trimesh.exchange.stl.export_stl(mesh)
         if not path.is_file() or path.read_bytes() != fresh:
             stale.append(rel)
     return stale
