@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from bob_opt.errors import BobError, InputError
+from bob_opt.errors import EXIT_EXECUTION, EXIT_OUT_OF_TOLERANCE, BobError, InputError
 
 log = logging.getLogger("bob_opt")
 
@@ -26,6 +26,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--port", default=None, help="serial device of the real arm "
                      "(default: the emulated arm)")
     run.add_argument("--baud", type=int, default=1_000_000)
+    run.add_argument("--realtime", action="store_true", help="run the emulated arm against "
+                     "the wall clock instead of its simulated clock (to measure the loop)")
     run.add_argument("--plan-only", action="store_true", help="plan and verify, do not move")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
 
@@ -87,24 +89,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.plan_only:
         result = RunResult(plan, [], [], "planned", False)
     else:
-        result = execute_plan(plan, args.port, args.baud, progress=progress)
+        result = execute_plan(plan, args.port, args.baud, progress=progress,
+                              realtime=args.realtime)
     report = summary(result)
     from bob_opt.report.writer import write_outputs
 
-    if plan.kind in ("drawing", "buzz_wire") and result.records:
-        from bob_opt.tasks import figures as task_figures
-
-        report["task_figures"].update(task_figures.executed(plan, result.records))
     written = write_outputs(args.out, report, plan, result.records)
     line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "
             f"({plan.timing}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
     if result.records:
         line += (f", loop {report.get('loop_rate_hz') or 0:.0f} Hz, tracking RMS "
                  f"{max(report['tracking_rms_deg']):.2f} deg")
+        factor = report["wall_clock"]["realtime_factor"]
+        if result.clock == "simulated" and factor:
+            line += f"; {result.motion_time:.1f} s simulated in {result.wall_time:.1f} s ({factor:.1f}x real time)"
     print(f"{line}; wrote {len(written)} files into {args.out}")
-    if result.status == "fault":
+    if report["status"] == "fault":
         print(f"bob: error: {result.faults[0]}", file=sys.stderr)
-        return 4
+        return EXIT_EXECUTION
+    if report["status"] == "out_of_tolerance":
+        print(f"bob: error: out of tolerance: {report['out_of_tolerance'][0]}", file=sys.stderr)
+        return EXIT_OUT_OF_TOLERANCE
     return 0
 
 
@@ -128,13 +133,13 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_emulator(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from bob_opt.hardware.emulator import EmulatorConfig
-    from bob_opt.hardware.emulator_process import serve_forever
+    from bob_opt.emulator import EmulatorConfig
+    from bob_opt.emulator.process import serve_forever
 
-    print("emulated OpenMANIPULATOR-X (servos 11-15) on the port below; Ctrl-C stops it",
-          file=sys.stderr)
+    print("emulated OpenMANIPULATOR-X (servos 11-15, real time) on the port below; Ctrl-C "
+          "stops it", file=sys.stderr)
     try:
-        serve_forever(replace(EmulatorConfig(), baud=args.baud),
+        serve_forever(replace(EmulatorConfig(realtime=True), baud=args.baud),
                       announce=lambda path: print(path, flush=True))
     except KeyboardInterrupt:
         pass

@@ -5,7 +5,9 @@ each one into a single line on stderr and the exit code in :attr:`BobError.exit_
 
 * 2 -- bad input (a task file, an argument, a model file);
 * 3 -- unreachable target or planning failure;
-* 4 -- execution fault (bus, hardware, tracking).
+* 4 -- execution fault (bus, hardware, tracking);
+* 5 -- the run completed but broke one of the task's own tolerances (``bob run``'s
+  status ``out_of_tolerance``; not an exception).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 EXIT_BAD_INPUT = 2
 EXIT_UNREACHABLE = 3
 EXIT_EXECUTION = 4
+EXIT_OUT_OF_TOLERANCE = 5
 
 
 class BobError(Exception):
@@ -165,6 +168,7 @@ __all__ = [
     "BobError",
     "EXIT_BAD_INPUT",
     "EXIT_EXECUTION",
+    "EXIT_OUT_OF_TOLERANCE",
     "EXIT_UNREACHABLE",
     "ExecutionError",
     "GoalInCollision",

@@ -5,8 +5,8 @@ import pytest
 
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware import protocol as p
-from bob_opt.hardware.emulated_servo import Servo
-from bob_opt.hardware.physics import G, LINK_MASSES, ArmPhysics
+from bob_opt.emulator.servo import Servo
+from bob_opt.emulator.physics import G, LINK_MASSES, ArmPhysics
 from bob_opt.model.arm_model import default_model
 
 

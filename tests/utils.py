@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import subprocess
+import sys
+
 import numpy as np
 
 
@@ -30,3 +34,16 @@ def one_sided(traj, t: np.ndarray, order: int):
         before = before * h[:, None] + coeff[idx - 1]
     after = c[-1][idx]
     return before, after
+
+
+@contextlib.contextmanager
+def cpu_load(n: int = 2):
+    """``n`` CPU-bound competitor processes for the duration of the block."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for proc in procs:
+            proc.kill()
+        for proc in procs:
+            proc.wait()

@@ -10,8 +10,8 @@ import numpy as np
 from bob_opt.control import ExecutorConfig, PIDGains, execute
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
-from bob_opt.hardware.emulator import EmulatorConfig
-from bob_opt.hardware.emulator_process import EmulatorProcess
+from bob_opt.emulator import EmulatorConfig
+from bob_opt.emulator.process import EmulatorProcess
 from bob_opt.timing import time_path
 
 
@@ -22,7 +22,7 @@ def wire_limited_rate(n_servos: int, baud: int) -> float:
     return baud / (10.0 * n_bytes)
 
 
-def seed_wire_limited_rate(n_servos: int, baud: int) -> float:
+def report_wire_limited_rate(n_servos: int, baud: int) -> float:
     """The same for the BOB report's loop: per servo a read of Present Position and of
     Present Velocity (14 bytes out, 15 back each) and a write of Goal Velocity (16 out,
     11 back)."""
@@ -39,7 +39,7 @@ def _sync_loop(bus: DynamixelBus, seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def seed_cycle(bus: DynamixelBus) -> None:
+def report_cycle(bus: DynamixelBus) -> None:
     """One cycle the BOB report's way: a separate read or write per servo and item."""
     ph, port = bus.packet, bus.port
     for dxl_id in bus.joint_ids:
@@ -48,11 +48,11 @@ def seed_cycle(bus: DynamixelBus) -> None:
         ph.write4ByteTxRx(port, dxl_id, 104, 0)
 
 
-def _seed_loop(bus: DynamixelBus, seconds: float) -> float:
+def _report_loop(bus: DynamixelBus, seconds: float) -> float:
     """The BOB report's loop (12 transactions per cycle), cycles per second."""
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        seed_cycle(bus)
+        report_cycle(bus)
         n += 1
     return n / (time.perf_counter() - t0)
 
@@ -66,17 +66,17 @@ def run(seconds: float = 5.0, echo=print) -> dict:
     figures: dict = {}
     for baud, latency in ((1_000_000, 0.0), (3_000_000, 0.0), (1_000_000, 0.001)):
         limit = wire_limited_rate(4, baud)
-        with EmulatorProcess(EmulatorConfig(baud=baud, adapter_latency=latency)) as emu:
+        with EmulatorProcess(EmulatorConfig(baud=baud, adapter_latency=latency, realtime=True)) as emu:
             bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003 + latency)).open()
             _sync_loop(bus, 0.2)
             # five windows: the median, so that one scheduling hiccup does not decide it
             windows = [_sync_loop(bus, seconds / 5) for _ in range(5)]
             rate = float(np.median(windows))
-            seed = float(np.median([_seed_loop(bus, seconds / 5) for _ in range(5)])) \
+            report = float(np.median([_report_loop(bus, seconds / 5) for _ in range(5)])) \
                 if baud == 1_000_000 else None
             late = emu.command("lateness")
             bus.close()
-        figures[(baud, latency)] = {"sync_hz": rate, "limit_hz": limit, "seed_hz": seed}
+        figures[(baud, latency)] = {"sync_hz": rate, "limit_hz": limit, "report_hz": report}
         where = ("wire only" if latency == 0 else
                  f"with a {latency * 1e3:.0f} ms USB adapter latency per reply")
         echo(f"{baud / 1e6:.0f} Mbps, 4 joints, {where}: sync loop {rate:.0f} Hz (median of 5 "
@@ -84,10 +84,10 @@ def run(seconds: float = 5.0, echo=print) -> dict:
              f"{rate / limit:.0%} of the wire-limited {limit:.0f} Hz"
              f"{' (target >= 80 %)' if (baud, latency) == (1_000_000, 0.0) else ''}; emulator reply timing error "
              f"median {late['median'] * 1e6:.0f} us, p95 {late['p95'] * 1e6:.0f} us")
-        if seed is not None:
-            wire_ratio = limit / seed_wire_limited_rate(4, baud)
-            echo(f"  the BOB report's loop (12 separate reads/writes per cycle): {seed:.0f} Hz; "
-                 f"the sync loop is {rate / seed:.1f}x faster (target >= 3x; the wire alone "
+        if report is not None:
+            wire_ratio = limit / report_wire_limited_rate(4, baud)
+            echo(f"  the BOB report's loop (12 separate reads/writes per cycle): {report:.0f} Hz; "
+                 f"the sync loop is {rate / report:.1f}x faster (target >= 3x; the wire alone "
                  f"allows {wire_ratio:.2f}x, the rest is per-transaction overhead)")
     modes = [
         ("feedforward PID", ExecutorConfig(), ct.MODE_VELOCITY, False),
@@ -97,7 +97,7 @@ def run(seconds: float = 5.0, echo=print) -> dict:
     ]
     echo("tracking a 2 s reference move (Ruckig-timed, 4 vias) with gravity:")
     for name, cfg, mode, stream in modes:
-        with EmulatorProcess() as emu:
+        with EmulatorProcess(EmulatorConfig(realtime=True)) as emu:
             bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode)).open()
             traj = reference_move(bus.read_state().q)
             rec = execute(bus, traj, cfg, position_mode=stream)

@@ -19,13 +19,15 @@ manager do it:
 * goal tolerance: after the end, |e| must fall below it within ``settle_time``;
 * execution time limit: 1.1 x duration + 0.5 s.
 
+Time is the bus's clock (``bus.clock``): the wall clock on a real port, the emulated
+arm's simulated clock on the emulator. Cycles longer than :data:`OVERRUN` are counted.
+
 Every cycle is recorded (t, q_des, q, v_ff, v_cmd, e) for the report. Any error stops
 the arm (all goal velocities 0) before it propagates.
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -33,6 +35,9 @@ import numpy as np
 
 from bob_opt.errors import TrackingError
 from bob_opt.timing.trajectory import Trajectory
+
+#: A control cycle longer than this [s] is an overrun (counted, reported).
+OVERRUN = 0.005
 
 
 @dataclass(frozen=True)
@@ -73,7 +78,10 @@ class ExecutorConfig:
 
 @dataclass
 class ExecutionRecord:
-    """Every control cycle of one execution; arrays have one row per cycle."""
+    """Every control cycle of one execution; arrays have one row per cycle.
+
+    ``t`` [s] is the trajectory's time of each cycle; ``start`` the bus clock's time at
+    the trajectory's t = 0, so ``start + t`` is on the bus clock."""
 
     t: np.ndarray
     q_des: np.ndarray
@@ -84,6 +92,12 @@ class ExecutionRecord:
     stale: np.ndarray
     gripper: np.ndarray
     duration: float
+    start: float = 0.0
+
+    @property
+    def overruns(self) -> int:
+        """Control cycles longer than :data:`OVERRUN`."""
+        return int((np.diff(self.t) > OVERRUN).sum()) if len(self.t) > 1 else 0
 
     @property
     def loop_rate(self) -> float:
@@ -105,15 +119,16 @@ class _Recorder:
     def add(self, *row) -> None:
         self.rows.append(row)
 
-    def build(self, duration: float, n: int) -> ExecutionRecord:
+    def build(self, duration: float, n: int, start: float) -> ExecutionRecord:
         if not self.rows:
             empty = np.zeros((0, n))
             return ExecutionRecord(np.zeros(0), empty, empty, empty, empty, empty,
-                                   np.zeros(0, bool), np.zeros(0), duration)
+                                   np.zeros(0, bool), np.zeros(0), duration, start)
         cols = list(zip(*self.rows))
         return ExecutionRecord(np.array(cols[0]), np.array(cols[1]), np.array(cols[2]),
                                np.array(cols[3]), np.array(cols[4]), np.array(cols[5]),
-                               np.array(cols[6], dtype=bool), np.array(cols[7]), duration)
+                               np.array(cols[6], dtype=bool), np.array(cols[7]), duration,
+                               start)
 
 
 def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
@@ -152,7 +167,8 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
         bus.arm_watchdog()
     integral = np.zeros(n)
     e_prev = start_err
-    t0 = time.perf_counter()
+    clock = bus.clock
+    t0 = clock.now()
     t_prev = 0.0
     try:
         while True:
@@ -200,4 +216,4 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
                                     "time")
     finally:
         bus.safe_stop()
-    return rec.build(duration, n)
+    return rec.build(duration, n, t0)

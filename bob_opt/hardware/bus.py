@@ -20,16 +20,14 @@ Safety rules, enforced here and nowhere else:
 from __future__ import annotations
 
 import logging
-import os
-import select
 import struct
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from bob_opt.errors import BusError, HardwareError
 from bob_opt.hardware import control_table as ct
+from bob_opt.hardware.clock import WallClock
 from bob_opt.model.arm_model import ArmModel, default_model
 
 log = logging.getLogger(__name__)
@@ -70,7 +68,8 @@ class BusConfig:
 @dataclass(frozen=True)
 class BusState:
     """One cycle's measurement. q [rad], v [rad/s] per joint; ``stale`` when the last
-    good state is standing in for a failed read; t [s] host time of the read."""
+    good state is standing in for a failed read; t [s] the bus clock's time when the
+    read began (:attr:`DynamixelBus.clock`)."""
 
     q: np.ndarray
     v: np.ndarray
@@ -86,46 +85,82 @@ def _sdk():
 
 def _make_classes():
     sdk = _sdk()
+    from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 
     class Port(sdk.PortHandler):
-        """PortHandler with a configurable adapter latency in the reply timeout, and a
-        reply wait that polls only while the reply can be on the wire."""
+        """PortHandler whose reply waits, reads, writes and input clearing are the
+        clock's (:mod:`bob_opt.hardware.clock`): wall-clock on a real port, simulated on
+        the emulated arm. The reply timeout is the wire time plus twice the adapter's
+        latency plus 2 ms, as the SDK's, with the configured latency."""
 
-        latency_ms = 16.0
-        _poll_until = 0.0
+        def __init__(self, port_name, clock):
+            super().__init__(port_name)
+            self.clock = clock
+            self.latency_ms = 16.0
 
         def setPacketTimeout(self, packet_length):  # noqa: N802 (SDK name)
-            self.packet_start_time = self.getCurrentTime()
             wire = self.tx_time_per_byte * packet_length  # [ms]
-            self.packet_timeout = wire + 2 * self.latency_ms + 2.0
-            self._poll_until = time.perf_counter() + (wire + 2.0) * 1e-3
+            self.clock.begin_timeout(self, wire + 2 * self.latency_ms + 2.0, wire)
+
+        def setPacketTimeoutMillis(self, msec):  # noqa: N802 (SDK name)
+            self.clock.begin_timeout(self, msec)
+
+        def isPacketTimeout(self):  # noqa: N802 (SDK name)
+            return self.clock.timed_out(self)
 
         def readPort(self, length):  # noqa: N802 (SDK name)
-            """As the SDK's (which the SDK calls in a loop until the reply is in): poll
-            while the reply can still be on the wire (its wire time plus 2 ms), so it
-            is seen the moment it lands; after that, wait up to 0.2 ms in select
-            instead of returning at once, so a reply held up by an adapter's latency
-            timer (up to 16 ms) does not cost a core spinning."""
-            data = self.ser.read(length)
-            if not data and time.perf_counter() > self._poll_until:
-                select.select([self.ser.fileno()], [], [], 0.0002)
-                data = self.ser.read(length)
-            return data
+            return self.clock.read(self, length)
 
         def writePort(self, packet):  # noqa: N802 (SDK name)
-            """As the SDK's (pyserial's write), less pyserial's per-write select and
-            byte-by-byte copy; waits for the port to take any remainder."""
-            data = bytes(packet)
-            fd = getattr(self.ser, "fd", None)
-            if fd is None:  # not a POSIX serial port: pyserial's own write
-                return self.ser.write(data)
-            written = 0
-            while written < len(data):
-                try:
-                    written += os.write(fd, data[written:])
-                except BlockingIOError:
-                    select.select([], [fd], [], 0.01)
-            return written
+            return self.clock.write(self, bytes(packet))
+
+        def clearPort(self):  # noqa: N802 (SDK name)
+            self.clock.clear(self)
+
+        def closePort(self):  # noqa: N802 (SDK name)
+            if self.ser is not None and self.is_open:
+                self.clock.close(self)
+            super().closePort()
+
+    class Packets(Protocol2PacketHandler):
+        """The SDK's protocol 2.0 handler, taking a status packet as the answer only when
+        its length fits the question; one that does not is a corrupt reply, and the
+        line must be quiet before the next transaction (it may be a late answer to an
+        earlier one)."""
+
+        def _fits(self, port, rxpacket, expected: int) -> bool:
+            # the length field: the SDK's removeStuffing corrects it but leaves the
+            # list as long as it was on the wire
+            if (rxpacket[5] | (rxpacket[6] << 8)) + 7 == expected:
+                return True
+            port.clock.expect_stale()
+            return False
+
+        def txRxPacket(self, port, txpacket):  # noqa: N802 (SDK name)
+            rxpacket, result, error = super().txRxPacket(port, txpacket)
+            if result == sdk.COMM_SUCCESS and rxpacket is not None:
+                instruction = txpacket[7]
+                if instruction == sdk.INST_READ:
+                    expected = 11 + (txpacket[10] | (txpacket[11] << 8))
+                elif instruction == sdk.INST_PING:
+                    expected = 14
+                else:
+                    expected = 11
+                if not self._fits(port, rxpacket, expected):
+                    return rxpacket, sdk.COMM_RX_CORRUPT, 0
+            return rxpacket, result, error
+
+        def readRx(self, port, dxl_id, length):  # noqa: N802 (SDK name)
+            result = sdk.COMM_TX_FAIL
+            while True:
+                rxpacket, result = self.rxPacket(port, False)
+                if result != sdk.COMM_SUCCESS or rxpacket[4] == dxl_id:
+                    break
+            if result != sdk.COMM_SUCCESS:
+                return [], result, 0
+            if not self._fits(port, rxpacket, 11 + length):
+                return [], sdk.COMM_RX_CORRUPT, 0
+            return rxpacket[9:9 + length], result, rxpacket[8]
 
     class SyncRead(sdk.GroupSyncRead):
         """GroupSyncRead that reads every servo's reply even after one fails, and keeps
@@ -152,23 +187,25 @@ def _make_classes():
                 return False
             return True
 
-    return Port, SyncRead
+    return Port, Packets, SyncRead
 
 
 class DynamixelBus:
     """The arm's servos on one bus. Use :meth:`open` (or as a context manager)."""
 
-    def __init__(self, config: BusConfig, model: ArmModel | None = None) -> None:
+    def __init__(self, config: BusConfig, model: ArmModel | None = None, clock=None) -> None:
         self.config = config
         self.model = model or default_model()
+        #: Where time comes from: the wall clock, or the emulated arm's simulated clock.
+        self.clock = clock if clock is not None else WallClock()
         self.joint_ids = [j.servo_id for j in self.model.joints]
         self.gripper_id = self.model.gripper.servo_id
         self.units = self.model.servo
         self._sdk = _sdk()
-        Port, SyncRead = _make_classes()
-        self.port = Port(config.port)
+        Port, Packets, SyncRead = _make_classes()
+        self.port = Port(config.port, self.clock)
         self.port.latency_ms = config.latency * 1000.0
-        self.packet = self._sdk.PacketHandler(2.0)
+        self.packet = Packets()
         self._read = SyncRead(self.port, self.packet, *PRESENT_BLOCK)
         for i in self.joint_ids:
             self._read.addParam(i)
@@ -258,7 +295,7 @@ class DynamixelBus:
 
     def read_state(self) -> BusState:
         """One sync read (retried once). Holds the last good state for ``hold_window``."""
-        now = time.perf_counter()
+        now = self.clock.now()
         attempt = 0
         while True:
             attempt += 1
@@ -276,7 +313,7 @@ class DynamixelBus:
                 return state
             # Retry once; with no good state yet to stand in, keep trying for the window.
             if attempt >= 2 and (self._last_good is not None
-                                 or time.perf_counter() - now > self.config.hold_window):
+                                 or self.clock.now() - now > self.config.hold_window):
                 break
         self.failed_reads += 1
         bad = next(i for i, good in zip(self.joint_ids, ok) if not good)

@@ -10,6 +10,8 @@ the header, any FF FF FD is stuffed to FF FF FD FD; the CRC covers the stuffed p
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 HEADER = bytes([0xFF, 0xFF, 0xFD, 0x00])
 BROADCAST_ID = 0xFE
 
@@ -75,45 +77,73 @@ def status_packet(dxl_id: int, error: int, params: bytes = b"") -> bytes:
     return build_packet(dxl_id, STATUS, bytes([error]) + bytes(params))
 
 
-class PacketParser:
-    """Incremental parser: feed bytes, get complete (id, instruction, params) packets.
+class Packet(NamedTuple):
+    """One instruction packet as the parser found it.
 
-    A packet with a bad CRC is reported as ``(id, None, b"")`` so the caller can answer
-    with a CRC error; garbage before a header is skipped.
+    Attributes:
+        start: Offset of its first byte in the stream fed to the parser.
+        size: Its length on the wire [bytes], stuffing included.
+        id: Servo ID (or :data:`BROADCAST_ID`).
+        instruction: Instruction code, or None for a packet with a bad CRC.
+        params: Parameters, unstuffed (empty for a bad CRC).
+    """
+
+    start: int
+    size: int
+    id: int
+    instruction: int | None
+    params: bytes
+
+
+class PacketParser:
+    """Incremental parser: feed bytes, get complete packets.
+
+    A packet with a bad CRC is reported with ``instruction=None`` so the caller can
+    answer with a CRC error; garbage before a header is skipped.
     """
 
     def __init__(self) -> None:
         self._buf = bytearray()
+        self._offset = 0  # stream offset of _buf[0]
 
     def feed(self, data: bytes) -> list[tuple[int, int | None, bytes]]:
+        """(id, instruction, params) of the packets completed by ``data``."""
+        return [(pk.id, pk.instruction, pk.params) for pk in self.packets(data)]
+
+    def packets(self, data: bytes) -> list[Packet]:
+        """The :class:`Packet` s completed by ``data``, in stream order."""
         self._buf += data
         out = []
         while True:
             start = self._buf.find(HEADER)
             if start < 0:
-                # keep a possible partial header
-                del self._buf[: max(len(self._buf) - 3, 0)]
+                self._drop(max(len(self._buf) - 3, 0))  # keep a possible partial header
                 return out
             if start:
-                del self._buf[:start]
+                self._drop(start)
             if len(self._buf) < 7:
                 return out
             length = self._buf[5] | (self._buf[6] << 8)
             total = 7 + length
             if length < 3 or length > 1024:
-                del self._buf[:4]
+                self._drop(4)
                 continue
             if len(self._buf) < total:
                 return out
             packet = bytes(self._buf[:total])
-            del self._buf[:total]
+            offset = self._offset
+            self._drop(total)
             dxl_id = packet[4]
             crc = packet[-2] | (packet[-1] << 8)
             if crc16(packet[:-2]) != crc:
-                out.append((dxl_id, None, b""))
+                out.append(Packet(offset, total, dxl_id, None, b""))
                 continue
             body = unstuff(packet[7:-2])
-            out.append((dxl_id, body[0], body[1:]))
+            out.append(Packet(offset, total, dxl_id, body[0], body[1:]))
+
+    def _drop(self, n: int) -> None:
+        del self._buf[:n]
+        self._offset += n
 
 
 def le(value: int, size: int) -> bytes:

@@ -32,12 +32,13 @@ def run_plots(out: Path, plan, samples: dict, records) -> list[Path]:
     written.append(out / "joints.png")
     if records:
         fig, ax = plt.subplots(figsize=(10, 4))
+        origin = records[0].start
         for k, rec in enumerate(records):
-            t0 = samples["starts"][k]
+            t0 = rec.start - origin
             for j in range(4):
                 ax.plot(rec.t + t0, np.degrees(rec.e[:, j]), lw=0.8, color=f"C{j}",
                         label=f"joint {j + 1}" if k == 0 else None)
-        ax.set_xlabel("t [s]")
+        ax.set_xlabel("t [s] (bus clock)")
         ax.set_ylabel("tracking error [deg]")
         ax.grid(alpha=0.3)
         ax.legend(ncol=4, fontsize=8)

@@ -11,11 +11,14 @@ from bob_opt.timing.trajectory import sample_times
 
 
 def planned_samples(plan, dt: float = 1e-3) -> dict:
-    """All phases back to back at ``dt``: t, q, qd, qdd, qddd, gripper, phase index."""
+    """All phases back to back at ``dt``: t, q, qd, qdd, qddd, gripper, phase index; one
+    sample per time (a phase's first sample is the one before's last, and is left out)."""
     ts, qs, vs, accs, js, grips, idx, starts = [], [], [], [], [], [], [], []
     offset = 0.0
     for k, (ph, traj) in enumerate(zip(plan.phases, plan.trajectories)):
         t = sample_times(traj.duration, dt)
+        if k:
+            t = t[1:]
         s = traj.sample(t)
         ts.append(t + offset)
         qs.append(s.position)
@@ -26,9 +29,13 @@ def planned_samples(plan, dt: float = 1e-3) -> dict:
         idx.append(np.full(len(t), k))
         starts.append(offset)
         offset += traj.duration
-    return {"t": np.concatenate(ts), "q": np.vstack(qs), "v": np.vstack(vs),
-            "a": np.vstack(accs), "j": np.vstack(js), "gripper": np.concatenate(grips),
-            "phase": np.concatenate(idx), "starts": np.array(starts)}
+    t = np.concatenate(ts)
+    # a phase's end within a microsecond of its last step would print as the same time
+    keep = np.concatenate([[True], np.diff(np.round(t, 6)) > 0])
+    return {"t": t[keep], "q": np.vstack(qs)[keep], "v": np.vstack(vs)[keep],
+            "a": np.vstack(accs)[keep], "j": np.vstack(js)[keep],
+            "gripper": np.concatenate(grips)[keep], "phase": np.concatenate(idx)[keep],
+            "starts": np.array(starts)}
 
 
 def write_outputs(out_dir: str | Path, report: dict, plan, records) -> list[Path]:
@@ -46,13 +53,16 @@ def write_outputs(out_dir: str | Path, report: dict, plan, records) -> list[Path
             f.write(",".join(f"{v:.6f}" for v in row) + f",{int(s['phase'][k])}\n")
     written.append(out / "trajectory.csv")
     with open(out / "executed.csv", "w") as f:
-        f.write("t,phase,q_des1,q_des2,q_des3,q_des4,q1,q2,q3,q4,v_ff1,v_ff2,v_ff3,v_ff4,"
-                "v_cmd1,v_cmd2,v_cmd3,v_cmd4,e1,e2,e3,e4,stale\n")
+        # t: the bus clock since the first phase began (one row per control cycle, so
+        # one per time); t_phase: the phase trajectory's own time
+        f.write("t,phase,t_phase,q_des1,q_des2,q_des3,q_des4,q1,q2,q3,q4,v_ff1,v_ff2,v_ff3,"
+                "v_ff4,v_cmd1,v_cmd2,v_cmd3,v_cmd4,e1,e2,e3,e4,stale\n")
+        origin = records[0].start if records else 0.0
         for k, rec in enumerate(records):
-            t0 = s["starts"][k] if k < len(s["starts"]) else 0.0
             for i in range(len(rec.t)):
-                row = [rec.t[i] + t0, k, *rec.q_des[i], *rec.q[i], *rec.v_ff[i], *rec.v_cmd[i], *rec.e[i]]
-                f.write(",".join(f"{v:.6f}" if isinstance(v, float) else str(v) for v in row)
+                row = [rec.start - origin + rec.t[i], rec.t[i], *rec.q_des[i], *rec.q[i],
+                       *rec.v_ff[i], *rec.v_cmd[i], *rec.e[i]]
+                f.write(f"{row[0]:.6f},{k}," + ",".join(f"{v:.6f}" for v in row[1:])
                         + f",{int(rec.stale[i])}\n")
     written.append(out / "executed.csv")
     from bob_opt.report import plots

@@ -32,6 +32,7 @@ from bob_opt.collision import geometry
 from bob_opt.collision.world import CollisionWorld, Obstacle
 from bob_opt.errors import UnreachableError
 from bob_opt.model.arm_model import ArmModel
+from bob_opt.tasks.figures import Tolerance
 from bob_opt.tasks.phases import Sequence
 from bob_opt.tasks.schema import Table
 
@@ -78,6 +79,11 @@ def parse(root: Table, model: ArmModel) -> BuzzWireTask:
     b.done()
     return BuzzWireTask(root.source, tool, tuple(origin), angle, bends, radius, pps, lookahead,
                         width, neutral, rng, standoff)
+
+
+def tolerances(task: BuzzWireTask) -> tuple[Tolerance, ...]:
+    """The executed loop never touches the wire: its clearance stays above 0."""
+    return (Tolerance("executed_wire_clearance_mm", 0.0, False, "the wire must not buzz"),)
 
 
 def wire_points(task: BuzzWireTask, bends=None) -> np.ndarray:

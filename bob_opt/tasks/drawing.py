@@ -18,6 +18,7 @@ from bob_opt.collision import geometry
 from bob_opt.collision.world import Attachment, CollisionWorld, Obstacle
 from bob_opt.model.arm_model import ArmModel
 from bob_opt.scene.library import pose
+from bob_opt.tasks.figures import Tolerance
 from bob_opt.tasks.phases import Sequence
 from bob_opt.tasks.schema import Table
 
@@ -48,11 +49,13 @@ class DrawingTask:
     pen_length: float
     pen_radius: float
     pen_mass: float
+    tolerance: float  # [m] largest allowed deviation of the executed pen tip from the strokes
 
 
 def parse(root: Table, model: ArmModel) -> DrawingTask:
     tool = root.string("tool", "pen", choices=("pen",))
     hover = root.number("hover_height", 0.03, min=0.01, max=0.1)
+    tolerance = root.number("tolerance_mm", 2.0, positive=True, max=50.0) / 1000.0
     pen_t = root.table("pen", {})
     length = pen_t.number("length", geometry.PEN_LENGTH, positive=True, max=0.2)
     radius = pen_t.number("radius", geometry.PEN_RADIUS, positive=True, max=0.02)
@@ -90,7 +93,12 @@ def parse(root: Table, model: ArmModel) -> DrawingTask:
         t.done()
         strokes.append(pts)
     return DrawingTask(root.source, tool, holder_xy, holder_height, board_xy, size,
-                       tuple(strokes), hover, length, radius, mass)
+                       tuple(strokes), hover, length, radius, mass, tolerance)
+
+
+def tolerances(task: DrawingTask) -> tuple[Tolerance, ...]:
+    """The executed pen tip stays within ``tolerance_mm`` of the strokes."""
+    return (Tolerance("drawing_max_deviation_mm", task.tolerance * 1000.0, True, "tolerance_mm"),)
 
 
 def build(task: DrawingTask, model: ArmModel, seq: Sequence) -> dict:

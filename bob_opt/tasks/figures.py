@@ -1,10 +1,44 @@
-"""Task figures from the executed motion: drawing deviation, wire clearance."""
+"""Task figures from the executed motion (drawing deviation, wire clearance), and the
+tolerances a task's status is judged by."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from bob_opt.kinematics.forward import forward_kinematics
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """A task's own tolerance on one of its executed figures.
+
+    Attributes:
+        figure: The key in the report's ``task_figures``, e.g. ``"drawing_max_deviation_mm"``.
+        limit: The bound, in the figure's unit.
+        at_most: True: the figure must be <= ``limit``; False: it must be > ``limit``.
+        key: Where the bound comes from, for the message (a task-file key).
+    """
+
+    figure: str
+    limit: float
+    at_most: bool
+    key: str
+
+    def broken(self, figures: dict) -> str | None:
+        """A sentence when the executed ``figures`` break the tolerance, else None."""
+        value = figures.get(self.figure)
+        if value is None:
+            return None
+        if self.at_most and value <= self.limit or not self.at_most and value > self.limit:
+            return None
+        relation = "at most" if self.at_most else "more than"
+        return f"{self.figure} is {value:.3g}, the task allows {relation} {self.limit:g} ({self.key})"
+
+    def as_dict(self) -> dict:
+        return {"figure": self.figure, "limit": self.limit,
+                "bound": "max" if self.at_most else "greater_than", "key": self.key}
 
 
 def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:

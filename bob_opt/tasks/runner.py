@@ -47,6 +47,7 @@ class TaskPlan:
     planning_time: float = 0.0
     timing_time: float = 0.0
     verification: list = field(default_factory=list)
+    tolerances: tuple = ()  # the task's own Tolerance s on its executed figures
 
 
 @dataclass(frozen=True)
@@ -150,8 +151,9 @@ def plan_task(path: str | Path, timing: str | None = None, start_q=None,
         wire = [c.swept.min_clearance for ph, c in zip(seq.phases, checks)
                 if ph.loop is not None and c.swept is not None]
         figures["planned_wire_clearance_mm"] = float(min(wire) * 1000)
+    tolerances = mod.tolerances(spec) if hasattr(mod, "tolerances") else ()
     return TaskPlan(str(path), kind, getattr(spec, "tool", "standard"), timing, seq.phases,
-                    trajectories, figures, planning_time, timing_time, checks)
+                    trajectories, figures, planning_time, timing_time, checks, tolerances)
 
 
 def via_schedule(traj: Trajectory, values) -> Callable:
@@ -176,35 +178,59 @@ def _gripper_schedule(phase: Phase, traj: Trajectory) -> Callable:
 
 @dataclass
 class RunResult:
+    """What happened on the arm.
+
+    Attributes:
+        records: One ExecutionRecord per executed phase.
+        clock: ``"simulated"`` (the emulated arm's clock), ``"real"`` or ``""`` (not run).
+        motion_time: Bus-clock seconds from the first phase's start to the last's end.
+        wall_time: Wall-clock seconds the same took.
+    """
+
     plan: TaskPlan
-    records: list  # one ExecutionRecord per phase (executed ones)
+    records: list
     faults: list[str]
     status: str
     executed: bool
+    clock: str = ""
+    motion_time: float = 0.0
+    wall_time: float = 0.0
+
+    @property
+    def realtime_factor(self) -> float | None:
+        """Bus-clock seconds per wall-clock second (1 on a real port)."""
+        return self.motion_time / self.wall_time if self.wall_time > 0 else None
 
 
 def execute_plan(plan: TaskPlan, port: str | None = None, baud: int = 1_000_000,
-                 progress: Callable[[str], None] = lambda s: None, emulator_config=None) -> RunResult:
-    """Run the planned phases on the emulated arm (default) or the real one at ``port``."""
+                 progress: Callable[[str], None] = lambda s: None, emulator_config=None,
+                 realtime: bool = False) -> RunResult:
+    """Run the planned phases on the emulated arm (default; in simulated time unless
+    ``realtime``) or the real one at ``port``."""
     from bob_opt.control import execute
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
+    from bob_opt.hardware.clock import WallClock
 
     model = default_model()
     emu = None
     records, faults = [], []
     status = "ok"
+    clock_kind = "real"
+    motion_time = wall_time = 0.0
     try:
         if port is None:
-            from bob_opt.hardware.emulator import EmulatorConfig
-            from bob_opt.hardware.emulator_process import EmulatorProcess
+            from bob_opt.emulator import EmulatorConfig
+            from bob_opt.emulator.process import EmulatorProcess
 
-            config = emulator_config or EmulatorConfig(baud=baud, q0=tuple(plan.phases[0].vias[0]))
+            config = emulator_config or EmulatorConfig(baud=baud, q0=tuple(plan.phases[0].vias[0]),
+                                                       realtime=realtime)
             emu = EmulatorProcess(config)
-            port, latency = emu.port, 0.003
+            port, latency, clock = emu.port, 0.003, emu.clock
+            clock_kind = "real" if config.realtime else "simulated"
         else:
-            latency = 0.016
-        bus = DynamixelBus(BusConfig(port, baud=baud, latency=latency), model)
-        progress(f"opening {port} at {baud} bit/s")
+            latency, clock = 0.016, WallClock()
+        bus = DynamixelBus(BusConfig(port, baud=baud, latency=latency), model, clock=clock)
+        progress(f"opening {port} at {baud} bit/s ({clock_kind} time)")
         with bus:
             state = bus.read_state()
             err = np.abs(state.q - plan.phases[0].vias[0]).max()
@@ -212,6 +238,7 @@ def execute_plan(plan: TaskPlan, port: str | None = None, baud: int = 1_000_000,
                 raise ExecutionError(f"the arm is {err:.3f} rad from the planned start; re-plan "
                                      f"from its current position")
             bus.write_gripper(plan.phases[0].gripper)
+            t_begin, wall_begin = clock.now(), time.perf_counter()
             for k, (ph, traj) in enumerate(zip(plan.phases, plan.trajectories)):
                 progress(f"[{k + 1}/{len(plan.phases)}] {ph.name} ({traj.duration:.2f} s)")
                 if ph.event and emu is not None:
@@ -221,27 +248,37 @@ def execute_plan(plan: TaskPlan, port: str | None = None, baud: int = 1_000_000,
                         emu.command("object", None, 0.0)
                 rec = execute(bus, traj, gripper=_gripper_schedule(ph, traj))
                 records.append(rec)
+                motion_time, wall_time = clock.now() - t_begin, time.perf_counter() - wall_begin
     except BobError as exc:
         faults.append(str(exc))
         status = "fault"
     finally:
         if emu is not None:
             emu.close()
-    return RunResult(plan, records, faults, status, True)
+    return RunResult(plan, records, faults, status, True, clock_kind, motion_time, wall_time)
 
 
 def summary(result: RunResult, model: ArmModel | None = None) -> dict:
-    """The report's figures."""
+    """The report's figures, and the run's status judged by the task's own tolerances.
+
+    Everything outside ``"wall_clock"`` is a function of the plan and, on the emulated
+    arm in simulated time, of the run: the same on every run with the same inputs."""
+    from bob_opt.tasks import figures as task_figures
+
     model = model or default_model()
     plan = result.plan
     limits = JointLimits.from_model(model)
     moving = [(ph, tr) for ph, tr in zip(plan.phases, plan.trajectories) if ph.kind != "hold"]
     metrics = [motion_metrics(tr, limits) for _, tr in moving]
     clearances = [c.swept.min_clearance for c in plan.verification if c.swept is not None]
+    figures = dict(plan.figures)
+    if result.records:
+        figures.update(task_figures.executed(plan, result.records))
+    broken = [why for tol in plan.tolerances if (why := tol.broken(figures))] if result.records else []
+    status = "out_of_tolerance" if result.status == "ok" and broken else result.status
     out = {
         "task": plan.source, "kind": plan.kind, "tool": plan.tool, "timing": plan.timing,
-        "status": result.status, "executed": result.executed,
-        "planning_time_s": plan.planning_time, "timing_time_s": plan.timing_time,
+        "status": status, "executed": result.executed, "clock": result.clock,
         "phases": len(plan.phases),
         "moves": sum(1 for ph in plan.phases if ph.kind == "move"),
         "duration_s": float(sum(tr.duration for tr in plan.trajectories)),
@@ -253,12 +290,20 @@ def summary(result: RunResult, model: ArmModel | None = None) -> dict:
                                       for m in metrics), default=0.0)),
         "min_clearance_m": float(min(clearances)) if clearances else None,
         "faults": result.faults,
-        "task_figures": dict(plan.figures),
+        "tolerances": [tol.as_dict() for tol in plan.tolerances],
+        "out_of_tolerance": broken,
+        "task_figures": figures,
+        "wall_clock": {"planning_s": plan.planning_time, "timing_s": plan.timing_time,
+                       "execution_s": result.wall_time,
+                       "realtime_factor": result.realtime_factor},
     }
     if result.records:
         e = np.vstack([r.e for r in result.records if len(r.e)])
-        rates = [r.loop_rate for r in result.records if len(r.t) > 10]
-        out["loop_rate_hz"] = float(np.mean(rates)) if rates else None
+        cycles = sum(max(len(r.t) - 1, 0) for r in result.records)
+        span = sum(float(r.t[-1] - r.t[0]) for r in result.records if len(r.t) > 1)
+        out["motion_time_s"] = result.motion_time
+        out["loop_rate_hz"] = cycles / span if span > 0 else None
+        out["overruns"] = int(sum(r.overruns for r in result.records))
         out["tracking_rms_deg"] = np.degrees(np.sqrt((e**2).mean(axis=0))).tolist()
         out["tracking_max_deg"] = np.degrees(np.abs(e).max(axis=0)).tolist()
     return out

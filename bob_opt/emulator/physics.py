@@ -1,11 +1,8 @@
-"""Physics of the emulated arm: XM430-W350 motors, their firmware loops, friction,
-gravity from the link masses, hard stops, and the gripper closing on an object.
+"""Physics of the emulated arm: XM430-W350 motors, friction, gravity from the link
+masses, hard stops, and the gripper closing on an object.
 
-Per servo, on a fixed step (1 ms):
+Per servo, on a fixed step (1 ms), from the PWM its firmware (:mod:`.servo`) puts out:
 
-* the firmware's controller turns the goal into PWM: a velocity PI in velocity mode,
-  a position PID behind a trapezoidal profile in (current-based) position mode, with the
-  control table's gains and units (KvP / 128, KvI / 65536 per ms; KpP / 128 ...);
 * a DC-motor model at 12 V turns PWM into output torque:
   tau = tau_stall * (u - omega / omega_no_load), u = PWM / 885, clamped to +-tau_stall;
 * the joint integrates J domega/dt = tau + tau_gravity - tau_friction, with Coulomb and

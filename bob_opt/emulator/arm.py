@@ -1,0 +1,150 @@
+"""The emulated arm: five XM430-W350 servos (:mod:`.servo`) on one physics model
+(:mod:`.physics`), stepped on a fixed step of the emulator's own clock.
+
+The clock is :attr:`EmulatedArm.sim_time`; it moves only when a scheduler
+(:mod:`.scheduler`) steps the physics, in simulated time or against the wall clock. Faults
+that happen at a time (overload, a servo going silent, the port vanishing) are on the
+same clock. :meth:`EmulatedArm.command` is the test and task API (state, fault
+injection), also reached over the emulator process's control socket.
+"""
+
+from __future__ import annotations
+
+import logging
+import random
+from collections import deque
+
+from bob_opt.emulator.config import EmulatorConfig
+from bob_opt.emulator.physics import PWM_MAX, ArmPhysics
+from bob_opt.emulator.servo import Servo
+from bob_opt.hardware import control_table as ct
+from bob_opt.model.arm_model import ArmModel, default_model
+
+log = logging.getLogger(__name__)
+
+
+class EmulatedArm:
+    """Five servos and their physics. Joint order: the model's joints, then the gripper."""
+
+    def __init__(self, config: EmulatorConfig | None = None, model: ArmModel | None = None) -> None:
+        self.config = config or EmulatorConfig()
+        self.model = model or default_model()
+        units = self.model.servo
+        self.ids = [j.servo_id for j in self.model.joints] + [self.model.gripper.servo_id]
+        self.servos = {i: Servo(i, units.ticks_per_rev) for i in self.ids}
+        self._servo_list = [self.servos[i] for i in self.ids]  # in physics order
+        g = self.model.gripper
+        q0 = list(self.config.q0) + [g.open_position]
+        self.physics = ArmPhysics(self.model, q0, gravity=self.config.gravity,
+                                  friction=self.config.friction)
+        for k, s in enumerate(self._servo_list):
+            s.set("present_position", int(units.ticks_from_rad(q0[k])))
+            s.set("goal_position", int(units.ticks_from_rad(q0[k])))
+        self.rng = random.Random(self.config.seed)
+        self.steps = 0
+        # (t, address, length, {id: value}), the last 100 000 sync writes
+        self.sync_writes: deque[tuple[float, int, int, dict]] = deque(maxlen=100_000)
+        self.overload_at = dict(self.config.overload_at)
+        self.silent_at = dict(self.config.silent_at)
+        self.vanish_at = self.config.vanish_at
+        self.drop_rate = self.config.drop_rate
+        self.crc_rate = self.config.crc_rate
+
+    @property
+    def sim_time(self) -> float:
+        """The emulator's clock [s]: physics steps taken times the step."""
+        return self.steps * self.config.step
+
+    @property
+    def vanished(self) -> bool:
+        return self.vanish_at is not None and self.sim_time >= self.vanish_at
+
+    # ------------------------------------------------------------------ physics
+
+    def advance_to(self, t: float) -> None:
+        """Step the physics while a whole step fits before ``t`` [s]."""
+        step = self.config.step
+        while (self.steps + 1) * step <= t + 1e-12:
+            self.step_physics()
+
+    def step_physics(self) -> None:
+        """One physics step: watchdogs, firmware loops, motor and joint dynamics, the
+        present-value registers, then any fault that is due."""
+        dt = self.config.step
+        now = self.sim_time
+        units = self.model.servo
+        rad_per_tick, zero = units.rad_per_tick, units.zero_tick
+        per_unit = units.rad_s_per_velocity_unit
+        q, v = self.physics.q.tolist(), self.physics.v.tolist()
+        u = [0.0] * 5
+        torque = [False] * 5
+        for k, s in enumerate(self._servo_list):
+            s.watchdog(now)
+            torque[k] = s.torque_on
+            if torque[k]:
+                u[k] = s.pwm(q[k] / rad_per_tick + zero, v[k] / per_unit, dt) / PWM_MAX
+        self.physics.step(dt, u, torque)
+        self.steps += 1
+        q, v = self.physics.q.tolist(), self.physics.v.tolist()
+        for k, s in enumerate(self._servo_list):
+            s.set("present_position", round(q[k] / rad_per_tick + zero))
+            s.set("present_velocity", round(v[k] / per_unit))
+            s.set("present_pwm", round(u[k] * PWM_MAX))
+            s.set("moving", abs(v[k]) > per_unit * s.get("moving_threshold"))
+        now = self.sim_time
+        if self.overload_at:
+            for i, t in list(self.overload_at.items()):
+                if now >= t:
+                    self.servos[i].raise_fault(ct.HW_OVERLOAD)
+                    del self.overload_at[i]
+        if self.silent_at:
+            for i, t in list(self.silent_at.items()):
+                if now >= t:
+                    self.servos[i].silent = True
+
+    def reboot(self, dxl_id: int) -> None:
+        self.servos[dxl_id].reboot()
+        self.physics.v[self.ids.index(dxl_id)] = 0.0
+
+    # ------------------------------------------------------------------ control API
+
+    def command(self, cmd: tuple):
+        """The test and task API, also used over the process's control socket.
+
+        ``("state",)``, ``("sync_writes",)``; faults: ``("overload", id, after [s])``,
+        ``("silent", id, after)``, ``("late", id, delay [s])`` (its next reply),
+        ``("vanish", after)``, ``("drop_rate", p)``, ``("crc_rate", p)``; the world:
+        ``("object", width [m] or None, mass [kg])``, ``("set_q", q)``.
+        """
+        kind = cmd[0]
+        if kind == "state":
+            return {"t": self.sim_time, "q": self.physics.q.copy(), "v": self.physics.v.copy(),
+                    "torque": [self.servos[i].torque_on for i in self.ids],
+                    "hardware_error": {i: self.servos[i].get("hardware_error_status") for i in self.ids},
+                    "watchdog": {i: self.servos[i].get("bus_watchdog") for i in self.ids},
+                    "register": {i: bytes(self.servos[i].table) for i in self.ids}}
+        if kind == "sync_writes":
+            return list(self.sync_writes)
+        if kind == "overload":
+            self.overload_at[cmd[1]] = self.sim_time + cmd[2]
+        elif kind == "silent":
+            self.silent_at[cmd[1]] = self.sim_time + cmd[2]
+        elif kind == "late":
+            self.servos[cmd[1]].late = float(cmd[2])
+        elif kind == "vanish":
+            self.vanish_at = self.sim_time + cmd[1]
+        elif kind == "drop_rate":
+            self.drop_rate = float(cmd[1])
+        elif kind == "crc_rate":
+            self.crc_rate = float(cmd[1])
+        elif kind == "object":  # (width [m] or None, mass [kg])
+            width, mass = cmd[1], cmd[2]
+            g = self.model.gripper
+            self.physics.object_stop = None if width is None else g.position_for_opening(width)
+            self.physics.held_mass = float(mass)
+        elif kind == "set_q":
+            self.physics.q[:4] = cmd[1]
+            self.physics.v[:] = 0.0
+        else:
+            raise ValueError(f"unknown emulator command {kind!r}")
+        return True

@@ -1,0 +1,73 @@
+"""Settings of the emulated arm."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+#: The arm's resting pose at power-up [rad]: folded, as the OpenMANIPULATOR-X stands.
+REST_POSE = (0.0, -1.05, 0.35, 0.70)
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """Emulated arm settings. Times in seconds of the emulator's clock.
+
+    Attributes:
+        realtime: False (the default): **simulated time**. The emulator's clock advances
+            only by modelled time -- each packet's wire time at ``baud``, the servos'
+            Return Delay Time, ``adapter_latency`` and ``host_overhead`` -- and never by
+            wall time, so a run gives the same result on a busy machine as on an idle one.
+            The host must use the emulator's clock (:class:`EmulatorProcess.clock`).
+            True: **real time**. Replies are written when their last byte would arrive
+            at the wall clock and the physics keeps to it; any program can open the port
+            as a real one (``bob emulator``, ``bob run --realtime``, ``bob bench bus``).
+        baud: Bus speed [bit/s] used for the timing model (10 bits per byte).
+        host_overhead: Simulated time only: the host's turnaround [s] before each of its
+            instruction packets -- from its time when it sent the packet before (or
+            received the last reply) to the packet's first byte: the time the host's
+            own code takes. A packet also waits for the bus to be free. 0.2 ms gives
+            a 1 Mbps control cycle (sync write, sync read of 4 servos) of 1.48 ms,
+            676 Hz: what the real-time emulated bus reaches on an idle machine here.
+        adapter_latency: Delay [s] from a reply's last byte on the bus to the host, as a
+            USB serial adapter adds (an FTDI latency timer set to 1 ms gives ~1 ms);
+            0 models the wire alone.
+        q0: Initial joint positions [rad] (4,); the gripper starts open.
+        gravity, friction: Physics switches.
+        step: Physics step [s].
+        drop_rate: Probability that a servo does not reply to an instruction.
+        crc_rate: Probability that a reply's CRC is corrupted.
+        overload_at: {servo id: emulator time [s]} when the servo raises overload.
+        silent_at: {servo id: time [s]} after which the servo never replies.
+        vanish_at: Time [s] at which the whole port disappears.
+        seed: Random seed for the fault draws.
+    """
+
+    realtime: bool = False
+    baud: int = 1_000_000
+    host_overhead: float = 2e-4
+    adapter_latency: float = 0.0
+    q0: tuple[float, ...] = REST_POSE
+    gravity: bool = True
+    friction: bool = True
+    step: float = 0.001
+    drop_rate: float = 0.0
+    crc_rate: float = 0.0
+    overload_at: dict = field(default_factory=dict)
+    silent_at: dict = field(default_factory=dict)
+    vanish_at: float | None = None
+    seed: int = 0
+
+    def to_json(self) -> str:
+        d = asdict(self)
+        d["overload_at"] = {str(k): v for k, v in self.overload_at.items()}
+        d["silent_at"] = {str(k): v for k, v in self.silent_at.items()}
+        return json.dumps(d)
+
+    @classmethod
+    def from_json(cls, text: str) -> "EmulatorConfig":
+        d = json.loads(text)
+        d["overload_at"] = {int(k): v for k, v in d.get("overload_at", {}).items()}
+        d["silent_at"] = {int(k): v for k, v in d.get("silent_at", {}).items()}
+        d["q0"] = tuple(d.get("q0", REST_POSE))
+        return cls(**d)

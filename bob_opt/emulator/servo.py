@@ -1,0 +1,200 @@
+"""One emulated XM430-W350's firmware: its control table, the write rules, and the loops
+that turn a goal into PWM.
+
+* **Control table** (:mod:`bob_opt.hardware.control_table`): EEPROM items refused while
+  torque is on, read-only items refused, range and limit checks as the e-Manual lists
+  them, torque refused while a hardware error is latched.
+* **Loops**, with the control table's gains and units:
+  velocity mode -- a PI on velocity units (KvP / 128, KvI / 65536 per firmware tick);
+  (current-based) position mode -- a PID on ticks (KpP / 128, KpI / 65536, KpD / 16)
+  behind the trapezoidal profile of Profile Velocity and Profile Acceleration.
+* **Bus Watchdog**: goal velocity 0 and the register at 255 once the bus has been quiet
+  for longer than its setting while torque is on.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+from bob_opt.hardware import control_table as ct
+from bob_opt.hardware import protocol as p
+
+#: Velocity-loop integration rate of the emulated firmware [1/s].
+FIRMWARE_TICKS_PER_S = 8000.0
+#: Profile units: Profile Velocity in 0.229 rpm, Profile Acceleration in 214.577 rev/min^2.
+PROFILE_VELOCITY_RPM = 0.229
+PROFILE_ACCELERATION_RPM2 = 214.577
+
+_UNSIGNED = {1: "<B", 2: "<H", 4: "<I"}
+_SIGNED = {1: "<b", 2: "<h", 4: "<i"}
+#: name -> (address, reader, writer, mask): struct-based access, the emulator's hot path.
+_ACCESS = {
+    item.name: (item.address,
+                struct.Struct((_SIGNED if item.signed else _UNSIGNED)[item.size]).unpack_from,
+                struct.Struct(_UNSIGNED[item.size]).pack_into,
+                (1 << (8 * item.size)) - 1)
+    for item in ct.ITEMS
+}
+_TORQUE = ct.BY_NAME["torque_enable"].address
+
+
+class Servo:
+    """One XM430-W350's control table and firmware state.
+
+    Attributes:
+        last_packet: Emulator time [s] of the last instruction addressed to it (the Bus
+            Watchdog counts from there).
+        silent: It no longer answers (a fault).
+        late: Extra delay [s] for its next reply (a fault), or 0.
+    """
+
+    def __init__(self, dxl_id: int, ticks_per_rev: int = 4096) -> None:
+        self.table = bytearray(ct.TABLE_SIZE)
+        for item in ct.ITEMS:
+            self.set(item.name, item.default)
+        self.set("id", dxl_id)
+        self.ticks_per_rev = ticks_per_rev
+        self.integral = 0.0
+        self.profile_pos: float | None = None
+        self.profile_vel = 0.0
+        self.last_packet = 0.0
+        self.silent = False
+        self.late = 0.0
+
+    # ------------------------------------------------------------------ registers
+
+    def get(self, name: str) -> int:
+        address, read, _, _ = _ACCESS[name]
+        return read(self.table, address)[0]
+
+    def set(self, name: str, value: int) -> None:
+        address, _, write, mask = _ACCESS[name]
+        write(self.table, address, int(value) & mask)
+
+    @property
+    def id(self) -> int:
+        return self.table[ct.BY_NAME["id"].address]
+
+    @property
+    def torque_on(self) -> bool:
+        return self.table[_TORQUE] == 1
+
+    def error_byte(self, code: int = 0) -> int:
+        """A status packet's error byte: ``code`` plus the alert bit while a hardware
+        error is latched."""
+        return code | (p.ALERT if self.get("hardware_error_status") else 0)
+
+    def write(self, address: int, data: bytes) -> int:
+        """Apply a write; returns the status error code (0 = success)."""
+        if address < 0 or address + len(data) > ct.TABLE_SIZE or not data:
+            return p.ERR_DATA_LENGTH
+        items = ct.item_at(address, len(data))
+        if not items:
+            return p.ERR_ACCESS
+        for item in items:
+            if not item.writable:
+                return p.ERR_ACCESS
+            if item.eeprom and self.torque_on:
+                return p.ERR_ACCESS
+        staged = bytearray(self.table)
+        staged[address:address + len(data)] = data
+        for item in items:
+            value = p.from_le(staged[item.address:item.address + item.size], item.signed)
+            code = self._check(item, value)
+            if code:
+                return code
+        if (address <= _TORQUE < address + len(data) and staged[_TORQUE] == 1
+                and self.get("hardware_error_status")):
+            return p.ERR_RESULT_FAIL  # torque cannot come on with a hardware error latched
+        self.table[:] = staged
+        if any(item.name == "torque_enable" for item in items) and staged[_TORQUE] == 0:
+            self.integral = 0.0
+        return 0
+
+    def _check(self, item: ct.Item, value: int) -> int:
+        name = item.name
+        if name == "operating_mode" and value not in ct.OPERATING_MODES:
+            return p.ERR_DATA_RANGE
+        if name in ("torque_enable", "led") and value not in (0, 1):
+            return p.ERR_DATA_RANGE
+        if name == "baud_rate" and value not in ct.BAUD_RATES:
+            return p.ERR_DATA_RANGE
+        if name == "bus_watchdog" and not (0 <= value <= 127 or value == 255):
+            return p.ERR_DATA_RANGE
+        if name == "goal_velocity":
+            if abs(value) > self.get("velocity_limit"):
+                return p.ERR_DATA_LIMIT
+            if self.get("bus_watchdog") == 255:
+                return p.ERR_DATA_RANGE  # watchdog tripped: clear it (write 0) first
+        if name == "goal_position" and self.get("operating_mode") in (ct.MODE_POSITION, ct.MODE_CURRENT_POSITION):
+            if not self.get("min_position_limit") <= value <= self.get("max_position_limit"):
+                return p.ERR_DATA_LIMIT
+        return 0
+
+    def raise_fault(self, bit: int) -> None:
+        """Latch a Hardware Error Status bit; torque goes off if Shutdown selects it."""
+        self.set("hardware_error_status", self.get("hardware_error_status") | (1 << bit))
+        if self.get("shutdown") & (1 << bit):
+            self.table[_TORQUE] = 0
+
+    def reboot(self) -> None:
+        """RAM back to its defaults, EEPROM kept, faults cleared."""
+        keep = bytes(self.table[:ct.EEPROM_END])
+        self.__init__(self.id, self.ticks_per_rev)
+        self.table[:ct.EEPROM_END] = keep
+
+    # ------------------------------------------------------------------ firmware loops
+
+    def watchdog(self, now: float) -> None:
+        """The Bus Watchdog at emulator time ``now`` [s]."""
+        wd = self.get("bus_watchdog")
+        if 0 < wd < 255 and self.torque_on and now - self.last_packet > wd * ct.WATCHDOG_UNIT:
+            self.set("goal_velocity", 0)
+            self.set("bus_watchdog", 255)
+
+    def pwm(self, position_ticks: float, velocity_units: float, dt: float) -> float:
+        """The firmware controller's PWM [-PWM Limit, PWM Limit] for one step of ``dt``
+        [s], from the present position [ticks] and velocity [velocity units]."""
+        mode = self.get("operating_mode")
+        limit = self.get("pwm_limit")
+        if mode == ct.MODE_VELOCITY:
+            err = self.get("goal_velocity") - velocity_units
+            # The integral accumulates once per firmware tick: with the default gains
+            # that gives the ~25 ms velocity step response of a real servo.
+            self.integral += err * dt * FIRMWARE_TICKS_PER_S
+            ki = self.get("velocity_i_gain") / 65536.0
+            i_max = limit / max(ki, 1e-9)
+            self.integral = max(-i_max, min(i_max, self.integral))
+            out = self.get("velocity_p_gain") / 128.0 * err + ki * self.integral
+        elif mode in (ct.MODE_POSITION, ct.MODE_CURRENT_POSITION, ct.MODE_EXTENDED_POSITION):
+            target = self._profile(float(self.get("goal_position")), position_ticks, dt)
+            err = target - position_ticks
+            self.integral += err * dt * 1000.0
+            out = (self.get("position_p_gain") / 128.0 * err
+                   + self.get("position_i_gain") / 65536.0 * self.integral
+                   - self.get("position_d_gain") / 16.0 * velocity_units)
+        else:
+            out = 0.0
+        return max(-limit, min(limit, out))
+
+    def _profile(self, goal: float, position_ticks: float, dt: float) -> float:
+        """The trapezoidal profile's point [ticks] towards ``goal`` (0 = a step)."""
+        per_rev = self.ticks_per_rev
+        v_max = self.get("profile_velocity") * PROFILE_VELOCITY_RPM * per_rev / 60.0  # ticks/s
+        a_max = self.get("profile_acceleration") * PROFILE_ACCELERATION_RPM2 * per_rev / 3600.0
+        if self.profile_pos is None:
+            self.profile_pos = float(self.get("present_position"))
+        if v_max <= 0:
+            self.profile_pos, self.profile_vel = goal, 0.0
+            return goal
+        dist = goal - self.profile_pos
+        a = a_max if a_max > 0 else 1e9
+        stop = self.profile_vel**2 / (2 * a)
+        want = math.copysign(v_max, dist) if abs(dist) > stop else 0.0
+        dv = max(-a * dt, min(a * dt, want - self.profile_vel))
+        self.profile_vel += dv
+        self.profile_pos += self.profile_vel * dt
+        if (goal - self.profile_pos) * dist <= 0:
+            self.profile_pos, self.profile_vel = goal, 0.0
+        return self.profile_pos

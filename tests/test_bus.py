@@ -1,0 +1,248 @@
+"""The bus and the executor against the emulated arm, through dynamixel-sdk.
+
+In simulated time (the default), so every figure asserted here is exact and the same on
+a busy machine as on an idle one. The few real-time tests assert fault handling with
+wide margins only."""
+
+import numpy as np
+import pytest
+
+from bob_opt.control import ExecutorConfig, execute
+from bob_opt.emulator import EmulatorConfig
+from bob_opt.emulator.process import EmulatorProcess
+from bob_opt.errors import BusError, HardwareError, TrackingError
+from bob_opt.hardware import control_table as ct
+from bob_opt.hardware.bus import BusConfig, DynamixelBus
+from bob_opt.timing import time_path
+
+IDS = (11, 12, 13, 14, 15)
+
+
+def _bus(emu, **kw):
+    return DynamixelBus(BusConfig(emu.port, latency=0.003, **kw), clock=emu.clock).open()
+
+
+def reference_move(q0, scale=1.0):
+    vias = np.array([q0, q0 + scale * np.array([0.6, 0.4, 0.2, 0.3]),
+                     q0 + scale * np.array([-0.3, 0.8, -0.1, 0.5]), q0])
+    return time_path(vias, "ruckig")
+
+
+def _max_commanded(emu, since=0):
+    vals = [abs(v) for _, addr, _, d in emu.command("sync_writes")[since:] if addr == 104
+            for v in d.values()]
+    return max(vals, default=0) * 0.229 * 2 * np.pi / 60
+
+
+def test_startup_configures_the_servos():
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        regs = emu.command("state")["register"]
+        for i in IDS:
+            assert regs[i][64] == 1 and regs[i][9] == 0 and regs[i][98] == 5
+            assert regs[i][11] == (1 if i != 15 else ct.MODE_CURRENT_POSITION)
+        bus.close()
+        regs = emu.command("state")["register"]
+        assert all(regs[i][64] == 1 for i in IDS)  # torque held by default
+
+
+def test_wire_limits_count_the_bytes_the_sdk_really_moves():
+    """The bench's wire-limited rates, the denominators of its loop-rate figures, from
+    the bytes the bus actually writes and reads in a cycle."""
+    from bob_opt.bench.bus_bench import report_cycle, report_wire_limited_rate, wire_limited_rate
+
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        moved = [0]
+        write, read = bus.port.writePort, bus.port.readPort
+        bus.port.writePort = lambda packet: moved.__setitem__(0, moved[0] + len(packet)) or write(packet)
+
+        def counting_read(length):
+            data = read(length)
+            moved[0] += len(data)
+            return data
+
+        bus.port.readPort = counting_read
+        bus.read_state()
+        bus.write_velocities([0.0] * 4)
+        assert moved[0] * 10 == pytest.approx(1_000_000 / wire_limited_rate(4, 1_000_000))
+        moved[0] = 0
+        report_cycle(bus)
+        assert moved[0] * 10 == pytest.approx(1_000_000 / report_wire_limited_rate(4, 1_000_000))
+        bus.close()
+
+
+def test_simulated_cycle_is_the_modelled_one():
+    """In simulated time one cycle (sync write, sync read of four) takes exactly its
+    modelled time: host overhead, then the bytes on the wire."""
+    config = EmulatorConfig()
+    with EmulatorProcess(config) as emu:
+        bus = _bus(emu)
+        bus.read_state()
+        t = []
+        for _ in range(10):
+            t.append(bus.read_state().t)
+            bus.write_velocities([0.0] * 4)
+        bus.close()
+    wire = ((14 + 5 * 4) + (14 + 4) + 4 * (11 + 8)) * 10 / config.baud
+    # t is when each read began (the last reply before it was in); the first interval
+    # holds no sync write
+    np.testing.assert_allclose(np.diff(t)[1:], config.host_overhead + wire, rtol=0, atol=1e-12)
+
+
+def test_release_on_close():
+    with EmulatorProcess() as emu:
+        _bus(emu, torque_on_close="release").close()
+        assert emu.command("state")["torque"] == [False] * 5
+
+
+def test_trajectory_tracks_within_target():
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        traj = reference_move(bus.read_state().q, 0.6)
+        rec = execute(bus, traj)
+        rms, worst = rec.tracking()
+        assert np.degrees(rms).max() <= 0.5 and np.degrees(worst).max() <= 1.5
+        assert not rec.stale.any() and rec.overruns == 0
+        assert rec.t[-1] >= traj.duration
+        bus.close()
+
+
+def test_start_tolerance_refuses_without_motion():
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        q = bus.read_state().q
+        traj = time_path(np.array([q + [0.2, 0, 0, 0], q + [0.4, 0, 0, 0]]), "toppra")
+        n_writes = len(emu.command("sync_writes"))
+        with pytest.raises(TrackingError) as exc:
+            execute(bus, traj)
+        assert exc.value.kind == "start" and exc.value.joint == 1
+        writes = emu.command("sync_writes")[n_writes:]
+        assert all(v == 0 for _, addr, _, vals in writes if addr == 104 for v in vals.values())
+        bus.close()
+
+
+@pytest.mark.parametrize("realtime", [False, True], ids=["simulated", "realtime"])
+def test_overload_raises_hardware_error_and_stops(realtime):
+    # in real time, wide margins: this machine's scheduler may stall either process
+    loose = ExecutorConfig(path_tolerance=3.0, goal_tolerance=3.0) if realtime else None
+    with EmulatorProcess(EmulatorConfig(realtime=realtime)) as emu:
+        bus = _bus(emu, hold_window=2.0 if realtime else 0.1)
+        traj = reference_move(bus.read_state().q, 0.5)
+        emu.command("overload", 13, 0.3)
+        with pytest.raises(HardwareError) as exc:
+            execute(bus, traj, loose)
+        assert exc.value.servo == 13 and "overload" in str(exc.value)
+        assert exc.value.bits == 1 << ct.HW_OVERLOAD
+        state = emu.command("state")
+        assert state["torque"][2] is False  # the servo shut itself down
+        last = emu.command("sync_writes")[-1]
+        assert last[1] == 104 and all(v == 0 for v in last[3].values())  # safe stop
+        bus.close()
+
+
+def test_silent_servo_is_held_then_bus_error():
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        traj = reference_move(bus.read_state().q, 0.3)
+        v_max = float(np.abs(traj.sample().velocity).max())
+        emu.command("silent", 12, 0.4)
+        with pytest.raises(BusError) as exc:
+            execute(bus, traj)
+        assert exc.value.servo == 12 and "servo 12" in str(exc.value)
+        # never commanded from a zero-filled read (which would read as -pi rad)
+        assert _max_commanded(emu) < v_max + 1.0
+        last = emu.command("sync_writes")[-1]
+        assert all(v == 0 for v in last[3].values())
+        bus.close()
+
+
+@pytest.mark.parametrize("fault", ["drop_rate", "crc_rate"])
+def test_lossy_bus_never_commands_from_failed_reads(fault):
+    with EmulatorProcess(EmulatorConfig(**{fault: 0.05, "seed": 3})) as emu:
+        bus = _bus(emu)
+        traj = reference_move(bus.read_state().q, 0.3)
+        v_max = float(np.abs(traj.sample().velocity).max())
+        rec = execute(bus, traj, ExecutorConfig(path_tolerance=0.3))
+        assert rec.stale.any()  # some reads failed and the last good state stood in
+        assert bus.failed_reads > 0
+        assert _max_commanded(emu) < v_max + 1.0
+        bus.close()
+
+
+def test_port_vanishing_is_a_bus_error():
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        traj = reference_move(bus.read_state().q, 0.3)
+        emu.command("vanish", 0.3)
+        with pytest.raises(BusError):
+            execute(bus, traj)
+
+
+@pytest.mark.parametrize("realtime", [False, True], ids=["simulated", "realtime"])
+def test_watchdog_stops_a_silent_host_and_is_rearmed(realtime):
+    with EmulatorProcess(EmulatorConfig(realtime=realtime)) as emu:
+        bus = _bus(emu)
+        bus.read_state()
+        bus.write_velocities([0.5, 0, 0, 0])
+        bus.clock.sleep(0.3)  # host silent for longer than the 100 ms watchdog
+        state = emu.command("state")
+        assert state["watchdog"][11] == 255 and abs(state["v"][0]) < 0.05
+        bus.arm_watchdog()
+        assert emu.command("state")["watchdog"][11] == 5
+        bus.close()
+
+
+@pytest.mark.parametrize("realtime", [False, True], ids=["simulated", "realtime"])
+def test_a_late_reply_is_never_taken_for_the_next_question(realtime):
+    """Servo 12 answers a read of Present Position 12 ms late, after its ~8 ms timeout,
+    holding the line meanwhile. The next questions to it (its Hardware Error Status, one
+    byte) must get their own answer or a failure -- never the first byte of the late
+    position (0xC4 here)."""
+    import dynamixel_sdk as sdk
+
+    with EmulatorProcess(EmulatorConfig(realtime=realtime)) as emu:
+        bus = _bus(emu)
+        emu.command("set_q", [0.0, 0.3, 0.0, 0.0])  # Present Position 2244 = 0x08C4
+        bus.clock.sleep(0.01)
+        ph, port = bus.packet, bus.port
+        assert ph.read4ByteTxRx(port, 12, 132)[1] == sdk.COMM_SUCCESS
+        emu.command("late", 12, 0.012)
+        assert ph.read4ByteTxRx(port, 12, 132)[1] == sdk.COMM_RX_TIMEOUT
+        answers = [ph.read1ByteTxRx(port, 12, 70) for _ in range(5)]
+        for value, result, _ in answers:
+            assert result != sdk.COMM_SUCCESS or value == 0, answers
+        assert answers[-1][:2] == (0, sdk.COMM_SUCCESS), answers
+        if not realtime:  # the quiet line takes the late reply in before the next question
+            assert [a[:2] for a in answers] == [(0, sdk.COMM_SUCCESS)] * 5
+        state = bus.read_state()
+        assert not state.stale and state.q[1] == pytest.approx(0.3, abs=0.02)
+        bus.close()
+
+
+def test_without_the_quiet_line_the_late_reply_would_be_taken(monkeypatch):
+    """The same late reply, with the bus's defences (the quiet line and the length check)
+    switched off: the SDK takes the late position's first byte as the answer. This is
+    the failure the defences exist for."""
+    import dynamixel_sdk as sdk
+    from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
+
+    from bob_opt.hardware.clock import SimulatedClock
+
+    monkeypatch.setattr(SimulatedClock, "expect_stale", lambda self: None)
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        emu.command("set_q", [0.0, 0.3, 0.0, 0.0])
+        bus.clock.sleep(0.01)
+        port, plain = bus.port, Protocol2PacketHandler()
+        emu.command("late", 12, 0.012)
+        assert plain.read4ByteTxRx(port, 12, 132)[1] == sdk.COMM_RX_TIMEOUT
+        bus.clock._stale = False  # forget the timeout: no quiet line
+        value, result, _ = plain.read1ByteTxRx(port, 12, 70)
+        assert result == sdk.COMM_SUCCESS and value in (0xC3, 0xC4, 0xC5)  # not its answer, 0
+        bus.close()
+
+
+def test_wrong_model_and_missing_port():
+    with pytest.raises(BusError, match="cannot open"):
+        DynamixelBus(BusConfig("/dev/does-not-exist")).open()

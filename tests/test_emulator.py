@@ -1,0 +1,87 @@
+"""The emulated arm's schedulers: simulated time gives the same run whatever the
+machine is doing; real time keeps to the wall clock and invents no faults of its own."""
+
+import time
+
+import numpy as np
+import pytest
+
+from bob_opt.control import execute
+from bob_opt.emulator import EmulatorConfig
+from bob_opt.emulator.process import EmulatorProcess
+from bob_opt.hardware.bus import BusConfig, DynamixelBus
+
+from test_bus import reference_move
+from utils import cpu_load
+
+
+def _run_reference_move(config=None):
+    with EmulatorProcess(config) as emu:
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        rec = execute(bus, reference_move(bus.read_state().q, 0.6))
+        writes = emu.command("sync_writes")
+        bus.close()
+    return rec, writes
+
+
+def test_simulated_runs_are_identical_idle_and_under_load():
+    idle, idle_writes = _run_reference_move()
+    with cpu_load(2):
+        loaded, loaded_writes = _run_reference_move()
+    for name in ("t", "q_des", "q", "v_ff", "v_cmd", "e", "stale"):
+        np.testing.assert_array_equal(getattr(idle, name), getattr(loaded, name), err_msg=name)
+    assert idle_writes == loaded_writes  # every goal the servos were sent, and when
+
+
+def test_simulated_faults_are_reproducible():
+    config = EmulatorConfig(drop_rate=0.05, crc_rate=0.02, seed=5)
+    a, _ = _run_reference_move(config)
+    b, _ = _run_reference_move(config)
+    assert a.stale.any()
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.stale, b.stale)
+
+
+def test_simulated_time_is_not_wall_time():
+    """A host that sleeps on the wall clock moves no simulated time; one that sleeps on
+    the bus clock moves it exactly, and the physics runs through it."""
+    with EmulatorProcess() as emu:
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        t0 = emu.command("state")["t"]
+        time.sleep(0.2)
+        assert emu.command("state")["t"] == t0
+        bus.write_velocities([0.5, 0.0, 0.0, 0.0])
+        bus.clock.sleep(0.05)
+        state = emu.command("state")
+        assert state["t"] >= t0 + 0.05 - 1e-9 and state["v"][0] == pytest.approx(0.5, rel=0.1)
+        bus.close()
+
+
+def test_realtime_physics_keeps_to_the_wall_clock():
+    with EmulatorProcess(EmulatorConfig(realtime=True)) as emu:
+        t_sim0, t0 = emu.command("state")["t"], time.perf_counter()
+        time.sleep(0.3)
+        t_sim1, t1 = emu.command("state")["t"], time.perf_counter()
+    # the physics steps at most a few ms behind; a generous bound for a busy machine
+    assert (t1 - t0) - 0.1 <= t_sim1 - t_sim0 <= (t1 - t0) + 0.01
+
+
+def test_realtime_emulator_stall_invents_no_faults():
+    """The emulator is away for 500 ms (as if descheduled) while the host keeps sending
+    goal velocities: when it resumes it takes them in before catching up its physics,
+    so the 200 ms Bus Watchdog does not trip and the joint keeps moving."""
+    with EmulatorProcess(EmulatorConfig(realtime=True)) as emu:
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, watchdog=0.2)).open()
+        for _ in range(10):
+            bus.read_state()
+            bus.write_velocities([0.5, 0.0, 0.0, 0.0])
+            time.sleep(0.005)
+        emu.command("stall", 0.5)
+        end = time.perf_counter() + 0.6
+        while time.perf_counter() < end:
+            bus.write_velocities([0.5, 0.0, 0.0, 0.0])  # write only: no reply to wait for
+            time.sleep(0.005)
+        state = emu.command("state")
+        assert state["watchdog"][11] == 10  # armed, not tripped (255)
+        assert state["v"][0] == pytest.approx(0.5, rel=0.2)
+        bus.close()
