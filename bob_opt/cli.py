@@ -66,10 +66,10 @@ def _parser() -> argparse.ArgumentParser:
     timing.add_argument("--seed", type=int, default=0)
     timing.add_argument("--out", type=Path, default=Path("out/bench_timing"))
     timing.add_argument("--execute", action="store_true",
-                        help="also run the shipped tasks on the emulated arm (real time)")
+                        help="also run the shipped tasks on the emulated arm (simulated time)")
     timing.add_argument("--repeat", type=int, default=15, help="repetitions per component figure")
     timing.add_argument("--bless", action="store_true",
-                        help="rewrite the golden baselines tests/golden/{timing,tasks}.json "
+                        help="rewrite the golden baselines tests/golden/{timing,tasks,executed}.json "
                         "instead of benchmarking")
     return parser
 
@@ -193,8 +193,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             from bob_opt.bench.golden import write_golden
 
             golden = Path(__file__).resolve().parents[1] / "tests" / "golden"
-            write_golden(golden / "timing.json", golden / "tasks.json")
-            print(f"wrote the golden baselines {golden / 'timing.json'} and {golden / 'tasks.json'}")
+            names = ("timing.json", "tasks.json", "executed.json")
+            write_golden(*(golden / name for name in names))
+            print(f"wrote the golden baselines {', '.join(str(golden / n) for n in names)}")
             return 0
         from bob_opt.bench import task_timing, timing_bench
 

@@ -1,4 +1,5 @@
-"""Shared fixtures: the default model and seeded reachable targets per tool."""
+"""Shared fixtures: the default model, seeded reachable targets per tool, and one
+``bob run`` of each shipped task on the emulated arm (simulated time)."""
 
 from __future__ import annotations
 
@@ -30,3 +31,24 @@ def tool_targets(request, model):
 @pytest.fixture
 def rng():
     return np.random.default_rng(42)
+
+
+@pytest.fixture(scope="session")
+def shipped_runs(tmp_path_factory):
+    """{task name: (exit code, output folder, stdout)}, each shipped task run once by
+    ``bob run`` on the emulated arm, in simulated time."""
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+    from pathlib import Path
+
+    from bob_opt import cli
+
+    tasks = Path(__file__).resolve().parent.parent / "tasks"
+    runs = {}
+    for name in ("square", "pick_and_place", "drawing", "buzz_wire"):
+        out_dir = tmp_path_factory.mktemp(name)
+        out = io.StringIO()
+        with redirect_stdout(out), redirect_stderr(io.StringIO()):
+            code = cli.main(["run", str(tasks / f"{name}.toml"), "--out", str(out_dir)])
+        runs[name] = (code, out_dir, out.getvalue())
+    return runs

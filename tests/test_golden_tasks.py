@@ -1,14 +1,18 @@
 """Regression on whole tasks: per shipped task and timing method, the committed baseline
-tests/golden/tasks.json. Fails on a collision or a broken limit of a limit-aware method,
-or when duration or jerk gets more than 5 % worse. Re-bless: ``bob bench timing --bless``."""
+tests/golden/tasks.json, and per shipped task as ``bob run`` executes it, the baseline
+tests/golden/executed.json. Fails on a collision or a broken limit of a limit-aware
+method, when duration or jerk gets more than 5 % worse, when a planned clearance drops by
+more than 0.5 mm, or when an executed figure gets worse. Re-bless: ``bob bench timing --bless``."""
 
 import json
 from pathlib import Path
 
-from bob_opt.bench.golden import compute_task_golden, task_problems
+from bob_opt.bench.golden import (compute_task_golden, executed_figures, executed_problems,
+                                  task_problems)
 from bob_opt.bench.task_timing import METHODS, SHIPPED
 
 BASELINE = Path(__file__).resolve().parent / "golden" / "tasks.json"
+EXECUTED = Path(__file__).resolve().parent / "golden" / "executed.json"
 
 
 def test_task_baseline_covers_every_task_and_method():
@@ -29,6 +33,26 @@ def test_task_check_catches_collisions_and_limits():
     bad["drawing"]["toppra"]["collisions"] = 1
     bad["square"]["ruckig"]["max_limit_ratio"] = 1.2
     bad["pick_and_place"]["quintic-scaled"]["duration"] *= 1.06
+    bad["buzz_wire"]["toppra"]["min_clearance"] -= 0.0006
     problems = task_problems(bad, baseline)
-    assert len(problems) == 3
+    assert len(problems) == 4 and any("min clearance" in p for p in problems)
     assert not task_problems(baseline, baseline)
+
+
+def test_executed_figures_match_the_baseline(shipped_runs):
+    baseline = json.loads(EXECUTED.read_text())
+    assert set(baseline) == set(SHIPPED)
+    current = {name: executed_figures(json.loads((out / "report.json").read_text()))
+               for name, (_, out, _) in shipped_runs.items()}
+    problems = executed_problems(current, baseline)
+    assert not problems, "\n".join(problems)
+
+
+def test_executed_check_catches_worse_tracking_and_a_closer_wire():
+    baseline = json.loads(EXECUTED.read_text())
+    bad = json.loads(EXECUTED.read_text())
+    bad["square"]["tracking_max_deg"] += 0.1
+    bad["buzz_wire"]["executed_wire_clearance_mm"] -= 0.6
+    bad["drawing"]["status"] = "out_of_tolerance"
+    assert len(executed_problems(bad, baseline)) == 3
+    assert not executed_problems(baseline, baseline)

@@ -49,28 +49,91 @@ def test_every_timing_method_plans_pick_and_place(timing):
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_task_runs_on_the_emulator(name, tmp_path):
-    out = io.StringIO()
-    with redirect_stdout(out), redirect_stderr(io.StringIO()):
-        code = cli.main(["run", str(TASKS / f"{name}.toml"), "--out", str(tmp_path)])
-    assert code == 0, out.getvalue()
-    report = json.loads((tmp_path / "report.json").read_text())
+def test_shipped_task_runs_on_the_emulator(name, shipped_runs):
+    code, out_dir, stdout = shipped_runs[name]
+    assert code == 0, stdout
+    report = json.loads((out_dir / "report.json").read_text())
     assert report["status"] == "ok" and report["executed"] and not report["faults"]
+    assert report["clock"] == "simulated" and report["overruns"] == 0
     assert report["min_clearance_m"] > 0.001
     assert report["max_limit_ratio"] <= 1.0 + 1e-6
-    assert max(report["tracking_rms_deg"]) <= 0.5
+    assert max(report["tracking_rms_deg"]) <= 0.5 and max(report["tracking_max_deg"]) <= 1.5
     for f in ("report.json", "trajectory.csv", "executed.csv", "joints.png", "tracking.png", "scene.png"):
-        assert (tmp_path / f).stat().st_size > 0
-    header = (tmp_path / "trajectory.csv").read_text().splitlines()[0]
+        assert (out_dir / f).stat().st_size > 0
+    header = (out_dir / "trajectory.csv").read_text().splitlines()[0]
     assert header.startswith("t,q1,q2,q3,q4") and header.endswith("gripper,phase")
     figures = report["task_figures"]
     if name == "drawing":
         assert figures["drawing_max_deviation_mm"] <= 2.0
-        assert (tmp_path / "drawing.png").exists()
+        assert report["tolerances"][0]["figure"] == "drawing_max_deviation_mm"
+        assert (out_dir / "drawing.png").exists()
     if name == "buzz_wire":
         assert figures["planned_wire_clearance_mm"] > 1.0
         assert figures["executed_wire_clearance_mm"] > 0.0
         assert "executed_wire_contact" not in figures
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_csvs_have_one_row_per_time(name, shipped_runs):
+    _, out_dir, _ = shipped_runs[name]
+    for csv in ("trajectory.csv", "executed.csv"):
+        t = np.loadtxt(out_dir / csv, delimiter=",", skiprows=1, usecols=0)
+        assert np.all(np.diff(t) > 0), csv
+    planned = np.loadtxt(out_dir / "trajectory.csv", delimiter=",", skiprows=1, usecols=0)
+    report = json.loads((out_dir / "report.json").read_text())
+    assert planned[-1] == pytest.approx(report["duration_s"], abs=1e-6)
+
+
+TINY_SQUARE = """kind = "square"
+tool = "standard"
+[[squares]]
+plane = "xz"
+centre = [0.22, 0.0, 0.18]
+side = 0.04
+points_per_side = 4
+pitch_deg = 0.0
+"""
+
+
+def _run(path, out_dir):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "bob_opt.cli", "run", str(path), "--out",
+                           str(out_dir)], capture_output=True, text=True, timeout=600)
+
+
+def test_a_run_is_byte_identical_idle_and_under_load(tmp_path):
+    from utils import cpu_load
+
+    task = tmp_path / "tiny.toml"
+    task.write_text(TINY_SQUARE)
+    idle = _run(task, tmp_path / "idle")
+    with cpu_load(2):
+        loaded = _run(task, tmp_path / "loaded")
+    assert idle.returncode == loaded.returncode == 0, idle.stderr + loaded.stderr
+    for csv in ("trajectory.csv", "executed.csv"):
+        assert (tmp_path / "idle" / csv).read_bytes() == (tmp_path / "loaded" / csv).read_bytes(), csv
+    reports = [json.loads((tmp_path / d / "report.json").read_text()) for d in ("idle", "loaded")]
+    for r in reports:
+        assert r.pop("wall_clock")["realtime_factor"] > 0
+        r.pop("task")
+    assert reports[0] == reports[1]
+
+
+def test_a_drawing_out_of_its_tolerance_says_so(tmp_path):
+    text = (TASKS / "drawing.toml").read_text()
+    text = text.replace("hover_height = 0.03", "hover_height = 0.03\ntolerance_mm = 0.05")
+    head, _, _ = text.partition("[[strokes]]")
+    task = tmp_path / "strict.toml"
+    task.write_text(head + '[[strokes]]\nkind = "line"\nfrom = [0.19, -0.02]\nto = [0.24, -0.02]\n')
+    res = _run(task, tmp_path / "out")
+    assert res.returncode == 5, res.stderr
+    errors = [line for line in res.stderr.splitlines() if line.startswith("bob: error")]
+    assert len(errors) == 1 and "drawing_max_deviation_mm" in errors[0] and "tolerance_mm" in errors[0]
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["status"] == "out_of_tolerance" and report["out_of_tolerance"]
+    assert report["task_figures"]["drawing_max_deviation_mm"] > 0.05
 
 
 def test_semicircle_helper():

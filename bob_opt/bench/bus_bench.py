@@ -1,5 +1,6 @@
-"""``bob bench bus``: control-loop rate against the bus limit, the BOB report's per-servo loop,
-and tracking on the emulated arm."""
+"""``bob bench bus``: control-loop rate against the bus limit and the BOB report's
+per-servo loop, on the emulated arm in real time (the Python loop measured honestly), and
+tracking on the emulated arm in simulated time (exact) beside one real-time run."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import time
 import numpy as np
 
 from bob_opt.control import ExecutorConfig, PIDGains, execute
+from bob_opt.errors import TrackingError
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
 from bob_opt.emulator import EmulatorConfig
@@ -95,17 +97,32 @@ def run(seconds: float = 5.0, echo=print) -> dict:
                                             path_tolerance=1.0, goal_tolerance=1.0), ct.MODE_VELOCITY, False),
         ("position mode", ExecutorConfig(path_tolerance=1.0, goal_tolerance=1.0), ct.MODE_POSITION, True),
     ]
-    echo("tracking a 2 s reference move (Ruckig-timed, 4 vias) with gravity:")
+    echo("tracking a 2 s reference move (Ruckig-timed, 4 vias) with gravity; simulated time "
+         "(exact, the same on every run) and one run in real time:")
     for name, cfg, mode, stream in modes:
-        with EmulatorProcess(EmulatorConfig(realtime=True)) as emu:
-            bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode)).open()
-            traj = reference_move(bus.read_state().q)
-            rec = execute(bus, traj, cfg, position_mode=stream)
-            bus.close()
-        rms, worst = rec.tracking()
-        figures[name] = {"rms_deg": float(np.degrees(rms).max()),
-                         "max_deg": float(np.degrees(worst).max()), "rate_hz": rec.loop_rate}
+        figures[name] = {}
+        for clock in ("simulated", "real"):
+            with EmulatorProcess(EmulatorConfig(realtime=clock == "real")) as emu:
+                bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode),
+                                   clock=emu.clock).open()
+                traj = reference_move(bus.read_state().q)
+                try:
+                    rec = execute(bus, traj, cfg, position_mode=stream)
+                except TrackingError as exc:
+                    figures[name][clock] = {"failed": str(exc)}
+                    continue
+                finally:
+                    bus.close()
+            rms, worst = rec.tracking()
+            figures[name][clock] = {"rms_deg": float(np.degrees(rms).max()),
+                                    "max_deg": float(np.degrees(worst).max()),
+                                    "rate_hz": rec.loop_rate, "overruns": rec.overruns}
+        line = []
+        for clock in ("simulated", "real"):
+            f = figures[name][clock]
+            line.append(f"{clock}: failed ({f['failed']})" if "failed" in f else
+                        f"{clock}: RMS {f['rms_deg']:.3f} deg, max {f['max_deg']:.3f} deg "
+                        f"(worst joint), loop {f['rate_hz']:.0f} Hz, {f['overruns']} overruns")
         target = "  (target RMS <= 0.5, max <= 1.5 deg)" if name == "feedforward PID" else ""
-        echo(f"  {name:17s}: RMS {figures[name]['rms_deg']:.3f} deg, max "
-             f"{figures[name]['max_deg']:.3f} deg (worst joint), loop {rec.loop_rate:.0f} Hz{target}")
+        echo(f"  {name:17s}: " + "; ".join(line) + target)
     return figures

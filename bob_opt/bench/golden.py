@@ -1,15 +1,18 @@
 """Golden metrics: compute, compare, re-bless.
 
-Two committed baselines:
+Three committed baselines:
 
 * ``tests/golden/timing.json`` -- every timing method on the fixed via sets;
 * ``tests/golden/tasks.json`` -- every timing method on every shipped task (the whole
-  task, planned once, timed per method), with its min clearance and limit ratios.
+  task, planned once, timed per method), with its min clearance and limit ratios;
+* ``tests/golden/executed.json`` -- every shipped task as ``bob run`` runs it on the
+  emulated arm in simulated time: tracking, and the task's executed figures.
 
-``bob bench timing --bless`` rewrites both after an intended change. The suite fails when
-a duration or integrated squared jerk is more than 5 % worse than its baseline, when a
-limit-aware method (quintic-scaled, toppra, ruckig) exceeds a limit, or when any
-trajectory ``bob run`` could execute collides.
+``bob bench timing --bless`` rewrites all three after an intended change. The suite fails
+when a duration or integrated squared jerk is more than 5 % worse than its baseline, when
+a planned clearance drops by more than 0.5 mm, when a limit-aware method (quintic-scaled,
+toppra, ruckig) exceeds a limit, when any trajectory ``bob run`` could execute collides,
+or when an executed figure is worse than :data:`EXECUTED_TOLERANCE` allows.
 """
 
 from __future__ import annotations
@@ -22,6 +25,17 @@ from bob_opt.timing.via_sets import VIA_SETS, via_set
 
 TOLERANCE = 0.05
 GOLDEN_KEYS = ("duration", "integrated_squared_jerk", "peak_jerk")
+#: A planned clearance may drop by at most this much [m] from its baseline.
+CLEARANCE_DROP = 0.0005
+#: Executed figures: {name: (larger is worse, allowed change)}. Emulated runs are exact
+#: in simulated time; the margins absorb floating-point differences between machines.
+EXECUTED_TOLERANCE = {
+    "tracking_rms_deg": (True, 0.01),
+    "tracking_max_deg": (True, 0.05),
+    "drawing_max_deviation_mm": (True, 0.05),
+    "drawing_rms_deviation_mm": (True, 0.02),
+    "executed_wire_clearance_mm": (False, 0.5),
+}
 
 
 def compute_golden() -> dict:
@@ -85,8 +99,15 @@ def compute_task_golden() -> dict:
 
 
 def task_problems(current: dict, baseline: dict, tol: float = TOLERANCE) -> list[str]:
-    """Regressions against the task baseline, plus collisions and broken limits."""
+    """Regressions against the task baseline (larger figures, smaller clearances), plus
+    collisions and broken limits."""
     found = regressions(current, baseline, tol)
+    for name, methods in baseline.items():
+        for method, old in methods.items():
+            new = current.get(name, {}).get(method)
+            if new is not None and new["min_clearance"] < old["min_clearance"] - CLEARANCE_DROP:
+                found.append(f"{name}/{method}: min clearance {new['min_clearance'] * 1000:.2f} mm "
+                             f"fell from the baseline {old['min_clearance'] * 1000:.2f} mm")
     for name, methods in current.items():
         for method, f in methods.items():
             if method in LIMIT_AWARE:
@@ -100,11 +121,59 @@ def task_problems(current: dict, baseline: dict, tol: float = TOLERANCE) -> list
     return found
 
 
-def write_golden(path: str | Path, tasks_path: str | Path | None = None) -> dict:
+def executed_figures(report: dict) -> dict:
+    """The baseline's executed figures from a ``bob run`` report (worst joint)."""
+    out = {"status": report["status"],
+           "tracking_rms_deg": max(report["tracking_rms_deg"]),
+           "tracking_max_deg": max(report["tracking_max_deg"])}
+    for key in EXECUTED_TOLERANCE:
+        if key in report["task_figures"]:
+            out[key] = report["task_figures"][key]
+    return out
+
+
+def compute_executed_golden() -> dict:
+    """{task: executed figures}: each shipped task run on the emulated arm (simulated time)."""
+    from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
+    from bob_opt.tasks.runner import execute_plan, plan_task, summary
+
+    return {name: executed_figures(summary(execute_plan(plan_task(TASKS_DIR / f"{name}.toml"))))
+            for name in SHIPPED}
+
+
+def executed_problems(current: dict, baseline: dict) -> list[str]:
+    """Executed figures worse than the baseline by more than their allowed change, and
+    any status that is no longer ``ok``."""
+    found = []
+    for name, old in baseline.items():
+        new = current.get(name)
+        if new is None:
+            found.append(f"{name}: missing from the current results")
+            continue
+        if new["status"] != "ok":
+            found.append(f"{name}: status {new['status']!r}")
+        for key, (larger_is_worse, allowed) in EXECUTED_TOLERANCE.items():
+            if key not in old:
+                continue
+            if key not in new:
+                found.append(f"{name}: {key} missing")
+                continue
+            worse = new[key] - old[key] if larger_is_worse else old[key] - new[key]
+            if worse > allowed:
+                found.append(f"{name}: {key} {new[key]:.4g} against the baseline {old[key]:.4g} "
+                             f"(allowed {allowed:g} worse)")
+    return found
+
+
+def write_golden(path: str | Path, tasks_path: str | Path | None = None,
+                 executed_path: str | Path | None = None) -> dict:
     data = compute_golden()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
     if tasks_path is not None:
         tasks = compute_task_golden()
         Path(tasks_path).write_text(json.dumps(tasks, indent=2, sort_keys=True) + "\n")
+    if executed_path is not None:
+        executed = compute_executed_golden()
+        Path(executed_path).write_text(json.dumps(executed, indent=2, sort_keys=True) + "\n")
     return data

@@ -10,7 +10,7 @@ each method and measured. Per scene and method:
 * for the raw quintic heuristics also the integrated squared jerk at TOPP-RA's duration
   (ISJ scales as k^-5 when a trajectory is slowed by k), so heuristics compare at equal
   duration, and their duration once scaled to the limits;
-* with ``--execute`` (shipped tasks), tracking RMS/max on the emulated arm.
+* with ``--execute`` (shipped tasks), tracking RMS/max on the emulated arm (simulated time).
 
 Writes ``results.csv``, ``summary.md`` (medians and p95 per method) and plots into the
 output folder.
@@ -219,7 +219,7 @@ def run(n_random: int = 100, jobs: int = 1, seed: int = 0, out: str | Path = "ou
 
 
 def _execute(planned: list[dict], echo) -> None:
-    """Tracking on the emulated arm for the shipped tasks, each method (slow: real time)."""
+    """Tracking on the emulated arm for the shipped tasks, each method (simulated time)."""
     from bob_opt.tasks.runner import execute_plan, plan_task, summary
 
     for row in planned:
