@@ -79,6 +79,7 @@ class _SimulatedServer:
         self.sent_end = 0  # end of the host's output, as far as the link has said
         self.host_t = 0.0  # the host's latest time
         self.t_in = 0.0
+        self.warned = False
         self._records = bytearray()
         link.setblocking(False)
 
@@ -110,6 +111,11 @@ class _SimulatedServer:
             sent.popleft()
         if sent and sent[0][0] <= start:
             return sent[0][1]
+        if not self.warned:
+            self.warned = True
+            log.warning("emulator: a packet came without its time on the clock link: the "
+                        "emulated arm runs in simulated time, so open it with its clock "
+                        "(EmulatorProcess.clock), or start it in real time")
         return self.host_t
 
     def read_port(self) -> bool:
