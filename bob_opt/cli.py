@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from bob_opt.errors import EXIT_EXECUTION, EXIT_OUT_OF_TOLERANCE, BobError, InputError
+from bob_opt.errors import (EXIT_EXECUTION, EXIT_INTERRUPTED, EXIT_OUT_OF_TOLERANCE, BobError,
+                            InputError)
 
 log = logging.getLogger("bob_opt")
 
@@ -29,7 +30,13 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--realtime", action="store_true", help="run the emulated arm against "
                      "the wall clock instead of its simulated clock (to measure the loop)")
     run.add_argument("--plan-only", action="store_true", help="plan and verify, do not move")
+    run.add_argument("--configure", action="store_true", help="real arm: write Velocity Limit, "
+                     "Drive Mode and Homing Offset where they do not match the arm model "
+                     "(default: refuse to start)")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
+    run.add_argument("--no-plots", action="store_true", help="write report.json and the CSVs only")
+    run.add_argument("--margin", type=float, default=1.0, help="stop the arm when its measured "
+                     "clearance falls under this [mm] (default 1; it is also the room to brake)")
 
     plot = sub.add_parser("plot", help="draw the arm")
     plot_sub = plot.add_subparsers(dest="what", required=True)
@@ -39,8 +46,11 @@ def _parser() -> argparse.ArgumentParser:
     arm.add_argument("--tool", default="standard")
     arm.add_argument("--out", type=Path, default=Path("out/arm.png"))
 
-    emu = sub.add_parser("emulator", help="serve the emulated arm on a pseudo-terminal")
-    emu.add_argument("--baud", type=int, default=1_000_000)
+    emu = sub.add_parser("emulator", help="serve the emulated arm on a pseudo-terminal "
+                         "(real time), with faults to inject")
+    from bob_opt.emulator.process import add_fault_options
+
+    add_fault_options(emu)
 
     meshes = sub.add_parser("meshes", help="regenerate the STL files in meshes/")
     meshes.add_argument("--out", type=Path, default=None, help="folder (default: meshes/)")
@@ -82,30 +92,59 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.baud <= 0:
         raise InputError("--baud", f"must be > 0, got {args.baud}")
-    start_q = None
-    if args.port is not None and not args.plan_only:
-        start_q = _read_start(args.port, args.baud)
-    plan = plan_task(args.task, args.timing, start_q=start_q, progress=progress)
-    if args.plan_only:
-        result = RunResult(plan, [], [], "planned", False)
-    else:
-        result = execute_plan(plan, args.port, args.baud, progress=progress,
-                              realtime=args.realtime)
+    if not 0.0 <= args.margin <= 50.0:
+        raise InputError("--margin", f"must be within 0..50 mm, got {args.margin}")
+    import contextlib
+
+    from bob_opt.control.stop import stop_on_signals
+
+    bus = None
+    with contextlib.ExitStack() as stack:
+        try:
+            start_q, stop = None, None
+            if args.port is not None and not args.plan_only:
+                # The real arm: opened once for the run, planned from where it stands. From
+                # here on a signal only asks to stop, so none lands inside a reply wait.
+                from bob_opt.hardware.bus import BusConfig, DynamixelBus
+
+                stop = stack.enter_context(stop_on_signals())
+                bus = DynamixelBus(BusConfig(args.port, baud=args.baud, configure=args.configure))
+                stack.callback(bus.close)
+                progress(f"opening {args.port} at {args.baud} bit/s")
+                bus.open()
+                start_q = bus.read_state().q
+            plan = plan_task(args.task, args.timing, start_q=start_q, progress=progress)
+            if args.plan_only:
+                result = RunResult(plan, [], [], "planned", False)
+            else:
+                result = execute_plan(plan, args.port, args.baud, progress=progress,
+                                      realtime=args.realtime, bus=bus, stop=stop,
+                                      margin=args.margin / 1000.0)
+        except BobError as exc:
+            _write_failure(args.out, args.task, "rejected" if exc.exit_code in (2, 3) else "fault", exc)
+            raise
+        except KeyboardInterrupt:
+            _write_failure(args.out, args.task, "interrupted", "interrupted before the motion began")
+            raise
     report = summary(result)
     from bob_opt.report.writer import write_outputs
 
-    written = write_outputs(args.out, report, plan, result.records)
+    written = write_outputs(args.out, report, plan, result.records, plots=not args.no_plots)
     line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "
             f"({plan.timing}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
-    if result.records:
+    if "tracking_rms_deg" in report:
         line += (f", loop {report.get('loop_rate_hz') or 0:.0f} Hz, tracking RMS "
                  f"{max(report['tracking_rms_deg']):.2f} deg")
         factor = report["wall_clock"]["realtime_factor"]
         if result.clock == "simulated" and factor:
             line += f"; {result.motion_time:.1f} s simulated in {result.wall_time:.1f} s ({factor:.1f}x real time)"
     print(f"{line}; wrote {len(written)} files into {args.out}")
+    where = f" (phase {result.fault_phase[0]}: {result.fault_phase[1]})" if result.fault_phase else ""
+    if report["status"] == "interrupted":
+        print(f"bob: {result.faults[0]}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if report["status"] == "fault":
-        print(f"bob: error: {result.faults[0]}", file=sys.stderr)
+        print(f"bob: error: {result.faults[0]}{where}", file=sys.stderr)
         return EXIT_EXECUTION
     if report["status"] == "out_of_tolerance":
         print(f"bob: error: out of tolerance: {report['out_of_tolerance'][0]}", file=sys.stderr)
@@ -113,13 +152,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_start(port: str, baud: int):
-    """The real arm's joint positions, read (not moved) before planning."""
-    from bob_opt.hardware.bus import BusConfig, DynamixelBus
+def _write_failure(out: Path, task: Path, status: str, error) -> None:
+    """report.json for a run that ended before it had a plan to report on."""
+    import json
 
-    bus = DynamixelBus(BusConfig(port, baud=baud))
-    with bus:
-        return bus.read_state().q
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "report.json").write_text(json.dumps(
+            {"task": str(task), "status": status, "executed": False, "phase": "planning",
+             "faults": [str(error)]}, indent=2))
+    except OSError:
+        pass
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
@@ -131,16 +174,13 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_emulator(args: argparse.Namespace) -> int:
-    from dataclasses import replace
+    from bob_opt.emulator.process import config_from_options, serve_forever
 
-    from bob_opt.emulator import EmulatorConfig
-    from bob_opt.emulator.process import serve_forever
-
+    config = config_from_options(args)
     print("emulated OpenMANIPULATOR-X (servos 11-15, real time) on the port below; Ctrl-C "
           "stops it", file=sys.stderr)
     try:
-        serve_forever(replace(EmulatorConfig(realtime=True), baud=args.baud),
-                      announce=lambda path: print(path, flush=True))
+        serve_forever(config, announce=lambda path: print(path, flush=True))
     except KeyboardInterrupt:
         pass
     return 0
@@ -224,7 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         print("bob: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -7,7 +7,11 @@ each one into a single line on stderr and the exit code in :attr:`BobError.exit_
 * 3 -- unreachable target or planning failure;
 * 4 -- execution fault (bus, hardware, tracking);
 * 5 -- the run completed but broke one of the task's own tolerances (``bob run``'s
-  status ``out_of_tolerance``; not an exception).
+  status ``out_of_tolerance``; not an exception);
+* 130 -- interrupted (Ctrl-C, SIGTERM): the arm was commanded to rest.
+
+Errors raised while the arm moves (:class:`ExecutionError`) carry ``record``: the
+execution record up to the last control cycle, so the phase that failed is never lost.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ EXIT_BAD_INPUT = 2
 EXIT_UNREACHABLE = 3
 EXIT_EXECUTION = 4
 EXIT_OUT_OF_TOLERANCE = 5
+EXIT_INTERRUPTED = 130
 
 
 class BobError(Exception):
@@ -111,9 +116,64 @@ class TimingError(PlanningError):
 
 
 class ExecutionError(BobError):
-    """Something went wrong while the arm was moving (or about to)."""
+    """Something went wrong while the arm was moving (or about to).
+
+    Attributes:
+        record: The :class:`~bob_opt.control.ExecutionRecord` of the motion up to its
+            last control cycle, when the error came from inside one (else None).
+    """
 
     exit_code = EXIT_EXECUTION
+    record = None
+
+
+class Interrupted(ExecutionError):
+    """The run was asked to stop (SIGINT or SIGTERM); the arm was commanded to rest."""
+
+    exit_code = EXIT_INTERRUPTED
+
+
+class CollisionRisk(ExecutionError):
+    """The measured arm came closer to a collision than the monitor allows.
+
+    Attributes:
+        pair: The two bodies, e.g. ``("link4", "cube_holder_A")``, or None for the
+            task-space check. distance: Their clearance [m] (or the tip's deviation).
+    """
+
+    def __init__(self, message: str, pair: tuple[str, str] | None = None,
+                 distance: float | None = None) -> None:
+        self.pair = pair
+        self.distance = distance
+        super().__init__(message)
+
+
+class GraspError(ExecutionError):
+    """A grasp that holds nothing: the fingers closed fully.
+
+    Attributes:
+        opening: The fingers' gap [m]. current: The gripper servo's current [A].
+    """
+
+    def __init__(self, message: str, opening: float, current: float) -> None:
+        self.opening = opening
+        self.current = current
+        super().__init__(message)
+
+
+class ServoSettingError(ExecutionError):
+    """A servo's setting does not match what the arm model needs (found before moving).
+
+    Attributes:
+        servo, register: Which. found, needed: The values (register units).
+    """
+
+    def __init__(self, message: str, servo: int, register: str, found: int, needed) -> None:
+        self.servo = servo
+        self.register = register
+        self.found = found
+        self.needed = needed
+        super().__init__(message)
 
 
 class BusError(ExecutionError):
@@ -148,7 +208,8 @@ class TrackingError(ExecutionError):
     """The arm left the trajectory's tolerance (start, path, goal or time limit).
 
     Attributes:
-        kind: ``"start"``, ``"path"``, ``"goal"`` or ``"time"``.
+        kind: ``"start"``, ``"path"``, ``"goal"``, ``"time"`` or ``"stall"`` (a control
+            cycle longer than the Bus Watchdog).
         joint: 1-based joint with the largest error, or None.
         error: That error [rad].
     """
@@ -168,7 +229,12 @@ __all__ = [
     "BobError",
     "EXIT_BAD_INPUT",
     "EXIT_EXECUTION",
+    "EXIT_INTERRUPTED",
     "EXIT_OUT_OF_TOLERANCE",
+    "CollisionRisk",
+    "GraspError",
+    "Interrupted",
+    "ServoSettingError",
     "EXIT_UNREACHABLE",
     "ExecutionError",
     "GoalInCollision",

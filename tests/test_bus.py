@@ -127,7 +127,7 @@ def test_overload_raises_hardware_error_and_stops(realtime):
     # in real time, wide margins: this machine's scheduler may stall either process
     loose = ExecutorConfig(path_tolerance=3.0, goal_tolerance=3.0) if realtime else None
     with EmulatorProcess(EmulatorConfig(realtime=realtime)) as emu:
-        bus = _bus(emu, hold_window=2.0 if realtime else 0.1)
+        bus = _bus(emu, hold_window=2.0, watchdog=0.0) if realtime else _bus(emu)
         traj = reference_move(bus.read_state().q, 0.5)
         emu.command("overload", 13, 0.3)
         with pytest.raises(HardwareError) as exc:
@@ -246,3 +246,174 @@ def test_without_the_quiet_line_the_late_reply_would_be_taken(monkeypatch):
 def test_wrong_model_and_missing_port():
     with pytest.raises(BusError, match="cannot open"):
         DynamixelBus(BusConfig("/dev/does-not-exist")).open()
+
+
+# ----------------------------------------------------------------- start-up
+
+
+def _single_writes(emu, since=0):
+    return [(i, addr) for _, i, addr, _, _ in emu.command("writes")[since:]]
+
+
+def test_a_second_open_writes_nothing_and_never_drops_torque():
+    with EmulatorProcess() as emu:
+        _bus(emu).close()
+        first = emu.command("writes")
+        assert (15, ct.BY_NAME["current_limit"].address) in [(i, a) for _, i, a, _, _ in first]
+        bus = _bus(emu)
+        assert _single_writes(emu, len(first)) == []  # settings, watchdog, torque all as needed
+        assert bus.settings_written == []
+        bus.close()
+
+
+def test_an_eeprom_change_turns_torque_off_on_that_servo_only():
+    with EmulatorProcess() as emu:
+        _bus(emu).close()
+        emu.command("set_register", 13, "return_delay_time", 250)
+        n = len(emu.command("writes"))
+        bus = _bus(emu)
+        torque, delay = ct.BY_NAME["torque_enable"].address, ct.BY_NAME["return_delay_time"].address
+        assert _single_writes(emu, n) == [(13, torque), (13, delay), (13, torque)]
+        assert bus.settings_written == [(13, "return_delay_time", 0)]
+        bus.close()
+
+
+@pytest.mark.parametrize("register, value, needed", [
+    ("velocity_limit", 100, ">= 200"), ("drive_mode", 1, "bit 0"), ("homing_offset", 40, "0")])
+def test_a_servo_setting_that_breaks_the_model_refuses_before_anything_moves(register, value, needed):
+    from bob_opt.errors import ServoSettingError
+
+    with EmulatorProcess() as emu:
+        emu.command("set_register", 12, register, value)
+        with pytest.raises(ServoSettingError) as exc:
+            _bus(emu)
+        assert (exc.value.servo, exc.value.register, exc.value.found) == (12, register, value)
+        message = str(exc.value)
+        assert "servo 12" in message and needed in message and "--configure" in message
+        assert emu.command("writes") == []  # nothing written, torque never on
+        bus = _bus(emu, configure=True)
+        assert (12, register) in [(i, r) for i, r, _ in bus.settings_written]
+        regs = emu.command("state")["register"]
+        item = ct.BY_NAME[register]
+        raw = int.from_bytes(regs[12][item.address:item.address + item.size], "little", signed=item.signed)
+        assert raw == {"velocity_limit": 200, "drive_mode": 0, "homing_offset": 0}[register]
+        bus.close()
+
+
+def test_a_latched_hardware_error_is_found_at_start_up():
+    with EmulatorProcess() as emu:
+        emu.command("overload", 14, 0.0)
+        emu.clock.sleep(0.01)
+        with pytest.raises(HardwareError) as exc:
+            _bus(emu)
+        assert exc.value.servo == 14 and "overload" in str(exc.value)
+        assert emu.command("state")["torque"][3] is False
+
+
+def test_the_adapter_latency_timer_is_read_warned_about_and_used(tmp_path, monkeypatch, caplog):
+    from bob_opt.hardware import bus as bus_module
+
+    sysfs = tmp_path / "devices"
+    (sysfs / "ttyUSB0").mkdir(parents=True)
+    (sysfs / "ttyUSB0" / "latency_timer").write_text("16\n")
+    port = tmp_path / "robot-arm"
+    port.symlink_to(tmp_path / "ttyUSB0")  # a udev-style name for the adapter
+    monkeypatch.setattr(bus_module, "SYSFS_USB_SERIAL", str(sysfs))
+    assert bus_module.adapter_latency(str(port)) == 0.016
+    with caplog.at_level("WARNING"):
+        bus = DynamixelBus(BusConfig(str(port)))
+    assert bus.latency == 0.016 and bus.port.latency_ms == 16.0
+    assert "echo 1 | sudo tee" in caplog.text and "ttyUSB0/latency_timer" in caplog.text
+    (sysfs / "ttyUSB0" / "latency_timer").write_text("1\n")
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        assert DynamixelBus(BusConfig(str(port))).latency == 0.001
+    assert caplog.text == ""
+    assert DynamixelBus(BusConfig("/dev/pts/999")).latency == bus_module.DEFAULT_LATENCY
+
+
+# ----------------------------------------------------------------- Fast Sync Read and the gripper
+
+
+def test_fast_sync_read_gives_the_same_state_and_fewer_bytes():
+    from bob_opt.bench.bus_bench import fast_wire_limited_rate
+
+    with EmulatorProcess() as emu:
+        emu.command("set_q", [0.3, -0.4, 0.5, -0.6])
+        slow, fast = _bus(emu), None
+        a = slow.read_state()
+        slow.close()
+        fast = _bus(emu, fast_sync_read=True)
+        moved = [0]
+        write, read = fast.port.writePort, fast.port.readPort
+        fast.port.writePort = lambda packet: moved.__setitem__(0, moved[0] + len(packet)) or write(packet)
+        fast.port.readPort = lambda n: (lambda d: moved.__setitem__(0, moved[0] + len(d)) or d)(read(n))
+        b = fast.read_state()
+        fast.write_velocities([0.0] * 4)
+        np.testing.assert_allclose(b.q, a.q, atol=2e-3)
+        assert moved[0] * 10 == pytest.approx(1_000_000 / fast_wire_limited_rate(4, 1_000_000))
+        fast.close()
+
+
+@pytest.mark.parametrize("fault, rate", [("drop_rate", 0.03), ("crc_rate", 0.15)])
+def test_fast_sync_read_never_commands_from_failed_reads(fault, rate):
+    # (one packet for all: a drop draw per servo, one CRC draw per packet)
+    with EmulatorProcess(EmulatorConfig(**{fault: rate, "seed": 2})) as emu:
+        bus = _bus(emu, fast_sync_read=True)
+        traj = reference_move(bus.read_state().q, 0.3)
+        v_max = float(np.abs(traj.sample().velocity).max())
+        rec = execute(bus, traj, ExecutorConfig(path_tolerance=0.3))
+        assert rec.stale.any() and bus.failed_reads > 0
+        assert _max_commanded(emu) < v_max + 1.0
+        bus.close()
+
+
+def test_fast_sync_read_sees_the_alert_bit():
+    with EmulatorProcess() as emu:
+        bus = _bus(emu, fast_sync_read=True)
+        traj = reference_move(bus.read_state().q, 0.5)
+        emu.command("overload", 12, 0.3)
+        with pytest.raises(HardwareError) as exc:
+            execute(bus, traj)
+        assert exc.value.servo == 12 and exc.value.record is not None
+        bus.close()
+
+
+def test_the_gripper_goal_goes_out_without_a_reply_and_grips_within_its_current_limit():
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        g = bus.model.gripper
+        n_writes = len(emu.command("writes"))
+        emu.command("object", 0.025, 0.02)  # a 25 mm cube between the fingers
+        bus.write_gripper(g.closed_position)
+        bus.write_gripper(g.closed_position)  # unchanged: not sent again
+        bus.clock.sleep(0.6)
+        position, current = bus.read_gripper()
+        opening = g.opening_for_position(position)
+        goal = ct.BY_NAME["goal_position"].address
+        sent = [vals for _, addr, _, vals in emu.command("sync_writes") if addr == goal]
+        assert len(sent) == 1 and list(sent[0]) == [15]
+        assert _single_writes(emu, n_writes) == []  # no write that waits for a reply
+        assert opening == pytest.approx(0.025, abs=5e-4)
+        assert abs(current) == pytest.approx(g.current_limit, rel=0.05)  # pressing, at its limit
+        emu.command("object", None, 0.0)  # the cube is gone: the fingers close
+        bus.clock.sleep(0.6)
+        assert g.opening_for_position(bus.read_gripper()[0]) < 0.002
+        bus.close()
+
+
+def test_a_grasp_that_closes_on_nothing_is_a_fault():
+    from bob_opt.errors import GraspError
+    from bob_opt.tasks.execution import _check_grasp
+
+    class Phase:
+        name = "close the gripper"
+
+    with EmulatorProcess() as emu:
+        bus = _bus(emu)
+        bus.write_gripper(bus.model.gripper.closed_position)
+        bus.clock.sleep(0.6)
+        with pytest.raises(GraspError) as exc:
+            _check_grasp(bus, Phase())
+        assert "closed on nothing" in str(exc.value) and exc.value.opening < 0.002
+        bus.close()

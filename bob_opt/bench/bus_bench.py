@@ -24,6 +24,13 @@ def wire_limited_rate(n_servos: int, baud: int) -> float:
     return baud / (10.0 * n_bytes)
 
 
+def fast_wire_limited_rate(n_servos: int, baud: int) -> float:
+    """The same with Fast Sync Read: one status packet of 8 + (4 + 8) N bytes (error, ID,
+    data and a CRC per servo) instead of N packets of 11 + 8."""
+    n_bytes = (14 + n_servos) + (8 + (4 + 8) * n_servos) + (14 + 5 * n_servos)
+    return baud / (10.0 * n_bytes)
+
+
 def report_wire_limited_rate(n_servos: int, baud: int) -> float:
     """The same for the BOB report's loop: per servo a read of Present Position and of
     Present Velocity (14 bytes out, 15 back each) and a write of Goal Velocity (16 out,

@@ -17,7 +17,10 @@ manager do it:
   ``start_tolerance`` from the trajectory's first point;
 * path tolerance: stop and raise :class:`TrackingError` when any |e| exceeds it;
 * goal tolerance: after the end, |e| must fall below it within ``settle_time``;
-* execution time limit: 1.1 x duration + 0.5 s.
+* execution time limit: 1.1 x duration + 0.5 s;
+* a cycle longer than the Bus Watchdog is a fault: the servos have stopped by themselves;
+* a ``monitor`` (the phase's clearance, :mod:`.monitor`) may stop the motion;
+* a :class:`~bob_opt.control.stop.StopRequest` (Ctrl-C) stops it between transactions.
 
 Time is the bus's clock (``bus.clock``): the wall clock on a real port, the emulated
 arm's simulated clock on the emulator. Cycles longer than :data:`OVERRUN` are counted.
@@ -33,7 +36,8 @@ from typing import Callable
 
 import numpy as np
 
-from bob_opt.errors import TrackingError
+from bob_opt.control.stop import StopRequest
+from bob_opt.errors import Interrupted, TrackingError
 from bob_opt.timing.trajectory import Trajectory
 
 #: A control cycle longer than this [s] is an overrun (counted, reported).
@@ -133,17 +137,27 @@ class _Recorder:
 
 def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             gripper: Callable[[float], float] | None = None,
-            position_mode: bool = False) -> ExecutionRecord:
+            position_mode: bool = False, stop: StopRequest | None = None,
+            monitor: Callable[[float, np.ndarray], None] | None = None) -> ExecutionRecord:
     """Run ``traj`` on ``bus`` (a :class:`~bob_opt.hardware.bus.DynamixelBus`).
 
     Args:
         gripper: Gripper goal position [rad] as a function of time [s], or None.
         position_mode: Baseline: stream q_des as goal positions instead (the joints must
             be in position mode); the PID is unused.
+        stop: Checked every cycle; when it is requested the arm is stopped and
+            :class:`Interrupted` raised.
+        monitor: Called every cycle with (t [s], measured q [rad]) once the state is
+            fresh; raises (e.g. :class:`CollisionRisk`) to stop the motion.
 
     Raises:
-        TrackingError: start, path, goal or time tolerance broken (the arm is stopped).
-        BusError, HardwareError: from the bus (the arm is stopped).
+        TrackingError: start, path, goal or time tolerance broken, or the host stalled
+            longer than the Bus Watchdog (the servos stopped by themselves).
+        BusError, HardwareError: from the bus. Interrupted: ``stop`` was requested.
+
+    Every way out of the motion -- these errors, KeyboardInterrupt, anything else --
+    goes through ``bus.stop()`` (all goal velocities 0, read back), and the exception
+    carries the record up to the last cycle as ``record``.
     """
     cfg = config or ExecutorConfig()
     g = cfg.gains
@@ -153,28 +167,37 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
     n = traj.n_joints
     duration = traj.duration
     time_limit = cfg.time_factor * duration + cfg.time_margin
+    watchdog = getattr(getattr(bus, "config", None), "watchdog", 0.0)
     rec = _Recorder()
-
-    state = bus.read_state()
-    start_err = traj.position(0.0) - state.q
-    worst = int(np.argmax(np.abs(start_err)))
-    if abs(start_err[worst]) > cfg.start_tolerance:
-        raise TrackingError(
-            f"refusing to start: joint {worst + 1} is {start_err[worst]:+.3f} rad from the "
-            f"trajectory's first point (start tolerance {cfg.start_tolerance} rad)",
-            "start", worst + 1, float(start_err[worst]))
-    if hasattr(bus, "arm_watchdog"):
-        bus.arm_watchdog()
-    integral = np.zeros(n)
-    e_prev = start_err
     clock = bus.clock
     t0 = clock.now()
-    t_prev = 0.0
     try:
+        state = bus.read_state()
+        start_err = traj.position(0.0) - state.q
+        worst = int(np.argmax(np.abs(start_err)))
+        if abs(start_err[worst]) > cfg.start_tolerance:
+            raise TrackingError(
+                f"refusing to start: joint {worst + 1} is {start_err[worst]:+.3f} rad from the "
+                f"trajectory's first point (start tolerance {cfg.start_tolerance} rad)",
+                "start", worst + 1, float(start_err[worst]))
+        if hasattr(bus, "arm_watchdog"):
+            bus.arm_watchdog()
+        integral = np.zeros(n)
+        e_prev = start_err
+        t0 = clock.now()
+        t_prev = 0.0
         while True:
+            if stop is not None and stop.requested:
+                raise Interrupted(f"interrupted ({stop.reason}) at t = {t_prev:.3f} s; the arm "
+                                  f"was commanded to rest")
             state = bus.read_state()
             t = state.t - t0
             dt = max(t - t_prev, 1e-4)
+            if watchdog and t_prev > 0.0 and dt > watchdog:
+                raise TrackingError(
+                    f"the control loop stalled for {dt * 1000:.0f} ms at t = {t:.3f} s, longer "
+                    f"than the {watchdog * 1000:.0f} ms Bus Watchdog: the servos stopped "
+                    f"themselves", "stall")
             q_des = traj.position(t)
             v_ff = traj.velocity(t + cfg.lead) if cfg.feedforward else np.zeros(n)
             e = q_des - state.q
@@ -184,6 +207,8 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
                     f"joint {worst + 1} left the path tolerance at t = {t:.3f} s: error "
                     f"{e[worst]:+.3f} rad (tolerance {cfg.path_tolerance} rad)",
                     "path", worst + 1, float(e[worst]))
+            if monitor is not None and not state.stale:
+                monitor(t, state.q)
             if position_mode:
                 v_cmd = v_ff
                 bus.write_positions(q_des)
@@ -214,6 +239,15 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             if t > time_limit:
                 raise TrackingError(f"execution exceeded its time limit of {time_limit:.2f} s",
                                     "time")
-    finally:
-        bus.safe_stop()
+    except BaseException as exc:
+        try:
+            exc.record = rec.build(duration, n, t0)  # KeyboardInterrupt's too
+        except AttributeError:  # an exception type that takes no attributes
+            pass
+        try:
+            bus.stop()
+        except KeyboardInterrupt:
+            pass  # a second interrupt, during the stop: the stop went on; raise the first
+        raise
+    bus.stop()
     return rec.build(duration, n, t0)

@@ -40,10 +40,14 @@ class EmulatedArm:
         for k, s in enumerate(self._servo_list):
             s.set("present_position", int(units.ticks_from_rad(q0[k])))
             s.set("goal_position", int(units.ticks_from_rad(q0[k])))
+        self._kt = units.torque_constant  # [N m / A]
+        self._amps_per_unit = units.current_unit_ma / 1000.0
         self.rng = random.Random(self.config.seed)
         self.steps = 0
         # (t, address, length, {id: value}), the last 100 000 sync writes
         self.sync_writes: deque[tuple[float, int, int, dict]] = deque(maxlen=100_000)
+        # (t, id, address, data, error code), the last 10 000 single writes
+        self.writes: deque[tuple[float, int, int, bytes, int]] = deque(maxlen=10_000)
         self.overload_at = dict(self.config.overload_at)
         self.silent_at = dict(self.config.silent_at)
         self.vanish_at = self.config.vanish_at
@@ -78,18 +82,24 @@ class EmulatedArm:
         q, v = self.physics.q.tolist(), self.physics.v.tolist()
         u = [0.0] * 5
         torque = [False] * 5
+        limit = [units.stall_torque] * 5
         for k, s in enumerate(self._servo_list):
             s.watchdog(now)
             torque[k] = s.torque_on
             if torque[k]:
                 u[k] = s.pwm(q[k] / rad_per_tick + zero, v[k] / per_unit, dt) / PWM_MAX
-        self.physics.step(dt, u, torque)
+                if s.get("operating_mode") == ct.MODE_CURRENT_POSITION:
+                    current = min(s.get("current_limit"), abs(s.get("goal_current")))
+                    limit[k] = current * self._amps_per_unit * self._kt
+        self.physics.step(dt, u, torque, limit)
         self.steps += 1
         q, v = self.physics.q.tolist(), self.physics.v.tolist()
+        tau = self.physics.motor_torque
         for k, s in enumerate(self._servo_list):
             s.set("present_position", round(q[k] / rad_per_tick + zero))
             s.set("present_velocity", round(v[k] / per_unit))
             s.set("present_pwm", round(u[k] * PWM_MAX))
+            s.set("present_current", round(tau[k] / self._kt / self._amps_per_unit))
             s.set("moving", abs(v[k]) > per_unit * s.get("moving_threshold"))
         now = self.sim_time
         if self.overload_at:
@@ -111,10 +121,11 @@ class EmulatedArm:
     def command(self, cmd: tuple):
         """The test and task API, also used over the process's control socket.
 
-        ``("state",)``, ``("sync_writes",)``; faults: ``("overload", id, after [s])``,
+        ``("state",)``, ``("sync_writes",)``, ``("writes",)``; faults: ``("overload", id, after [s])``,
         ``("silent", id, after)``, ``("late", id, delay [s])`` (its next reply),
         ``("vanish", after)``, ``("drop_rate", p)``, ``("crc_rate", p)``; the world:
-        ``("object", width [m] or None, mass [kg])``, ``("set_q", q)``.
+        ``("object", width [m] or None, mass [kg])``, ``("set_q", q)``,
+        ``("set_register", id, name, value)``.
         """
         kind = cmd[0]
         if kind == "state":
@@ -125,6 +136,8 @@ class EmulatedArm:
                     "register": {i: bytes(self.servos[i].table) for i in self.ids}}
         if kind == "sync_writes":
             return list(self.sync_writes)
+        if kind == "writes":
+            return list(self.writes)
         if kind == "overload":
             self.overload_at[cmd[1]] = self.sim_time + cmd[2]
         elif kind == "silent":
@@ -145,6 +158,8 @@ class EmulatedArm:
         elif kind == "set_q":
             self.physics.q[:4] = cmd[1]
             self.physics.v[:] = 0.0
+        elif kind == "set_register":  # (id, name, value): as a technician would, with a tool
+            self.servos[cmd[1]].set(cmd[2], cmd[3])
         else:
             raise ValueError(f"unknown emulator command {kind!r}")
         return True

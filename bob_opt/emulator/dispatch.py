@@ -5,8 +5,8 @@ instruction's first byte goes on the bus at ``t_start`` (never before the bus is
 the servos act on it when its last byte is in; each reply follows the Return Delay Time
 and the reply before it, and reaches the host ``adapter_latency`` after its last byte.
 
-Instructions: ping, read, write, sync read, sync write, bulk read, reboot, and the
-broadcast ping; a bad CRC is answered with the CRC error; an unknown instruction with
+Instructions: ping, read, write, sync read, Fast Sync Read, sync write, bulk read,
+reboot, and the broadcast ping; a bad CRC is answered with the CRC error; an unknown instruction with
 the instruction error. Faults on the replies: drops, CRC corruption, a silent servo, a
 late servo (its next reply delayed, holding the line).
 """
@@ -48,6 +48,13 @@ class Dispatcher:
         if before is not None:
             before(t_in)
         out = []
+        if packet.instruction == p.FAST_SYNC_READ:
+            reply, delay = self._fast_sync_read(packet.params, t_in)
+            if reply is not None:
+                t += delay + len(reply) * self.byte_time
+                out.append((t + arm.config.adapter_latency, reply))
+            self.bus_free = t
+            return t_in, out
         for reply_id, reply in self._answer(packet, t_in):
             s = arm.servos[reply_id]
             if s.silent or arm.rng.random() < arm.drop_rate:
@@ -62,6 +69,32 @@ class Dispatcher:
         return t_in, out
 
     # ------------------------------------------------------------------ instructions
+
+    def _fast_sync_read(self, params: bytes, now: float) -> tuple[bytes | None, float]:
+        """One packet for all the servos asked (None when any of them does not answer:
+        the chain of parts breaks), and the delay before it: the servos' Return Delay
+        Times and late faults."""
+        arm = self.arm
+        if len(params) < 5:
+            return None, 0.0
+        addr, length = p.from_le(params[:2]), p.from_le(params[2:4])
+        parts, delay, answered = [], 0.0, True
+        for i in params[4:]:
+            s = arm.servos.get(i)
+            if s is None:
+                continue
+            s.last_packet = now
+            if s.silent or arm.rng.random() < arm.drop_rate:
+                answered = False
+            delay += s.get("return_delay_time") * ct.RETURN_DELAY_UNIT + s.late
+            s.late = 0.0
+            parts.append((s.error_byte(), i, bytes(s.table[addr:addr + length])))
+        if not answered or not parts:
+            return None, delay
+        reply = p.fast_status_packet(parts)
+        if arm.rng.random() < arm.crc_rate:
+            reply = reply[:-1] + bytes([reply[-1] ^ 0x5A])
+        return reply, delay
 
     def _answer(self, packet: p.Packet, now: float) -> list[tuple[int, bytes]]:
         arm = self.arm
@@ -97,6 +130,8 @@ class Dispatcher:
                     replies.append((i, p.status_packet(i, s.error_byte(code), body)))
             elif instruction == p.WRITE:
                 code = p.ERR_DATA_LENGTH if len(params) < 3 else s.write(p.from_le(params[:2]), params[2:])
+                if len(params) >= 3:
+                    arm.writes.append((now, i, p.from_le(params[:2]), bytes(params[2:]), code))
                 if level >= 2:
                     replies.append((i, p.status_packet(i, s.error_byte(code))))
             elif instruction == p.REBOOT:

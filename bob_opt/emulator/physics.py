@@ -31,11 +31,9 @@ PWM_MAX = 885
 
 @dataclass(frozen=True)
 class MotorParams:
-    """XM430-W350 at 12 V, on the output shaft."""
+    """The emulator's own figures for an XM430-W350 on the output shaft: inertia and
+    friction. (Stall torque and no-load speed are the arm model's, ``model.servo``.)"""
 
-    stall_torque: float = 4.1  # [N m]
-    no_load_speed: float = 46.0 * 2 * math.pi / 60  # [rad/s]
-    gear_ratio: float = 353.5
     inertia: float = 0.012  # [kg m^2] rotor reflected through the gears, plus the horn
     coulomb: float = 0.05  # [N m]
     stiction: float = 0.09  # [N m] breakaway torque below stiction_speed
@@ -70,6 +68,10 @@ class ArmPhysics:
                  gravity: bool = True, friction: bool = True) -> None:
         self.model = model
         self.motor = motor or MotorParams()
+        self.stall_torque = model.servo.stall_torque
+        self.no_load_speed = model.servo.no_load_speed
+        #: motor torque [N m] of each servo in the last step (its current is this / Kt)
+        self.motor_torque = [0.0] * 5
         self.gravity = gravity
         self.friction = friction
         self.q = np.array(q0, dtype=float)
@@ -158,13 +160,15 @@ class ArmPhysics:
 
     # ------------------------------------------------------------------ integration
 
-    def step(self, dt: float, u, torque_on) -> None:
-        """Advance by ``dt`` [s] with PWM fractions ``u`` (5,); torque-off motors are free.
+    def step(self, dt: float, u, torque_on, torque_limit=None) -> None:
+        """Advance by ``dt`` [s] with PWM fractions ``u`` (5,); torque-off motors are free;
+        ``torque_limit`` (5,) [N m] caps each motor (a servo's current limit), or None.
 
         Scalar Python on purpose: for five joints it is several times faster than
         numpy's per-call overhead."""
         m = self.motor
-        stall, no_load = m.stall_torque, m.no_load_speed
+        stall, no_load = self.stall_torque, self.no_load_speed
+        motor_torque = self.motor_torque
         grav = self.gravity_torque(self.q)
         q, v = self.q.tolist(), self.v.tolist()
         lower, upper, inertia = self.lower, self.upper, self.inertia
@@ -173,9 +177,11 @@ class ArmPhysics:
             on = bool(torque_on[k])
             if on:
                 uk = min(1.0, max(-1.0, float(u[k])))
-                tau = min(stall, max(-stall, stall * (uk - vk / no_load)))
+                cap = stall if torque_limit is None else min(stall, torque_limit[k])
+                tau = min(cap, max(-cap, stall * (uk - vk / no_load)))
             else:
                 tau = 0.0
+            motor_torque[k] = tau
             if k < 4:
                 tau += grav[k]
             if self.friction:

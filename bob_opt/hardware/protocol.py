@@ -18,6 +18,7 @@ BROADCAST_ID = 0xFE
 PING, READ, WRITE, REG_WRITE, ACTION, FACTORY_RESET, REBOOT, CLEAR = (
     0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x08, 0x10)
 STATUS, SYNC_READ, SYNC_WRITE, BULK_READ, BULK_WRITE = 0x55, 0x82, 0x83, 0x92, 0x93
+FAST_SYNC_READ = 0x8A
 
 # Status packet error byte
 ERR_RESULT_FAIL, ERR_INSTRUCTION, ERR_CRC, ERR_DATA_RANGE = 0x01, 0x02, 0x03, 0x04
@@ -75,6 +76,25 @@ def build_packet(dxl_id: int, instruction: int, params: bytes = b"") -> bytes:
 
 def status_packet(dxl_id: int, error: int, params: bytes = b"") -> bytes:
     return build_packet(dxl_id, STATUS, bytes([error]) + bytes(params))
+
+
+def fast_status_packet(parts: list[tuple[int, int, bytes]]) -> bytes:
+    """The one status packet that answers a Fast Sync Read: for each servo, in order,
+    (error, id, data); each part but the last ends with the CRC of the packet so far,
+    the last with the packet's CRC. Not stuffed (dynamixel-sdk does not unstuff it).
+
+    Layout: FF FF FD 00 | FE | LEN_L LEN_H | 55 | ERR_1 ID_1 DATA_1 CRC_1 | ... |
+    ERR_n ID_n DATA_n | CRC."""
+    size = sum(2 + len(data) + 2 for _, _, data in parts)  # the last CRC is the packet's
+    length = 1 + size
+    packet = bytearray(HEADER + bytes([BROADCAST_ID, length & 0xFF, length >> 8, STATUS]))
+    for k, (error, dxl_id, data) in enumerate(parts):
+        packet += bytes([error, dxl_id]) + bytes(data)
+        if k < len(parts) - 1:
+            crc = crc16(packet)
+            packet += bytes([crc & 0xFF, crc >> 8])
+    crc = crc16(packet)
+    return bytes(packet + bytes([crc & 0xFF, crc >> 8]))
 
 
 class Packet(NamedTuple):

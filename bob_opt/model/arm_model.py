@@ -65,7 +65,7 @@ class Joint:
 
 @dataclass(frozen=True)
 class Gripper:
-    """The gripper servo (position-controlled) and its finger opening map."""
+    """The gripper servo (current-based position control) and its finger opening map."""
 
     name: str
     servo_id: int
@@ -73,6 +73,7 @@ class Gripper:
     open_position: float  # [rad] at the servo
     closed_opening: float  # [m] between the finger pads
     open_opening: float  # [m] between the finger pads
+    current_limit: float  # [A] the most the gripper servo may draw (its grip)
 
     def position_for_opening(self, opening: float) -> float:
         """Servo angle [rad] that leaves ``opening`` [m] between the finger pads."""
@@ -118,6 +119,27 @@ class ServoUnits:
     ticks_per_rev: int
     zero_tick: int
     velocity_unit_rpm: float
+    current_unit_ma: float  # [mA] per unit of Goal/Present Current and Current Limit
+    stall_torque: float  # [N m] at 12 V, on the output shaft
+    stall_current: float  # [A] at 12 V
+    no_load_speed_rpm: float  # at 12 V, on the output shaft
+    gear_ratio: float
+
+    @property
+    def torque_constant(self) -> float:
+        """[N m / A] on the output shaft: stall torque / stall current."""
+        return self.stall_torque / self.stall_current
+
+    @property
+    def no_load_speed(self) -> float:
+        """[rad/s] on the output shaft."""
+        return self.no_load_speed_rpm * 2.0 * math.pi / 60.0
+
+    def current_units_from_amps(self, amps: float) -> int:
+        return int(round(amps * 1000.0 / self.current_unit_ma))
+
+    def amps_from_current_units(self, units) -> np.ndarray:
+        return np.asarray(units, dtype=float) * self.current_unit_ma / 1000.0
 
     @property
     def rad_per_tick(self) -> float:
@@ -259,6 +281,11 @@ def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
         ticks_per_rev=integer(servo_t, "ticks_per_rev", "servo"),
         zero_tick=integer(servo_t, "zero_tick", "servo"),
         velocity_unit_rpm=num(servo_t, "velocity_unit_rpm", "servo", positive=True),
+        current_unit_ma=num(servo_t, "current_unit_ma", "servo", positive=True),
+        stall_torque=num(servo_t, "stall_torque", "servo", positive=True),
+        stall_current=num(servo_t, "stall_current", "servo", positive=True),
+        no_load_speed_rpm=num(servo_t, "no_load_speed_rpm", "servo", positive=True),
+        gear_ratio=num(servo_t, "gear_ratio", "servo", positive=True),
     )
 
     joints_t = table("joints")
@@ -319,6 +346,7 @@ def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
         open_position=num(g, "open_position", "gripper"),
         closed_opening=num(g, "closed_opening", "gripper"),
         open_opening=num(g, "open_opening", "gripper", positive=True),
+        current_limit=num(g, "current_limit", "gripper", positive=True),
     )
     if gripper.open_position == gripper.closed_position:
         raise ModelError("gripper.open_position", "equals closed_position", src)

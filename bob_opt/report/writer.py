@@ -38,7 +38,8 @@ def planned_samples(plan, dt: float = 1e-3) -> dict:
             "starts": np.array(starts)}
 
 
-def write_outputs(out_dir: str | Path, report: dict, plan, records) -> list[Path]:
+def write_outputs(out_dir: str | Path, report: dict, plan, records, plots: bool = True) -> list[Path]:
+    """report.json, trajectory.csv, executed.csv and (unless ``plots`` is False) the PNGs."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -65,9 +66,10 @@ def write_outputs(out_dir: str | Path, report: dict, plan, records) -> list[Path
                 f.write(f"{row[0]:.6f},{k}," + ",".join(f"{v:.6f}" for v in row[1:])
                         + f",{int(rec.stale[i])}\n")
     written.append(out / "executed.csv")
-    from bob_opt.report import plots
+    if plots:
+        from bob_opt.report.plots import run_plots
 
-    written += plots.run_plots(out, plan, s, records)
+        written += run_plots(out, plan, s, records)
     return written
 
 

@@ -175,87 +175,7 @@ def _gripper_schedule(phase: Phase, traj: Trajectory) -> Callable:
 
 # ------------------------------------------------------------------ execution
 
-
-@dataclass
-class RunResult:
-    """What happened on the arm.
-
-    Attributes:
-        records: One ExecutionRecord per executed phase.
-        clock: ``"simulated"`` (the emulated arm's clock), ``"real"`` or ``""`` (not run).
-        motion_time: Bus-clock seconds from the first phase's start to the last's end.
-        wall_time: Wall-clock seconds the same took.
-    """
-
-    plan: TaskPlan
-    records: list
-    faults: list[str]
-    status: str
-    executed: bool
-    clock: str = ""
-    motion_time: float = 0.0
-    wall_time: float = 0.0
-
-    @property
-    def realtime_factor(self) -> float | None:
-        """Bus-clock seconds per wall-clock second (1 on a real port)."""
-        return self.motion_time / self.wall_time if self.wall_time > 0 else None
-
-
-def execute_plan(plan: TaskPlan, port: str | None = None, baud: int = 1_000_000,
-                 progress: Callable[[str], None] = lambda s: None, emulator_config=None,
-                 realtime: bool = False) -> RunResult:
-    """Run the planned phases on the emulated arm (default; in simulated time unless
-    ``realtime``) or the real one at ``port``."""
-    from bob_opt.control import execute
-    from bob_opt.hardware.bus import BusConfig, DynamixelBus
-    from bob_opt.hardware.clock import WallClock
-
-    model = default_model()
-    emu = None
-    records, faults = [], []
-    status = "ok"
-    clock_kind = "real"
-    motion_time = wall_time = 0.0
-    try:
-        if port is None:
-            from bob_opt.emulator import EmulatorConfig
-            from bob_opt.emulator.process import EmulatorProcess
-
-            config = emulator_config or EmulatorConfig(baud=baud, q0=tuple(plan.phases[0].vias[0]),
-                                                       realtime=realtime)
-            emu = EmulatorProcess(config)
-            port, latency, clock = emu.port, 0.003, emu.clock
-            clock_kind = "real" if config.realtime else "simulated"
-        else:
-            latency, clock = 0.016, WallClock()
-        bus = DynamixelBus(BusConfig(port, baud=baud, latency=latency), model, clock=clock)
-        progress(f"opening {port} at {baud} bit/s ({clock_kind} time)")
-        with bus:
-            state = bus.read_state()
-            err = np.abs(state.q - plan.phases[0].vias[0]).max()
-            if err > 0.05:
-                raise ExecutionError(f"the arm is {err:.3f} rad from the planned start; re-plan "
-                                     f"from its current position")
-            bus.write_gripper(plan.phases[0].gripper)
-            t_begin, wall_begin = clock.now(), time.perf_counter()
-            for k, (ph, traj) in enumerate(zip(plan.phases, plan.trajectories)):
-                progress(f"[{k + 1}/{len(plan.phases)}] {ph.name} ({traj.duration:.2f} s)")
-                if ph.event and emu is not None:
-                    if ph.event[0] == "grasp":
-                        emu.command("object", ph.event[1], ph.event[2])
-                    else:
-                        emu.command("object", None, 0.0)
-                rec = execute(bus, traj, gripper=_gripper_schedule(ph, traj))
-                records.append(rec)
-                motion_time, wall_time = clock.now() - t_begin, time.perf_counter() - wall_begin
-    except BobError as exc:
-        faults.append(str(exc))
-        status = "fault"
-    finally:
-        if emu is not None:
-            emu.close()
-    return RunResult(plan, records, faults, status, True, clock_kind, motion_time, wall_time)
+from bob_opt.tasks.execution import RunResult, execute_plan  # noqa: E402  (re-exported)
 
 
 def summary(result: RunResult, model: ArmModel | None = None) -> dict:
@@ -290,6 +210,8 @@ def summary(result: RunResult, model: ArmModel | None = None) -> dict:
                                       for m in metrics), default=0.0)),
         "min_clearance_m": float(min(clearances)) if clearances else None,
         "faults": result.faults,
+        "fault_phase": ({"index": result.fault_phase[0], "name": result.fault_phase[1]}
+                        if result.fault_phase else None),
         "tolerances": [tol.as_dict() for tol in plan.tolerances],
         "out_of_tolerance": broken,
         "task_figures": figures,
@@ -297,7 +219,13 @@ def summary(result: RunResult, model: ArmModel | None = None) -> dict:
                        "execution_s": result.wall_time,
                        "realtime_factor": result.realtime_factor},
     }
-    if result.records:
+    if result.grasps:
+        out["grasps"] = result.grasps
+    if result.monitors:
+        # measured clearances are exact below the monitor's cutoff (margin + 10 mm)
+        out["executed_min_clearance_m"] = float(min(m["min_clearance_m"] for m in result.monitors))
+        out["max_tip_deviation_mm"] = float(max(m["max_tip_deviation_m"] for m in result.monitors)) * 1000
+    if any(len(r.e) for r in result.records):
         e = np.vstack([r.e for r in result.records if len(r.e)])
         cycles = sum(max(len(r.t) - 1, 0) for r in result.records)
         span = sum(float(r.t[-1] - r.t[0]) for r in result.records if len(r.t) > 1)

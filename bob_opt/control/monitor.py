@@ -1,0 +1,124 @@
+"""Online monitoring of a motion against its collision world, from the *measured* arm.
+
+The plan was checked for collisions; the arm only follows it to within its tracking
+error. :class:`ClearanceMonitor` is called by the executor every control cycle with the
+measured configuration and stops the motion (:class:`~bob_opt.errors.CollisionRisk`)
+
+* when the measured arm's clearance in the phase's collision world (the same world,
+  held object and allowed contacts the plan was verified in) falls under ``margin``.
+  An FCL query costs 60-300 us, so it is not made every cycle: as in the swept check
+  (:mod:`bob_opt.collision.swept`), no robot point moves more than sum_i R_i |dq_i| for
+  a joint motion dq, so after a query that found clearance c the next is due before the
+  measured motion since, plus twice the last cycle's, could use up c - margin. Far from
+  everything that is every ``every`` cycles at most; near an obstacle, every cycle;
+* when the measured tip is further from the planned tip than the plan's clearance
+  leaves room for: min(planned clearance - margin, ``tip_limit``) -- every cycle, a
+  forward-kinematics evaluation.
+
+The stop is commanded as soon as a check fails; the arm then brakes over its servos'
+velocity-loop response (~25 ms), coasting about 2.5-3.5 mm at 1.2-1.8 rad/s on the
+emulated arm. The margin is therefore also the braking room: 1 mm (the default) is
+enough at low speed; for fast motion near what the plan did not know about, raise it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from bob_opt.collision.swept import motion_radii
+from bob_opt.errors import CollisionRisk
+from bob_opt.kinematics.forward import FrameEvaluator
+
+#: The tip deviation allowed never goes below this [m]: tracking alone reaches it, and a
+#: plan with less room than that is caught by the clearance check instead.
+MIN_TIP_LIMIT = 0.002
+#: Measured clearances are exact up to margin + this [m]; pairs further apart are skipped.
+CUTOFF = 0.02
+
+
+
+class ClearanceMonitor:
+    """Stops a motion before the measured arm reaches what the plan avoided.
+
+    Args:
+        world: The phase's :class:`~bob_opt.collision.world.CollisionWorld`.
+        trajectory: The phase's planned trajectory (q_des(t)).
+        planned_clearance: The plan's minimum clearance over the phase [m] (inf: unknown).
+        margin: Stop when the measured clearance falls under this [m].
+        every: Check the clearance at least every this many cycles.
+
+        tip_limit: The most [m] the measured tip may deviate from the planned one.
+        loop: The buzzer loop's angle [rad] as a function of time, for a tool with one.
+    """
+
+    def __init__(self, world, trajectory, planned_clearance: float = math.inf,
+                 margin: float = 0.001, every: int = 10, tip_limit: float = 0.010,
+                 loop: Callable[[float], float] | None = None) -> None:
+        self.world = world
+        self.trajectory = trajectory
+        self.margin = margin
+        self.every = max(1, int(every))
+        self.loop = loop
+        room = planned_clearance - margin if math.isfinite(planned_clearance) else tip_limit
+        self.tip_limit = max(min(room, tip_limit), MIN_TIP_LIMIT)
+        self.cycles = 0
+        self.queries = 0  # clearance queries made
+        self.min_clearance = math.inf  # the least measured clearance seen [m]
+        self._radii = motion_radii(world)
+        self._previous: np.ndarray | None = None
+
+        self._moved = 0.0  # bound on any point's motion since the last query [m]
+        self._room = -1.0  # what that motion may reach before the next query [m]
+        self._since = 0  # cycles since the last query
+        self.max_tip_deviation = 0.0  # [m]
+        tool = world.model.tool(world.tool)
+        self._tip = FrameEvaluator(world.model.chain_with_tool(tool), (f"{tool.name}_tip",))
+        # the planned tip path, once, at 1 ms (interpolated per cycle: its error over 1 ms
+        # of a smooth path is microns)
+        self._dt = 1e-3
+        n = int(math.ceil(trajectory.duration / self._dt)) + 1
+        self._planned = self._tip(trajectory.position(np.minimum(np.arange(n) * self._dt,
+                                                                 trajectory.duration)))[:, 0, :3, 3]
+
+    def planned_tip(self, t: float) -> np.ndarray:
+        """The planned tip [m] at time ``t`` [s] (held at the ends)."""
+        x = min(max(t, 0.0), self.trajectory.duration) / self._dt
+        k = min(int(x), len(self._planned) - 2) if len(self._planned) > 1 else 0
+        if len(self._planned) == 1:
+            return self._planned[0]
+        w = min(x - k, 1.0)
+        return (1.0 - w) * self._planned[k] + w * self._planned[k + 1]
+
+    def __call__(self, t: float, q: np.ndarray) -> None:
+        world = self.world
+        tip = self._tip(q)[0, :3, 3]
+        deviation = float(np.linalg.norm(tip - self.planned_tip(t)))
+        self.max_tip_deviation = max(self.max_tip_deviation, deviation)
+        if deviation > self.tip_limit:
+            raise CollisionRisk(
+                f"the tip is {deviation * 1000:.1f} mm from its planned position at t = {t:.3f} s, "
+                f"more than the {self.tip_limit * 1000:.1f} mm the plan's clearance allows; "
+                f"stopped the arm", None, deviation)
+        config = np.asarray(q, dtype=float) if self.loop is None else np.append(q, self.loop(t))
+        step = 0.0
+        if self._previous is not None:
+            step = float(np.abs(config - self._previous) @ self._radii[:len(config)])
+        self._previous = config
+        self._moved += step
+        self._since += 1
+        if self._moved + 2.0 * step >= self._room or self._since >= self.every:
+            found = world.clearance(config, cutoff=self.margin + CUTOFF)
+            self.queries += 1
+            self._moved, self._since = 0.0, 0
+            self._room = found.distance - self.margin
+            self.min_clearance = min(self.min_clearance, found.distance)
+            if found.distance < self.margin:
+                a, b = found.pair
+                raise CollisionRisk(
+                    f"{a} is {found.distance * 1000:.2f} mm from {b} at t = {t:.3f} s, under the "
+                    f"{self.margin * 1000:.1f} mm margin; stopped the arm", found.pair,
+                    found.distance)
+        self.cycles += 1

@@ -1,0 +1,199 @@
+"""Executing a planned task: every phase on the arm, with a record for every outcome.
+
+The arm is the emulated one (started for the run, in simulated time unless real time is
+asked for) or a real one, given as an open :class:`~bob_opt.hardware.bus.DynamixelBus`
+or a port. Whatever happens -- a fault, a collision risk, Ctrl-C -- the arm is commanded
+to rest, the phase that failed keeps its record up to its last cycle, and the result
+says which phase it was.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from bob_opt.errors import BobError, ExecutionError, Interrupted
+
+#: A grasp whose fingers end closer than this [m] closed on nothing.
+EMPTY_GRASP = 0.002
+
+
+@dataclass
+class RunResult:
+    """What happened on the arm.
+
+    Attributes:
+        records: One ExecutionRecord per executed phase, the failed one included (up to
+            its last control cycle).
+        faults: The fault's message, if any.
+        status: ``"ok"``, ``"fault"`` or ``"interrupted"`` (``"planned"``: not run).
+        fault_phase: (1-based index, name) of the phase that failed, or None.
+        clock: ``"simulated"`` (the emulated arm's clock), ``"real"`` or ``""`` (not run).
+        motion_time: Bus-clock seconds from the first phase's start to the last's end.
+        wall_time: Wall-clock seconds the same took.
+        grasps: Per grasp: phase name, finger opening [m] and gripper current [A].
+        monitors: Per executed phase: the least measured clearance [m] and the largest
+            tip deviation [m] the monitor saw.
+    """
+
+    plan: object
+    records: list
+    faults: list[str]
+    status: str
+    executed: bool
+    clock: str = ""
+    motion_time: float = 0.0
+    wall_time: float = 0.0
+    fault_phase: tuple[int, str] | None = None
+    grasps: list | None = None
+    monitors: list | None = None
+
+    @property
+    def realtime_factor(self) -> float | None:
+        """Bus-clock seconds per wall-clock second (1 on a real port)."""
+        return self.motion_time / self.wall_time if self.wall_time > 0 else None
+
+
+def gripper_schedule(phase, traj) -> Callable[[float], float]:
+    """The gripper servo goal [rad] over the phase: constant, or (buzzer) per via."""
+    from bob_opt.tasks.runner import via_schedule
+
+    servo = phase.info.get("servo")
+    if servo is None:
+        return lambda t, g=phase.gripper: g
+    return via_schedule(traj, servo)
+
+
+def _monitor(phase, traj, check, margin: float):
+    from bob_opt.control.monitor import ClearanceMonitor
+    from bob_opt.tasks.runner import via_schedule
+
+    planned = check.swept.min_clearance if check is not None and check.swept is not None else np.inf
+    # (without a schedule, the world's own loop angle stands, as in verification)
+    loop = via_schedule(traj, phase.loop) if phase.loop is not None and phase.kind != "hold" else None
+    return ClearanceMonitor(phase.world, traj, planned, margin=margin, loop=loop)
+
+
+def execute_plan(plan, port: str | None = None, baud: int = 1_000_000,
+                 progress: Callable[[str], None] = lambda s: None, emulator_config=None,
+                 realtime: bool = False, bus=None, configure: bool = False,
+                 margin: float = 0.001, stop=None) -> RunResult:
+    """Run the planned phases on ``bus`` (an open bus, left open), else on the real arm at
+    ``port``, else on the emulated arm (started here; in simulated time unless
+    ``realtime``). SIGINT and SIGTERM stop the arm and end the run ``interrupted``.
+
+    Args:
+        configure: Write servo settings that do not match the model (real arm).
+        margin: The clearance monitor's margin [m].
+        stop: A :class:`~bob_opt.control.stop.StopRequest` the caller's signal handlers
+            set; None: SIGINT and SIGTERM are handled here while the arm moves.
+    """
+    from bob_opt.control import execute
+    from bob_opt.control.stop import stop_on_signals
+    from bob_opt.hardware.bus import BusConfig, DynamixelBus
+
+    model = plan.model if hasattr(plan, "model") else None
+    emu = None
+    own_bus = bus is None
+    records, faults, grasps, monitors = [], [], [], []
+    status = "ok"
+    fault_phase = None
+    clock_kind = "real"
+    motion_time = wall_time = 0.0
+    with contextlib.nullcontext(stop) if stop is not None else stop_on_signals() as stop:
+        try:
+            if bus is None:
+                if port is None:
+                    from bob_opt.emulator import EmulatorConfig
+                    from bob_opt.emulator.process import EmulatorProcess
+
+                    config = emulator_config or EmulatorConfig(
+                        baud=baud, q0=tuple(plan.phases[0].vias[0]), realtime=realtime)
+                    emu = EmulatorProcess(config)
+                    clock_kind = "real" if config.realtime else "simulated"
+                    bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003), model,
+                                       clock=emu.clock)
+                else:
+                    bus = DynamixelBus(BusConfig(port, baud=baud, configure=configure), model)
+                progress(f"opening {bus.config.port} at {baud} bit/s ({clock_kind} time)")
+                bus.open()
+            elif type(bus.clock).__name__ == "SimulatedClock":
+                clock_kind = "simulated"
+            clock = bus.clock
+            state = bus.read_state()
+            err = np.abs(state.q - plan.phases[0].vias[0]).max()
+            if err > 0.05:
+                raise ExecutionError(f"the arm is {err:.3f} rad from the planned start; re-plan "
+                                     f"from its current position")
+            bus.write_gripper(plan.phases[0].gripper)
+            t_begin, wall_begin = clock.now(), time.perf_counter()
+            checks = list(plan.verification) + [None] * (len(plan.phases) - len(plan.verification))
+            for k, (ph, traj, check) in enumerate(zip(plan.phases, plan.trajectories, checks)):
+                if stop.requested:
+                    raise Interrupted(f"interrupted ({stop.reason}) before {ph.name!r}; the arm "
+                                      f"was commanded to rest")
+                progress(f"[{k + 1}/{len(plan.phases)}] {ph.name} ({traj.duration:.2f} s)")
+                if ph.event and emu is not None:
+                    if ph.event[0] == "grasp":
+                        emu.command("object", ph.event[1], ph.event[2])
+                    else:
+                        emu.command("object", None, 0.0)
+                monitor = _monitor(ph, traj, check, margin)
+                try:
+                    rec = execute(bus, traj, gripper=gripper_schedule(ph, traj), stop=stop,
+                                  monitor=monitor)
+                except ExecutionError as exc:
+                    fault_phase = (k + 1, ph.name)
+                    if exc.record is not None:
+                        records.append(exc.record)
+                    raise
+                finally:
+                    monitors.append({"phase": ph.name, "min_clearance_m": monitor.min_clearance,
+                                     "max_tip_deviation_m": monitor.max_tip_deviation})
+                    motion_time, wall_time = clock.now() - t_begin, time.perf_counter() - wall_begin
+                records.append(rec)
+                if ph.event and ph.event[0] == "grasp":
+                    try:
+                        grasps.append(_check_grasp(bus, ph))
+                    except ExecutionError:
+                        fault_phase = (k + 1, ph.name)
+                        raise
+        except Interrupted as exc:
+            faults.append(str(exc))
+            status = "interrupted"
+        except KeyboardInterrupt:  # outside the loop: no handler was installed yet, or any more
+            if bus is not None and bus.is_open:
+                bus.stop()
+            faults.append("interrupted (KeyboardInterrupt); the arm was commanded to rest")
+            status = "interrupted"
+        except BobError as exc:
+            if not isinstance(exc, ExecutionError) and bus is not None and bus.is_open:
+                bus.stop()
+            faults.append(str(exc))
+            status = "fault"
+        finally:
+            if own_bus and bus is not None:
+                bus.close()
+            if emu is not None:
+                emu.close()
+    return RunResult(plan, records, faults, status, True, clock_kind, motion_time, wall_time,
+                     fault_phase, grasps, monitors)
+
+
+def _check_grasp(bus, phase) -> dict:
+    """After a grasp: the fingers' opening and the gripper's current; fully closed
+    fingers closed on nothing (a fault)."""
+    from bob_opt.errors import GraspError
+
+    position, current = bus.read_gripper()
+    opening = bus.model.gripper.opening_for_position(position)
+    if opening < EMPTY_GRASP:
+        bus.stop()
+        raise GraspError(f"{phase.name}: the gripper closed on nothing (the fingers are "
+                         f"{opening * 1000:.1f} mm apart, drawing {current:.2f} A); stopped the arm",
+                         opening, current)
+    return {"phase": phase.name, "opening_m": opening, "current_a": current}

@@ -1,0 +1,96 @@
+"""Online monitoring: the measured arm, checked against the phase's collision world,
+stops before it reaches what the plan did not know about (simulated time: exact)."""
+
+import numpy as np
+import pytest
+
+from bob_opt.collision import geometry
+from bob_opt.collision.world import CollisionWorld, Obstacle
+from bob_opt.control import execute
+from bob_opt.control.monitor import ClearanceMonitor
+from bob_opt.emulator.process import EmulatorProcess
+from bob_opt.errors import CollisionRisk
+from bob_opt.hardware.bus import BusConfig, DynamixelBus
+from bob_opt.kinematics.forward import forward_kinematics
+from bob_opt.scene.library import pose
+
+from test_bus import reference_move
+
+
+@pytest.fixture
+def arm():
+    with EmulatorProcess() as emu:
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        yield emu, bus
+        bus.close()
+
+
+@pytest.mark.parametrize("margin", [0.001, 0.005])
+def test_an_obstacle_the_plan_did_not_know_stops_the_arm_before_contact(arm, margin):
+    """The stop is commanded before the measured clearance reaches 0; with a margin that
+    covers the arm's braking (5 mm at this speed) it comes to rest clear of the box."""
+    emu, bus = arm
+    traj = reference_move(bus.read_state().q, 0.3)
+    empty = CollisionWorld(tool="standard", obstacles=[Obstacle("table", geometry.table())])
+    # a 3 cm cube right where the tip passes half-way through the motion
+    tip = forward_kinematics(traj.position(traj.duration / 2), "standard")[:3, 3]
+    box = Obstacle("box", geometry.cube(0.03), pose(*tip))
+    world = CollisionWorld(tool="standard", obstacles=[Obstacle("table", geometry.table()), box])
+    planned = min(empty.clearance(q).distance for q in traj.sample(dt=0.01).position)
+    assert world.clearance(traj.position(0.0)).distance > 0.01  # clear at the start
+    monitor = ClearanceMonitor(world, traj, planned, margin=margin)
+    with pytest.raises(CollisionRisk) as exc:
+        execute(bus, traj, monitor=monitor)
+    assert "box" in exc.value.pair
+    assert 0.0 < exc.value.distance < margin  # stop commanded before contact
+    assert monitor.min_clearance > 0.0
+    assert exc.value.record.t[-1] < traj.duration / 2
+    # commanded to rest at once
+    last = emu.command("sync_writes")[-1]
+    assert all(v == 0 for v in last[3].values())
+    assert monitor.queries < monitor.cycles  # not one FCL query per cycle
+    bus.clock.sleep(0.3)
+    at_rest = world.clearance(bus.read_state().q).distance
+    if margin >= 0.005:
+        assert at_rest > 0.001  # braked clear of it
+
+
+def test_a_tip_far_from_its_plan_stops_the_arm(arm):
+    _, bus = arm
+    q0 = bus.read_state().q
+    traj = reference_move(q0, 0.3)
+    other = reference_move(q0, 0.5)  # the plan the monitor knows goes elsewhere
+    world = CollisionWorld(tool="standard", obstacles=[Obstacle("table", geometry.table())])
+    monitor = ClearanceMonitor(world, other, planned_clearance=0.004)
+    assert monitor.tip_limit == pytest.approx(0.003)  # planned clearance - margin
+    with pytest.raises(CollisionRisk) as exc:
+        execute(bus, traj, monitor=monitor)
+    assert exc.value.pair is None and exc.value.distance > monitor.tip_limit
+    assert "from its planned position" in str(exc.value)
+
+
+def test_the_monitor_queries_often_enough_never_to_skip_a_clearance():
+    """Between two clearance queries no robot point moves further than the clearance the
+    first one found, less the margin: the swept check's own bound, on the measured path."""
+    from bob_opt.collision.swept import motion_radii
+
+    world = CollisionWorld(tool="standard", obstacles=[Obstacle("table", geometry.table())])
+    traj = reference_move(np.array([0.0, -1.05, 0.35, 0.70]), 1.0)
+    monitor = ClearanceMonitor(world, traj, margin=0.001, every=1000)
+    t = np.arange(0.0, traj.duration, 0.0015)
+    path = traj.position(t)
+    queries, now, real = [], [0], world.clearance
+
+    def spy(q, cutoff=np.inf):
+        found = real(q, cutoff)
+        queries.append((now[0], found.distance))
+        return found
+
+    world.clearance = spy
+    for k, (tk, q) in enumerate(zip(t, path)):
+        now[0] = k
+        monitor(tk, q)
+    assert 3 < len(queries) < len(t) / 2
+    step = np.abs(np.diff(path, axis=0)) @ motion_radii(world)  # bound per sample
+    for (ka, found), (kb, _) in zip(queries, queries[1:]):
+        assert kb == ka + 1 or step[ka:kb].sum() <= found - monitor.margin
