@@ -52,4 +52,5 @@ def test_bench_bus():
     code, out, err = _bob("bench", "bus", "--seconds", 0.5)
     assert code == 0, err
     assert "of the wire-limited 781 Hz" in out and "faster" in out
+    assert "with Fast Sync Read" in out and "its own wire limit, 926 Hz" in out
     assert "feedforward PID" in out and "position mode" in out

@@ -66,6 +66,29 @@ def _report_loop(bus: DynamixelBus, seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def _fast_figures(baud: int, seconds: float, sync_rate: float, echo) -> dict:
+    """The same loop with Fast Sync Read, windows interleaved with plain sync read so
+    that both see the same machine."""
+    limit = fast_wire_limited_rate(4, baud)
+    def loop(bus, fast: bool) -> float:
+        bus.fast_sync_read = fast
+        return _sync_loop(bus, seconds / 10)
+
+    with EmulatorProcess(EmulatorConfig(baud=baud, realtime=True)) as emu:
+        bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003)).open()
+        loop(bus, True)
+        pairs = [(loop(bus, True), loop(bus, False)) for _ in range(5)]
+        bus.close()
+    rate = float(np.median([f for f, _ in pairs]))
+    plain_rate = float(np.median([p for _, p in pairs]))
+    echo(f"  with Fast Sync Read (one status packet for all): {rate:.0f} Hz (median of 5 "
+         f"windows) = {rate / limit:.0%} of its own wire limit, {limit:.0f} Hz (target >= 80 %); "
+         f"plain sync read in the windows between: {plain_rate:.0f} Hz; "
+         f"{rate / plain_rate:.2f}x (the wire alone allows "
+         f"{limit / wire_limited_rate(4, baud):.2f}x)")
+    return {"fast_hz": rate, "limit_hz": limit, "plain_hz": plain_rate}
+
+
 def reference_move(q0: np.ndarray):
     vias = np.array([q0, q0 + [0.6, 0.4, 0.2, 0.3], q0 + [-0.3, 0.8, -0.1, 0.5], q0])
     return time_path(vias, "ruckig")
@@ -98,6 +121,8 @@ def run(seconds: float = 5.0, echo=print) -> dict:
             echo(f"  the BOB report's loop (12 separate reads/writes per cycle): {report:.0f} Hz; "
                  f"the sync loop is {rate / report:.1f}x faster (target >= 3x; the wire alone "
                  f"allows {wire_ratio:.2f}x, the rest is per-transaction overhead)")
+        if (baud, latency) == (1_000_000, 0.0):
+            figures["fast"] = _fast_figures(baud, seconds, rate, echo)
     modes = [
         ("feedforward PID", ExecutorConfig(), ct.MODE_VELOCITY, False),
         ("feedforward only", ExecutorConfig(gains=PIDGains(kp=(0.0,) * 4, ki=(0.0,) * 4),

@@ -319,6 +319,8 @@ class DynamixelBus:
         self.cycles = 0
         self.failed_reads = 0
         self.settings_written: list[tuple[int, str, int]] = []  # (servo, register, value)
+        #: Read with Fast Sync Read (from the config; may be switched between cycles).
+        self.fast_sync_read = config.fast_sync_read
         self.last_stop: StopReport | None = None
 
     def _latency(self) -> float:
@@ -485,7 +487,7 @@ class DynamixelBus:
         """One sync read (retried once). Holds the last good state for ``hold_window``."""
         now = self.clock.now()
         attempt = 0
-        read = self._read.fast_read if self.config.fast_sync_read else self._read.txRxPacket
+        read = self._read.fast_read if self.fast_sync_read else self._read.txRxPacket
         while True:
             attempt += 1
             result = self._io(read)
