@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
 from pathlib import Path
@@ -85,7 +86,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from bob_opt.tasks.runner import RunResult, execute_plan, plan_task, summary
+    """task file -> scene and steps -> plan -> timed plan -> verified plan -> run -> report."""
+    from bob_opt.control.run import Run, execute_plan
+    from bob_opt.control.stop import stop_on_signals
+    from bob_opt.tasks.task import RUN_TIMINGS, load_task
 
     def progress(text: str) -> None:
         print(f"bob: {text}", file=sys.stderr, flush=True)
@@ -94,14 +98,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise InputError("--baud", f"must be > 0, got {args.baud}")
     if not 0.0 <= args.margin <= 50.0:
         raise InputError("--margin", f"must be within 0..50 mm, got {args.margin}")
-    import contextlib
-
-    from bob_opt.control.stop import stop_on_signals
-
+    if args.timing is not None and args.timing not in RUN_TIMINGS:
+        raise InputError("--timing", f"unknown timing method {args.timing!r}; expected one of "
+                                     f"{', '.join(RUN_TIMINGS)}")
     bus = None
     with contextlib.ExitStack() as stack:
         try:
             start_q, stop = None, None
+            task = load_task(args.task)
             if args.port is not None and not args.plan_only:
                 # The real arm: opened once for the run, planned from where it stands. From
                 # here on a signal only asks to stop, so none lands inside a reply wait.
@@ -113,38 +117,41 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 progress(f"opening {args.port} at {args.baud} bit/s")
                 bus.open()
                 start_q = bus.read_state().q
-            plan = plan_task(args.task, args.timing, start_q=start_q, progress=progress)
+            progress(f"planning {task.kind} from {args.task}")
+            plan = task.plan(start_q)
+            timing = args.timing or task.timing
+            progress(f"planned {len(plan.phases)} phases in {plan.planning_time:.2f} s; timing with {timing}")
+            timed = plan.time(timing)
+            progress("verifying limits and swept collisions of the timed trajectories")
+            verified = timed.verify()
             if args.plan_only:
-                result = RunResult(plan, [], [], "planned", False)
+                run = Run(verified, [], [], "planned", False)
             else:
-                result = execute_plan(plan, args.port, args.baud, progress=progress,
-                                      realtime=args.realtime, bus=bus, stop=stop,
-                                      margin=args.margin / 1000.0)
+                run = execute_plan(verified, args.port, args.baud, progress=progress,
+                                   realtime=args.realtime, bus=bus, stop=stop,
+                                   margin=args.margin / 1000.0)
         except BobError as exc:
             _write_failure(args.out, args.task, "rejected" if exc.exit_code in (2, 3) else "fault", exc)
             raise
         except KeyboardInterrupt:
             _write_failure(args.out, args.task, "interrupted", "interrupted before the motion began")
             raise
-    report = summary(result)
-    from bob_opt.report.writer import write_outputs
-
-    written = write_outputs(args.out, report, plan, result.records, plots=not args.no_plots)
+    report = run.report(args.out, plots=not args.no_plots)
     line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "
-            f"({plan.timing}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
+            f"({timed.method}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
     if "tracking_rms_deg" in report:
         line += (f", loop {report.get('loop_rate_hz') or 0:.0f} Hz, tracking RMS "
                  f"{max(report['tracking_rms_deg']):.2f} deg")
         factor = report["wall_clock"]["realtime_factor"]
-        if result.clock == "simulated" and factor:
-            line += f"; {result.motion_time:.1f} s simulated in {result.wall_time:.1f} s ({factor:.1f}x real time)"
-    print(f"{line}; wrote {len(written)} files into {args.out}")
-    where = f" (phase {result.fault_phase[0]}: {result.fault_phase[1]})" if result.fault_phase else ""
+        if run.clock == "simulated" and factor:
+            line += f"; {run.motion_time:.1f} s simulated in {run.wall_time:.1f} s ({factor:.1f}x real time)"
+    print(f"{line}; wrote the report into {args.out}")
+    where = f" (phase {run.fault_phase[0]}: {run.fault_phase[1]})" if run.fault_phase else ""
     if report["status"] == "interrupted":
-        print(f"bob: {result.faults[0]}", file=sys.stderr)
+        print(f"bob: {run.faults[0]}", file=sys.stderr)
         return EXIT_INTERRUPTED
     if report["status"] == "fault":
-        print(f"bob: error: {result.faults[0]}{where}", file=sys.stderr)
+        print(f"bob: error: {run.faults[0]}{where}", file=sys.stderr)
         return EXIT_EXECUTION
     if report["status"] == "out_of_tolerance":
         print(f"bob: error: out of tolerance: {report['out_of_tolerance'][0]}", file=sys.stderr)

@@ -311,7 +311,7 @@ def test_a_latched_hardware_error_is_found_at_start_up():
 
 
 def test_the_adapter_latency_timer_is_read_warned_about_and_used(tmp_path, monkeypatch, caplog):
-    from bob_opt.hardware import bus as bus_module
+    from bob_opt.hardware import settings as bus_module
 
     sysfs = tmp_path / "devices"
     (sysfs / "ttyUSB0").mkdir(parents=True)
@@ -404,7 +404,7 @@ def test_the_gripper_goal_goes_out_without_a_reply_and_grips_within_its_current_
 
 def test_a_grasp_that_closes_on_nothing_is_a_fault():
     from bob_opt.errors import GraspError
-    from bob_opt.tasks.execution import _check_grasp
+    from bob_opt.control.run import _check_grasp
 
     class Phase:
         name = "close the gripper"

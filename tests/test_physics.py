@@ -6,7 +6,7 @@ import pytest
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware import protocol as p
 from bob_opt.emulator.servo import Servo
-from bob_opt.emulator.physics import G, LINK_MASSES, ArmPhysics
+from bob_opt.emulator.physics import G, ArmPhysics
 from bob_opt.model.arm_model import default_model
 
 
@@ -14,7 +14,7 @@ from bob_opt.model.arm_model import default_model
 def test_gravity_is_minus_the_gradient_of_the_fk_potential(held):
     physics = ArmPhysics(default_model(), [0.0, 0.0, 0.0, 0.0, 0.0])
     physics.held_mass = held
-    masses = np.array([m for m, _, _ in LINK_MASSES])
+    masses = np.array([m.mass for m in default_model().masses])
 
     def potential(q):
         z_links, z_tip = physics.heights(q)
@@ -51,7 +51,7 @@ def test_torque_off_arm_rests_on_its_gears_and_stops_at_its_limits():
 
 
 def test_servo_register_access_matches_the_table_bytes():
-    s = Servo(12)
+    s = Servo(12, default_model().servo)
     rng = np.random.default_rng(0)
     for item in ct.ITEMS:
         lo, hi = (-(2 ** (8 * item.size - 1)), 2 ** (8 * item.size - 1)) if item.signed else (0, 2 ** (8 * item.size))

@@ -11,9 +11,10 @@ from bob_opt.collision.world import CollisionWorld, Obstacle
 from bob_opt.collision import geometry
 from bob_opt.errors import GoalInCollision, PlanningError, StartInCollision, UnreachableError
 from bob_opt.kinematics.forward import tool_pitch
+from bob_opt.model.arm_model import default_model
 from bob_opt.planning import GridSpec, Planner, PlannerConfig, astar, build_grid
 from bob_opt.planning.grid import object_bounds, tip_to_grid
-from bob_opt.scene.library import SEED_HOLDERS, Holder, pick_and_place_scene, pose
+from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
 
 WALL = Obstacle("wall", geometry._box([-0.02, -0.004, 0.0], [0.02, 0.004, 0.16]), pose(0.2, 0.0, 0.0))
 
@@ -22,12 +23,12 @@ def _grid(obstacles, pitches=(1.2,), model=None, spec=None):
     from bob_opt.model.arm_model import default_model
 
     model = model or default_model()
-    return build_grid(spec or GridSpec(), model, model.tool("standard"), list(obstacles),
+    return build_grid(spec or GridSpec.for_model(model), model, model.tool("standard"), list(obstacles),
                       list(pitches), inflation=0.02)
 
 
 def test_default_grid_resolution_spans_a_holder_with_several_cells():
-    spec = GridSpec()
+    spec = GridSpec.for_model(default_model())
     assert spec.dr == 0.005 and spec.dh == 0.005 and spec.dtheta == pytest.approx(math.radians(1))
     assert 0.035 / spec.dr >= 5
 
@@ -58,7 +59,7 @@ def test_grid_is_built_with_slices_not_cell_loops():
 
 
 def test_astar_is_optimal_in_free_space():
-    spec = GridSpec()
+    spec = GridSpec.for_model(default_model())
     grid = _grid([], spec=spec)
     grid.occupied[...] = False
     a, b = (10, 40, 100), (30, 20, 140)
@@ -78,7 +79,7 @@ def test_astar_is_optimal_in_free_space():
 
 
 def test_astar_goes_round_a_wall_and_reports_no_path():
-    spec = GridSpec()
+    spec = GridSpec.for_model(default_model())
     grid = _grid([], spec=spec)
     grid.occupied[...] = False
     grid.occupied[20, :, :] = True
@@ -91,7 +92,7 @@ def test_astar_goes_round_a_wall_and_reports_no_path():
 
 
 def test_snap_distance_reported():
-    spec = GridSpec()
+    spec = GridSpec.for_model(default_model())
     grid = _grid([], spec=spec)
     grid.occupied[...] = False
     grid.occupied[10, 7, 100] = True
@@ -110,7 +111,7 @@ def _above(h: Holder, dz: float):
 
 @pytest.mark.parametrize("dz", [0.05, 0.012])
 def test_plans_between_holders_collision_free(pick_planner, dz):
-    a, b = SEED_HOLDERS[0], SEED_HOLDERS[1]
+    a, b = REPORT_HOLDERS[0], REPORT_HOLDERS[1]
     qa = inverse_kinematics(_above(a, dz), 1.2)
     res = pick_planner.plan(qa, _above(b, dz), 1.2)
     np.testing.assert_allclose(res.q[0], qa)
@@ -125,7 +126,7 @@ def test_low_transfer_uses_the_grid_and_stays_clear():
     """With a wall between the holders the direct segment fails and A* is needed."""
     world = CollisionWorld(obstacles=pick_and_place_scene() + [WALL])
     planner = Planner(world)
-    a, b = SEED_HOLDERS[0], SEED_HOLDERS[1]
+    a, b = REPORT_HOLDERS[0], REPORT_HOLDERS[1]
     qa = inverse_kinematics(_above(a, 0.02), 1.2)
     res = planner.plan(qa, _above(b, 0.02), 1.2)
     assert res.used_grid and res.expansions > 0
@@ -133,7 +134,7 @@ def test_low_transfer_uses_the_grid_and_stays_clear():
 
 
 def test_pure_rotation_becomes_dense(pick_planner):
-    tip = _above(SEED_HOLDERS[0], 0.05)
+    tip = _above(REPORT_HOLDERS[0], 0.05)
     q0 = inverse_kinematics(tip, -0.3)
     res = pick_planner.plan(q0, tip, -0.3 + math.pi / 2)
     pitch = tool_pitch(res.q)
@@ -144,7 +145,7 @@ def test_pure_rotation_becomes_dense(pick_planner):
 
 
 def test_start_and_goal_in_collision_name_pairs(pick_planner):
-    h = SEED_HOLDERS[0]
+    h = REPORT_HOLDERS[0]
     inside = inverse_kinematics([h.x, h.y, 0.005], 1.2)  # finger ends into the table
     free = inverse_kinematics(_above(h, 0.05), 1.2)
     with pytest.raises(StartInCollision) as exc:
@@ -155,9 +156,9 @@ def test_start_and_goal_in_collision_name_pairs(pick_planner):
 
 
 def test_unreachable_and_outside_grid(pick_planner):
-    q0 = inverse_kinematics(_above(SEED_HOLDERS[0], 0.05), 1.2)
+    q0 = inverse_kinematics(_above(REPORT_HOLDERS[0], 0.05), 1.2)
     with pytest.raises(UnreachableError, match="goal"):
         pick_planner.plan(q0, [0.6, 0.0, 0.1], 1.2)
-    small = Planner(pick_planner.world, PlannerConfig(grid=GridSpec(r_max=0.15)))
+    small = Planner(pick_planner.world, PlannerConfig(grid=GridSpec.for_model(pick_planner.world.model, r_max=0.15)))
     with pytest.raises(PlanningError, match="outside the planning grid"):
-        small.plan(q0, _above(SEED_HOLDERS[1], 0.05), 1.2)
+        small.plan(q0, _above(REPORT_HOLDERS[1], 0.05), 1.2)

@@ -14,8 +14,10 @@ from bob_opt.emulator import EmulatorConfig
 from bob_opt.emulator.process import EmulatorProcess
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware import protocol as p
+from bob_opt.model.arm_model import default_model
 
 IDS = (11, 12, 13, 14, 15)
+MODEL_NUMBER = default_model().servo.model_number
 
 
 def test_crc_matches_the_e_manual_example():
@@ -65,12 +67,12 @@ def test_every_instruction_round_trips(raw):
     port, ph = raw
     for i in IDS:
         model, result, error = ph.ping(port, i)
-        assert (model, result, error) == (ct.MODEL_NUMBER, sdk.COMM_SUCCESS, 0)
+        assert (model, result, error) == (MODEL_NUMBER, sdk.COMM_SUCCESS, 0)
     found, result = ph.broadcastPing(port)
     assert result == sdk.COMM_SUCCESS and sorted(found) == list(IDS)
     # read of 1, 2 and 4 bytes
     assert ph.read1ByteTxRx(port, 12, 11)[0] in ct.OPERATING_MODES
-    assert ph.read2ByteTxRx(port, 12, 0)[:2] == (ct.MODEL_NUMBER, sdk.COMM_SUCCESS)
+    assert ph.read2ByteTxRx(port, 12, 0)[:2] == (MODEL_NUMBER, sdk.COMM_SUCCESS)
     # write then read back (LED, RAM)
     assert ph.write1ByteTxRx(port, 13, 65, 1) == (sdk.COMM_SUCCESS, 0)
     assert ph.read1ByteTxRx(port, 13, 65)[:2] == (1, sdk.COMM_SUCCESS)

@@ -243,7 +243,11 @@ def test_a_lost_port_is_exit_4_one_line_and_a_report(tmp_path):
         emu = StandaloneEmulator()
         try:
             proc = _bob_run(task, out, emu.port, "--no-plots")
-            _wait_for(proc, "[2/")
+            try:
+                _wait_for(proc, "[2/")
+            except AssertionError:  # the run ended (faulted) before its second phase
+                proc.communicate(timeout=120)
+                continue
             time.sleep(0.3)
             emu.proc.kill()
             _, err = proc.communicate(timeout=120)

@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from bob_opt import cli
-from bob_opt.tasks import runner
-from bob_opt.tasks.drawing import arc_points
+from bob_opt.control import run as run_module
+from bob_opt.planning.steps import arc_points
+from bob_opt.tasks.task import RUN_TIMINGS, load_task
 
 from tomlgen import dumps
 
@@ -22,11 +23,17 @@ TASKS = Path(__file__).resolve().parent.parent / "tasks"
 SHIPPED = ("square", "pick_and_place", "drawing", "buzz_wire")
 
 
+def _verified(path, timing=None):
+    task = load_task(path)
+    return task.plan().time(timing or task.timing).verify()
+
+
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_task_plans_and_verifies(name):
-    plan = runner.plan_task(TASKS / f"{name}.toml")
-    assert plan.phases and len(plan.trajectories) == len(plan.phases)
-    for check in plan.verification:
+    verified = _verified(TASKS / f"{name}.toml")
+    plan = verified.plan
+    assert plan.phases and len(verified.timed.trajectories) == len(plan.phases)
+    for check in verified.checks:
         assert check.ok
         assert check.metrics.velocity_ratio.max() <= 1 + 1e-6
         assert check.metrics.acceleration_ratio.max() <= 1 + 1e-6
@@ -37,15 +44,15 @@ def test_pick_and_place_with_the_offset_gripper(tmp_path):
     text = (TASKS / "pick_and_place.toml").read_text().replace('tool = "standard"', 'tool = "offset"', 1)
     path = tmp_path / "offset.toml"
     path.write_text(text)
-    plan = runner.plan_task(path)
-    assert plan.tool == "offset" and all(c.ok for c in plan.verification)
+    verified = _verified(path)
+    plan = verified.plan
+    assert plan.tool == "offset" and all(c.ok for c in verified.checks)
     assert all(ph.world.tool.name == "offset" for ph in plan.phases)
 
 
-@pytest.mark.parametrize("timing", runner.RUN_TIMINGS)
+@pytest.mark.parametrize("timing", RUN_TIMINGS)
 def test_every_timing_method_plans_pick_and_place(timing):
-    plan = runner.plan_task(TASKS / "pick_and_place.toml", timing)
-    assert all(c.ok for c in plan.verification)
+    assert all(c.ok for c in _verified(TASKS / "pick_and_place.toml", timing).checks)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -235,7 +242,7 @@ def test_broken_task_file_fails_cleanly(label, text, tmp_path, monkeypatch):
     def never(*args, **kwargs):
         raise AssertionError("a broken task file reached the bus")
 
-    monkeypatch.setattr(runner, "execute_plan", never)
+    monkeypatch.setattr(run_module, "execute_plan", never)
     path = tmp_path / "task.toml"
     path.write_text(text)
     err, out = io.StringIO(), io.StringIO()

@@ -10,7 +10,7 @@ import numpy as np
 from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
-from bob_opt.scene.library import SEED_HOLDERS, pick_and_place_scene
+from bob_opt.scene.library import REPORT_HOLDERS, pick_and_place_scene
 
 
 def _reachable_configs(world: CollisionWorld, n: int, seed: int) -> np.ndarray:
@@ -44,7 +44,7 @@ def run(n: int = 2000, seed: int = 0, echo=print) -> dict:
     world.in_collision_batch(qs)
     t_batch = (time.perf_counter() - t0) / n
     # Swept: a sweep over the holders at pick height.
-    h = SEED_HOLDERS
+    h = REPORT_HOLDERS
     targets = np.array([[h[0].x, h[0].y, 0.11], [h[1].x, h[1].y, 0.11], [h[2].x, h[2].y, 0.11]])
     path = inverse_kinematics(targets, 1.2)
     path = np.vstack([path, path[::-1]])
@@ -58,7 +58,7 @@ def run(n: int = 2000, seed: int = 0, echo=print) -> dict:
         "swept_configs_per_s": res.checks / t_swept,
         "colliding_fraction": colliding / n,
     }
-    echo(f"scene: table + {len(SEED_HOLDERS)} holders + cubes, standard gripper; "
+    echo(f"scene: table + {len(REPORT_HOLDERS)} holders + cubes, standard gripper; "
          f"{n} configurations over the holders ({colliding / n:.0%} colliding)")
     echo(f"in_collision: median {figures['in_collision_median_us']:.1f} us, "
          f"p95 {np.percentile(t_coll, 95) * 1e6:.1f} us  (target <= 100 us); batched "

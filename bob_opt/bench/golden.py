@@ -135,10 +135,13 @@ def executed_figures(report: dict) -> dict:
 def compute_executed_golden() -> dict:
     """{task: executed figures}: each shipped task run on the emulated arm (simulated time)."""
     from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
-    from bob_opt.tasks.runner import execute_plan, plan_task, summary
+    from bob_opt.tasks.task import load_task
 
-    return {name: executed_figures(summary(execute_plan(plan_task(TASKS_DIR / f"{name}.toml"))))
-            for name in SHIPPED}
+    def run(name: str) -> dict:
+        task = load_task(TASKS_DIR / f"{name}.toml")
+        return task.plan().time(task.timing).verify().execute().report()
+
+    return {name: executed_figures(run(name)) for name in SHIPPED}
 
 
 def executed_problems(current: dict, baseline: dict) -> list[str]:

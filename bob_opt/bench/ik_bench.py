@@ -50,7 +50,7 @@ def run(n_batch: int = 100_000, n_nlp: int = 1000, tool: str = "standard", seed:
         figures[f"nlp_{mode}_p95_ms"] = float(np.percentile(times, 95) * 1e3)
         figures[f"nlp_{mode}_success"] = ok / n_nlp
         start = (f"warm start = solution + N(0, {warm_noise} rad)" if mode == "warm"
-                 else "cold start = fixed seeds")
+                 else "cold start = fixed initial guesses")
         figures[f"nlp_{mode}_same_branch"] = same_branch / n_nlp
         agreement = (f"max |q - closed form| {err:.1e} rad" if mode == "warm"
                      else f"on the closed form's solution {same_branch}/{n_nlp}")

@@ -21,7 +21,7 @@ from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import BobError
 from bob_opt.ik.closed_form import solve_closed_form
 from bob_opt.planning.planner import Planner, path_lengths
-from bob_opt.scene.library import SEED_HOLDERS, Holder, pick_and_place_scene
+from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene
 
 APPROACHES = (0.05, 0.012)  # [m] tip above the cube top: high transfers and low ones
 PITCH = math.radians(70.0)
@@ -102,7 +102,7 @@ def _summary(rows: list[dict]) -> dict:
 
 def run(n_layouts: int = 50, seed: int = 0, ompl_time: float = 2.0, echo=print) -> dict:
     rng = np.random.default_rng(seed)
-    layouts = [SEED_HOLDERS] + [random_layout(rng) for _ in range(n_layouts)]
+    layouts = [REPORT_HOLDERS] + [random_layout(rng) for _ in range(n_layouts)]
     try:
         import ompl  # noqa: F401
 

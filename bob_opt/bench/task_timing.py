@@ -28,7 +28,7 @@ import numpy as np
 
 from bob_opt.errors import BobError
 from bob_opt.model.arm_model import default_model
-from bob_opt.tasks.phases import Phase, Sequence
+from bob_opt.planning.sequence import Phase
 from bob_opt.timing import JointLimits, motion_metrics
 from bob_opt.timing.heuristics import quintic_timing
 from bob_opt.timing.trajectory import hold
@@ -92,36 +92,36 @@ def random_task(rng: np.random.Generator, index: int):
 
 def plan_scene(scene: tuple) -> tuple[str, list[Phase] | None, str]:
     """(name, phases or None, why not) for a scene ("shipped", name) or ("random", i, seed)."""
+    from bob_opt.planning.plan import plan
     from bob_opt.tasks import pick_and_place
-    from bob_opt.tasks.runner import DEFAULT_START, load_task
+    from bob_opt.tasks.task import load_task
 
     model = default_model()
-    seq = Sequence(model, np.array(DEFAULT_START), model.gripper.open_position)
     try:
         if scene[0] == "shipped":
             name = scene[1]
-            loaded = load_task(TASKS_DIR / f"{name}.toml", model)
-            loaded.module.build(loaded.spec, model, seq)
+            planned = load_task(TASKS_DIR / f"{name}.toml", model).plan()
         else:
             index, seed = scene[1], scene[2]
             name = f"random_{index:03d}"
             task = random_task(np.random.default_rng([seed, index]), index)
-            pick_and_place.build(task, model, seq)
+            layout, steps, _, _ = pick_and_place.describe(task, model)
+            planned = plan(layout, steps)
     except BobError as exc:
         return name, None, str(exc)
-    return name, seq.phases, ""
+    return name, planned.phases, ""
 
 
 def _time(phase: Phase, method: str, limits: JointLimits):
     """The phase timed by ``method`` (raw quintic heuristics), or None if it does not move."""
-    from bob_opt.tasks.runner import moves, time_phase
+    from bob_opt.timing.plan import moves, time_phase
 
     return time_phase(phase, method, limits, raw=method in RAW) if moves(phase) else None
 
 
 def evaluate(phases: list[Phase], method: str, with_clearance: bool = True) -> dict:
     """Whole-scene figures for one timing method (holds excluded)."""
-    from bob_opt.tasks.runner import via_schedule
+    from bob_opt.timing.plan import via_schedule
     from bob_opt.verify import verify_trajectory
 
     limits = JointLimits.from_model()
@@ -220,17 +220,17 @@ def run(n_random: int = 100, jobs: int = 1, seed: int = 0, out: str | Path = "ou
 
 def _execute(planned: list[dict], echo) -> None:
     """Tracking on the emulated arm for the shipped tasks, each method (simulated time)."""
-    from bob_opt.tasks.runner import execute_plan, plan_task, summary
+    from bob_opt.tasks.task import load_task
 
     for row in planned:
         if row["scene"] not in SHIPPED:
             continue
+        plan = load_task(TASKS_DIR / f"{row['scene']}.toml").plan()
         for method in METHODS:
             if method in RAW:
                 continue  # raw heuristics break the limits: they fail verification by design
             timing = "quintic-acceleration" if method == "quintic-scaled" else method
-            plan = plan_task(TASKS_DIR / f"{row['scene']}.toml", timing)
-            report = summary(execute_plan(plan))
+            report = plan.time(timing).verify().execute().report()
             res = row["results"][method]
             res["tracking_rms_deg"] = max(report.get("tracking_rms_deg") or [math.nan])
             res["tracking_max_deg"] = max(report.get("tracking_max_deg") or [math.nan])

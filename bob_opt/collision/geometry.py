@@ -40,6 +40,12 @@ LOOP_WIRE = 0.002
 CYLINDER_SECTIONS = 24
 
 
+def box(size) -> trimesh.Trimesh:
+    """A box of ``size`` (3,) [m] centred on its origin."""
+    size = np.asarray(size, float)
+    return _box(-size / 2, size / 2)
+
+
 def _box(lo, hi) -> trimesh.Trimesh:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     return trimesh.creation.box(extents=hi - lo,

@@ -58,28 +58,8 @@ class SweptResult:
 
 
 def motion_radii(world: CollisionWorld) -> np.ndarray:
-    """R_i [m] per joint: a bound on the distance from joint i's axis to any point that
-    joint i moves, over all configurations."""
-    F = world._frames(np.zeros(world.model.n_joints))  # frames: base, link1..4, tip
-    origins = F[:, :3, 3]
-    hops = np.linalg.norm(np.diff(origins, axis=0), axis=1)  # frame k to k+1
-    n = world.model.n_joints
-    radii = np.zeros(world.n_dof)
-    for body in world._robot:
-        f = body.frame
-        if f == 0:
-            continue
-        local = body.corners @ body.offset.T  # box corners in the carrying frame
-        r_body = float(np.linalg.norm(local[:, :3], axis=1).max())
-        # joint i's axis passes through frame i+1's origin (link_{i+1}).
-        for i in range(min(f, n)):
-            reach = hops[i + 1:f].sum() + r_body
-            radii[i] = max(radii[i], reach)
-    if world.n_dof > n:  # the buzzer loop turning about the tool axis
-        loop = world._robot[world._loop_index]
-        local = loop.corners[:, :3] - world._loop_tip
-        radii[n] = float(np.linalg.norm(local[:, 1:], axis=1).max())
-    return radii
+    """R_i [m] per coordinate of ``world`` (:meth:`CollisionWorld.motion_radii`)."""
+    return world.motion_radii()
 
 
 def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTION,
@@ -110,7 +90,7 @@ def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTI
     idx, checks = 0, 0
     min_c, min_pair = np.inf, ("", "")
     while True:
-        c = world._clearance(T_all[idx], cutoff)
+        c = world.clearance_of(T_all[idx], cutoff)
         checks += 1
         if c.distance < min_c:
             min_c, min_pair = c.distance, c.pair

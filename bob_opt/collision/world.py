@@ -16,94 +16,23 @@ whiteboard while drawing, a cube on its holder while it is picked, ...).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
 from itertools import combinations
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
-import trimesh
 
 from bob_opt._validate import finite_array
-from bob_opt.collision import geometry
-from bob_opt.collision.meshes import MESH_DIR, generate, load_mesh
+from bob_opt.collision.bodies import (Attachment, Clearance, CollisionResult, Obstacle,
+                                      box_corners, bvh, pair_key)
+from bob_opt.collision.robot import ROBOT_LINKS, build_robot, loop_offset
+from bob_opt.collision.meshes import MESH_DIR
 from bob_opt.errors import InputError
-from bob_opt.kinematics.forward import FrameEvaluator, frames
+from bob_opt.kinematics.forward import FrameEvaluator
 from bob_opt.model.arm_model import ArmModel, Tool, default_model
 
 log = logging.getLogger(__name__)
 
-ROBOT_LINKS = ("base", "link1", "link2", "link3", "link4")
-
-
-@dataclass(frozen=True)
-class Obstacle:
-    """A scene object: ``mesh`` in its own frame, placed at ``pose`` (4x4) in the base frame."""
-
-    name: str
-    mesh: trimesh.Trimesh
-    pose: np.ndarray = field(default_factory=lambda: np.eye(4))
-
-
-@dataclass(frozen=True)
-class Attachment:
-    """An object held by the tool: ``mesh`` at ``tip_to_object`` (4x4) from the tip frame."""
-
-    name: str
-    mesh: trimesh.Trimesh
-    tip_to_object: np.ndarray = field(default_factory=lambda: np.eye(4))
-
-
-@dataclass(frozen=True)
-class CollisionResult:
-    """Whether a configuration collides, and every colliding pair by name."""
-
-    colliding: bool
-    pairs: tuple[tuple[str, str], ...]
-
-
-@dataclass(frozen=True)
-class Clearance:
-    """The minimum distance [m] over all checked pairs (<= 0 in contact), the pair, and
-    the witness points on each body in the base frame [m]."""
-
-    distance: float
-    pair: tuple[str, str]
-    points: tuple[np.ndarray, np.ndarray]
-
-
-def _bvh(mesh: trimesh.Trimesh):
-    import fcl
-
-    model = fcl.BVHModel()
-    model.beginModel(len(mesh.vertices), len(mesh.faces))
-    model.addSubModel(np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int32))
-    model.endModel()
-    return model
-
-
-def box_corners(mesh: trimesh.Trimesh) -> np.ndarray:
-    """The 8 corners of a mesh's axis-aligned bounding box, homogeneous, shape (8, 4)."""
-    lo, hi = mesh.bounds
-    return np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                     for z in (lo[2], hi[2])])
-
-
-class _Body:
-    __slots__ = ("name", "frame", "offset", "obj", "corners")
-
-    def __init__(self, name: str, frame: int, offset: np.ndarray, mesh: trimesh.Trimesh) -> None:
-        import fcl
-
-        self.name = name
-        self.frame = frame
-        self.offset = offset
-        self.obj = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
-        self.corners = box_corners(mesh)
-
-
-def _pair(a: str, b: str) -> frozenset:
-    return frozenset((a, b))
 
 
 class CollisionWorld:
@@ -141,50 +70,10 @@ class CollisionWorld:
         tip_frame = f"{tool.name}_tip"
         self._frame_names = ROBOT_LINKS + (tip_frame,)
         self._frames = FrameEvaluator(model.chain_with_tool(tool), self._frame_names)
-        home = frames(np.zeros(model.n_joints), tool, model)
-        link4_home = home["link4"]
-
-        meshes = self._robot_meshes(mesh_dir)
-        bodies: list[_Body] = []
-        for k, name in enumerate(ROBOT_LINKS):
-            bodies.append(_Body(name, k, np.eye(4), meshes[f"robot/{name}.stl"]))
-        link4 = ROBOT_LINKS.index("link4")
-        bodies.append(_Body("tool", link4, np.eye(4), meshes[f"tools/{tool.name}.stl"]))
-        allowed_pairs = {_pair(a, b) for a, b in zip(ROBOT_LINKS[:-1], ROBOT_LINKS[1:])}
-        allowed_pairs |= {_pair("link4", "tool"), _pair("link3", "tool")}
-        tool_parts = ["tool"]
-        finger_key = f"tools/{tool.name}_finger.stl"
-        if finger_key in meshes:
-            if opening is None:
-                opening = model.gripper.open_opening
-            if not np.isfinite(opening) or opening < 0:
-                raise InputError("opening", f"must be >= 0 m, got {opening}")
-            half = opening / 2 + geometry.FINGER[1] / 2
-            side = np.linalg.inv(link4_home)[:3, :3] @ np.array([0.0, 1.0, 0.0])
-            for label, sign in (("finger_left", 1.0), ("finger_right", -1.0)):
-                offset = np.eye(4)
-                offset[:3, 3] = sign * half * side
-                bodies.append(_Body(label, link4, offset, meshes[finger_key]))
-                tool_parts.append(label)
-        loop_key = f"tools/{tool.name}_loop.stl"
-        self._loop_index = None
-        if loop_key in meshes:
-            self._loop_tip = (np.linalg.inv(link4_home) @ home[tip_frame])[:3, 3]
-            turn = self._loop_offset(np.asarray(buzzer_angle, dtype=float))
-            self._loop_index = len(bodies)
-            bodies.append(_Body("buzzer_loop", link4, turn, meshes[loop_key]))
-            tool_parts.append("buzzer_loop")
-        for a, b in combinations(tool_parts + ["link4"], 2):
-            allowed_pairs.add(_pair(a, b))
+        robot = build_robot(model, tool, opening, buzzer_angle, attached, mesh_dir)
+        bodies, allowed_pairs = robot.bodies, set(robot.allowed)
+        self._loop_index, self._loop_tip = robot.loop_index, robot.loop_tip
         self.attached = attached
-        if attached is not None:
-            if attached.name in {b.name for b in bodies}:
-                raise InputError("attached", f"name {attached.name!r} is taken by a robot body")
-            tip = len(self._frame_names) - 1
-            offset = finite_array(attached.tip_to_object, "attached.tip_to_object")
-            bodies.append(_Body(attached.name, tip, offset, attached.mesh))
-            for part in tool_parts:
-                allowed_pairs.add(_pair(part, attached.name))
         self._robot = bodies
         self._robot_names = [b.name for b in bodies]
 
@@ -196,25 +85,25 @@ class CollisionWorld:
                 raise InputError("obstacles", f"two bodies are named {obs.name!r}")
             names.add(obs.name)
             pose = finite_array(obs.pose, f"{obs.name}.pose")
-            o = fcl.CollisionObject(_bvh(obs.mesh), fcl.Transform(pose[:3, :3], pose[:3, 3]))
+            o = fcl.CollisionObject(bvh(obs.mesh), fcl.Transform(pose[:3, :3], pose[:3, 3]))
             corners = box_corners(obs.mesh) @ pose.T
             self._obstacles.append((obs.name, o, corners[:, :3].min(0), corners[:, :3].max(0)))
         if "table" in names:
-            allowed_pairs.add(_pair("base", "table"))
+            allowed_pairs.add(pair_key("base", "table"))
         for a, b in allowed:
             for n in (a, b):
                 if n not in names:
                     raise InputError("allowed", f"unknown body {n!r}; bodies: {', '.join(sorted(names))}")
-            allowed_pairs.add(_pair(a, b))
+            allowed_pairs.add(pair_key(a, b))
         self.allowed = frozenset(allowed_pairs)
 
         # The pairs to check: (robot index, obstacle index) and (robot i, robot j).
         nr = len(bodies)
         self._rs_pairs = np.array([(i, j) for i in range(nr) for j in range(len(self._obstacles))
-                                   if _pair(bodies[i].name, self._obstacles[j][0]) not in self.allowed],
+                                   if pair_key(bodies[i].name, self._obstacles[j][0]) not in self.allowed],
                                   dtype=int).reshape(-1, 2)
         self._rr_pairs = np.array([(i, j) for i, j in combinations(range(nr), 2)
-                                   if _pair(bodies[i].name, bodies[j].name) not in self.allowed],
+                                   if pair_key(bodies[i].name, bodies[j].name) not in self.allowed],
                                   dtype=int).reshape(-1, 2)
         self._rs_mask = np.zeros((nr, len(self._obstacles)), dtype=bool)
         self._rs_mask[tuple(self._rs_pairs.T)] = True
@@ -233,24 +122,40 @@ class CollisionWorld:
 
     # ------------------------------------------------------------------ set-up helpers
 
-    def _robot_meshes(self, mesh_dir) -> dict[str, trimesh.Trimesh]:
-        needed = [f"robot/{n}.stl" for n in ROBOT_LINKS] + [
-            f"tools/{self.tool.name}{s}.stl" for s in ("", "_finger", "_loop")]
-        if mesh_dir is not None and Path(mesh_dir).is_dir():
-            out = {}
-            for rel in needed:
-                path = Path(mesh_dir) / rel
-                if rel.endswith(("_finger.stl", "_loop.stl")) and not path.exists():
-                    continue
-                out[rel] = load_mesh(path)
-            return out
-        log.info("mesh folder %s not found: generating the robot meshes in memory", mesh_dir)
-        return {k: v for k, v in generate(self.model).items() if k in needed}
-
     @property
     def body_names(self) -> list[str]:
         """Robot bodies, then obstacles."""
         return self._robot_names + [o[0] for o in self._obstacles]
+
+    @property
+    def robot_names(self) -> list[str]:
+        """The robot's bodies: links, tool parts, the held object."""
+        return list(self._robot_names)
+
+    def motion_radii(self) -> np.ndarray:
+        """R_i [m] per coordinate: a bound on the distance from joint i's axis to any
+        point that joint i moves, over all configurations (and, for a buzzer tool, from
+        the tool axis to the loop). When joint i turns by dq_i no robot point moves more
+        than R_i |dq_i|."""
+        F = self._frames(np.zeros(self.model.n_joints))  # frames: base, link1..4, tip
+        origins = F[:, :3, 3]
+        hops = np.linalg.norm(np.diff(origins, axis=0), axis=1)  # frame k to k+1
+        n = self.model.n_joints
+        radii = np.zeros(self.n_dof)
+        for body in self._robot:
+            f = body.frame
+            if f == 0:
+                continue
+            local = body.corners @ body.offset.T  # box corners in the carrying frame
+            r_body = float(np.linalg.norm(local[:, :3], axis=1).max())
+            # joint i's axis passes through frame i+1's origin (link_{i+1}).
+            for i in range(min(f, n)):
+                radii[i] = max(radii[i], hops[i + 1:f].sum() + r_body)
+        if self.n_dof > n:  # the buzzer loop turning about the tool axis
+            loop = self._robot[self._loop_index]
+            local = loop.corners[:, :3] - self._loop_tip
+            radii[n] = float(np.linalg.norm(local[:, 1:], axis=1).max())
+        return radii
 
     # ------------------------------------------------------------------ per configuration
 
@@ -261,17 +166,7 @@ class CollisionWorld:
         return self.model.n_joints + (1 if self._loop_index is not None else 0)
 
     def _loop_offset(self, angle: np.ndarray) -> np.ndarray:
-        """Loop body offset(s) in the link4 frame: a turn ``angle`` about the tool axis
-        (link4's x axis) through the tip, shape angle.shape + (4, 4)."""
-        c, s = np.cos(angle), np.sin(angle)
-        T = np.zeros(np.shape(angle) + (4, 4))
-        T[..., 0, 0] = 1.0
-        T[..., 1, 1], T[..., 1, 2], T[..., 2, 1], T[..., 2, 2] = c, -s, s, c
-        T[..., 3, 3] = 1.0
-        tip = self._loop_tip
-        # T(tip) R T(-tip): translation = tip - R tip
-        T[..., :3, 3] = tip - np.einsum("...ij,j->...i", T[..., :3, :3], tip)
-        return T
+        return loop_offset(angle, self._loop_tip)
 
     def body_transforms(self, q) -> np.ndarray:
         """World transforms of the robot bodies, shape (..., n_bodies, 4, 4).
@@ -353,11 +248,11 @@ class CollisionWorld:
         q = self._config(q, "q")
         if q.ndim != 1:
             raise InputError("q", f"expected shape (4,), use clearance_batch for {q.shape}")
-        return self._clearance(self.body_transforms(q), cutoff)
+        return self.clearance_of(self.body_transforms(q), cutoff)
 
-    def _clearance(self, T: np.ndarray, cutoff: float = np.inf, gaps=None) -> Clearance:
-        """Clearance for body transforms ``T`` (nr, 4, 4); ``gaps`` are the pairs' box
-        gaps when the caller computed them in a batch."""
+    def clearance_of(self, T: np.ndarray, cutoff: float = np.inf, gaps=None) -> Clearance:
+        """Clearance for body transforms ``T`` (nr, 4, 4) from :meth:`body_transforms`;
+        ``gaps`` are the pairs' box gaps when the caller computed them in a batch."""
         fcl = self._fcl
         d_rs, d_rr = gaps if gaps is not None else self._box_gaps(T)
         bounds = np.concatenate([d_rs, d_rr])
@@ -390,7 +285,7 @@ class CollisionWorld:
         qs = self._config(qs, "qs")
         qs = qs.reshape(-1, qs.shape[-1])
         T = self.body_transforms(qs)
-        return [self._clearance(T[k], cutoff) for k in range(len(qs))]
+        return [self.clearance_of(T[k], cutoff) for k in range(len(qs))]
 
     def _config(self, q, name: str) -> np.ndarray:
         arr = finite_array(q, name)

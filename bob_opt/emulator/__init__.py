@@ -10,9 +10,9 @@ pseudo-terminal, so that the unmodified dynamixel-sdk opens it like ``/dev/ttyUS
 * :mod:`.process` -- the arm in its own process (:class:`EmulatorProcess`, ``bob emulator``).
 """
 
-from bob_opt.emulator.config import REST_POSE, EmulatorConfig
+from bob_opt.emulator.config import EmulatorConfig
 
-__all__ = ["REST_POSE", "EmulatorConfig", "EmulatorProcess"]
+__all__ = ["EmulatorConfig", "EmulatorProcess"]
 
 
 def __getattr__(name):  # the process wrapper imports the SDK side lazily

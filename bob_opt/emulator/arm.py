@@ -31,10 +31,10 @@ class EmulatedArm:
         self.model = model or default_model()
         units = self.model.servo
         self.ids = [j.servo_id for j in self.model.joints] + [self.model.gripper.servo_id]
-        self.servos = {i: Servo(i, units.ticks_per_rev) for i in self.ids}
+        self.servos = {i: Servo(i, units) for i in self.ids}
         self._servo_list = [self.servos[i] for i in self.ids]  # in physics order
         g = self.model.gripper
-        q0 = list(self.config.q0) + [g.open_position]
+        q0 = list(self.model.rest_pose if self.config.q0 is None else self.config.q0) + [g.open_position]
         self.physics = ArmPhysics(self.model, q0, gravity=self.config.gravity,
                                   friction=self.config.friction)
         for k, s in enumerate(self._servo_list):

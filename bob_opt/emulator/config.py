@@ -5,10 +5,6 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 
-#: The arm's resting pose at power-up [rad]: folded, as the OpenMANIPULATOR-X stands.
-REST_POSE = (0.0, -1.05, 0.35, 0.70)
-
-
 @dataclass(frozen=True)
 class EmulatorConfig:
     """Emulated arm settings. Times in seconds of the emulator's clock.
@@ -32,7 +28,8 @@ class EmulatorConfig:
         adapter_latency: Delay [s] from a reply's last byte on the bus to the host, as a
             USB serial adapter adds (an FTDI latency timer set to 1 ms gives ~1 ms);
             0 models the wire alone.
-        q0: Initial joint positions [rad] (4,); the gripper starts open.
+        q0: Initial joint positions [rad] (4,), or None: the arm model's rest pose; the
+            gripper starts open.
         gravity, friction: Physics switches.
         step: Physics step [s].
         drop_rate: Probability that a servo does not reply to an instruction.
@@ -47,7 +44,7 @@ class EmulatorConfig:
     baud: int = 1_000_000
     host_overhead: float = 2e-4
     adapter_latency: float = 0.0
-    q0: tuple[float, ...] = REST_POSE
+    q0: tuple[float, ...] | None = None
     gravity: bool = True
     friction: bool = True
     step: float = 0.001
@@ -69,5 +66,5 @@ class EmulatorConfig:
         d = json.loads(text)
         d["overload_at"] = {int(k): v for k, v in d.get("overload_at", {}).items()}
         d["silent_at"] = {int(k): v for k, v in d.get("silent_at", {}).items()}
-        d["q0"] = tuple(d.get("q0", REST_POSE))
+        d["q0"] = None if d.get("q0") is None else tuple(d["q0"])
         return cls(**d)

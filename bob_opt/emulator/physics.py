@@ -10,15 +10,13 @@ Per servo, on a fixed step (1 ms), from the PWM its firmware (:mod:`.servo`) put
   353.5:1 gear train is hard to back-drive, so a resting arm stays put); hard stops at
   the joint limits.
 
-Gravity uses the ROBOTIS URDF link masses: upper arm 0.138 kg with its COM at (0.010, 0,
-0.102) m from joint 2 at q = 0, forearm 0.133 kg at 0.091 m along it, wrist and gripper
-0.143 kg at 0.044 m from joint 4 along the tool axis, plus a held object at the tip.
+Gravity uses the arm model's link masses (``model.masses``, from the ROBOTIS URDF), plus
+a held object at the tip; inertia and friction are the model's servo figures.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,28 +25,6 @@ from bob_opt.model.arm_model import ArmModel
 
 G = 9.81
 PWM_MAX = 885
-
-
-@dataclass(frozen=True)
-class MotorParams:
-    """The emulator's own figures for an XM430-W350 on the output shaft: inertia and
-    friction. (Stall torque and no-load speed are the arm model's, ``model.servo``.)"""
-
-    inertia: float = 0.012  # [kg m^2] rotor reflected through the gears, plus the horn
-    coulomb: float = 0.05  # [N m]
-    stiction: float = 0.09  # [N m] breakaway torque below stiction_speed
-    stiction_speed: float = 0.02  # [rad/s]
-    viscous: float = 0.02  # [N m s/rad]
-    backdrive_stiction: float = 1.0  # [N m] the 353.5:1 gear train holds a free motor still
-
-
-#: (mass [kg], COM in the base frame at q = 0 relative to the carrying joint's origin,
-#: carrying frame) from the ROBOTIS URDF.
-LINK_MASSES = (
-    (0.138, (0.010, 0.0, 0.102), "link2"),
-    (0.133, (0.091, 0.0, 0.0), "link3"),
-    (0.143, (0.044, 0.0, 0.0), "link4"),
-)
 
 
 class ArmPhysics:
@@ -64,10 +40,9 @@ class ArmPhysics:
     4x4 products (the emulator must answer the bus between steps).
     """
 
-    def __init__(self, model: ArmModel, q0, motor: MotorParams | None = None,
-                 gravity: bool = True, friction: bool = True) -> None:
+    def __init__(self, model: ArmModel, q0, gravity: bool = True, friction: bool = True) -> None:
         self.model = model
-        self.motor = motor or MotorParams()
+        self.motor = model.servo
         self.stall_torque = model.servo.stall_torque
         self.no_load_speed = model.servo.no_load_speed
         #: motor torque [N m] of each servo in the last step (its current is this / Kt)
@@ -79,7 +54,7 @@ class ArmPhysics:
         # per joint and the gripper, as lists: the step is scalar Python
         self.lower = model.lower.tolist() + [min(model.gripper.closed_position, model.gripper.open_position) - 0.1]
         self.upper = model.upper.tolist() + [max(model.gripper.closed_position, model.gripper.open_position) + 0.1]
-        self.inertia = [self.motor.inertia] * 4 + [self.motor.inertia * 0.5]
+        self.inertia = [self.motor.rotor_inertia] * 4 + [model.gripper.inertia]
         self.held_mass = 0.0
         self.object_stop: float | None = None  # gripper position where the fingers meet an object
         tool = model.tool_names[0]
@@ -87,10 +62,10 @@ class ArmPhysics:
                                       ("link1", "link2", "link3", "link4", f"{tool}_tip"))
         home = frames(np.zeros(4), tool, model)
         names = ("link1", "link2", "link3", "link4")
-        self._mass = np.array([m for m, _, _ in LINK_MASSES])
-        self._carrier = np.array([names.index(f) for _, _, f in LINK_MASSES])
-        self._local = np.array([np.linalg.inv(home[f]) @ np.append(home[f][:3, 3] + com, 1.0)
-                                for _, com, f in LINK_MASSES])
+        self._mass = np.array([m.mass for m in model.masses])
+        self._carrier = np.array([names.index(m.frame) for m in model.masses])
+        self._local = np.array([np.linalg.inv(home[m.frame]) @ np.append(home[m.frame][:3, 3] + m.com, 1.0)
+                                for m in model.masses])
         self._sense, self._links_ab, self._tip_ab = self._fit_potential()
         g = model.gripper
         self._closing = float(np.sign(g.closed_position - g.open_position))
@@ -186,7 +161,7 @@ class ArmPhysics:
                 tau += grav[k]
             if self.friction:
                 if abs(vk) > m.stiction_speed:
-                    tau -= math.copysign(m.coulomb, vk) + m.viscous * vk
+                    tau -= math.copysign(m.coulomb_friction, vk) + m.viscous_friction * vk
                 else:
                     hold = m.stiction if on else m.backdrive_stiction
                     if abs(tau) <= hold:

@@ -19,12 +19,10 @@ import struct
 
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware import protocol as p
+from bob_opt.model.arm_model import ServoUnits
 
 #: Velocity-loop integration rate of the emulated firmware [1/s].
 FIRMWARE_TICKS_PER_S = 8000.0
-#: Profile units: Profile Velocity in 0.229 rpm, Profile Acceleration in 214.577 rev/min^2.
-PROFILE_VELOCITY_RPM = 0.229
-PROFILE_ACCELERATION_RPM2 = 214.577
 
 _UNSIGNED = {1: "<B", 2: "<H", 4: "<I"}
 _SIGNED = {1: "<b", 2: "<h", 4: "<i"}
@@ -49,12 +47,16 @@ class Servo:
         late: Extra delay [s] for its next reply (a fault), or 0.
     """
 
-    def __init__(self, dxl_id: int, ticks_per_rev: int = 4096) -> None:
+    def __init__(self, dxl_id: int, units: ServoUnits) -> None:
         self.table = bytearray(ct.TABLE_SIZE)
         for item in ct.ITEMS:
             self.set(item.name, item.default)
         self.set("id", dxl_id)
-        self.ticks_per_rev = ticks_per_rev
+        self.set("model_number", units.model_number)
+        self.units = units
+        # Profile Velocity is in velocity units, Profile Acceleration in its own [rev/min^2]
+        self._profile_v = units.velocity_unit_rpm * units.ticks_per_rev / 60.0  # ticks/s
+        self._profile_a = units.profile_acceleration_unit_rpm2 * units.ticks_per_rev / 3600.0
         self.integral = 0.0
         self.profile_pos: float | None = None
         self.profile_vel = 0.0
@@ -141,7 +143,7 @@ class Servo:
     def reboot(self) -> None:
         """RAM back to its defaults, EEPROM kept, faults cleared."""
         keep = bytes(self.table[:ct.EEPROM_END])
-        self.__init__(self.id, self.ticks_per_rev)
+        self.__init__(self.id, self.units)
         self.table[:ct.EEPROM_END] = keep
 
     # ------------------------------------------------------------------ firmware loops
@@ -180,9 +182,8 @@ class Servo:
 
     def _profile(self, goal: float, position_ticks: float, dt: float) -> float:
         """The trapezoidal profile's point [ticks] towards ``goal`` (0 = a step)."""
-        per_rev = self.ticks_per_rev
-        v_max = self.get("profile_velocity") * PROFILE_VELOCITY_RPM * per_rev / 60.0  # ticks/s
-        a_max = self.get("profile_acceleration") * PROFILE_ACCELERATION_RPM2 * per_rev / 3600.0
+        v_max = self.get("profile_velocity") * self._profile_v  # ticks/s
+        a_max = self.get("profile_acceleration") * self._profile_a  # ticks/s^2
         if self.profile_pos is None:
             self.profile_pos = float(self.get("present_position"))
         if v_max <= 0:

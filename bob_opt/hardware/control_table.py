@@ -2,13 +2,12 @@
 
 One :class:`Item` per register: address, size in bytes, EEPROM or RAM, access and the
 factory default. EEPROM items (addresses below 64) can only be written with torque off.
+The model number a servo answers with is the arm model's (``model.servo.model_number``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-MODEL_NUMBER = 1020  # XM430-W350
 
 
 @dataclass(frozen=True)
@@ -23,7 +22,7 @@ class Item:
 
 
 ITEMS = (
-    Item("model_number", 0, 2, True, False, MODEL_NUMBER),
+    Item("model_number", 0, 2, True, False, 0),
     Item("model_information", 2, 4, True, False, 0),
     Item("firmware_version", 6, 1, True, False, 48),
     Item("id", 7, 1, True, True, 1),

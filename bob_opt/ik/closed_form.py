@@ -2,13 +2,13 @@
 
 The BOB report writes joints 2-4 and the tool angle with the opposite sign to ours:
 
-    seed theta_2, theta_3, theta_4 = -q2, -q3, -q4        seed theta_g = -phi
+    report's theta_2, theta_3, theta_4 = -q2, -q3, -q4     report's theta_g = -phi
 
 Its formulas are implemented below in the BOB report's angles and mapped back at the end.
 Steps, for a tip target (x, y, z) and tool pitch phi:
 
 1. theta_1 = atan2(y, x); planar reduction x' = sqrt(x^2 + y^2), y' = z - 0.077.
-2. Gripper-aware step back from the tip to the wrist (seed 2.1):
+2. Gripper-aware step back from the tip to the wrist (the BOB report's 2.1):
    theta_go = theta_g - atan2(L5, L4), D_go = sqrt(L4^2 + L5^2),
    wrist = tip - D_go (cos theta_go, sin theta_go).
 3. R-formula: L2 cos theta_3 + L1 sin theta_3 = R sin(theta_3 + alpha) with

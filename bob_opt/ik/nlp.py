@@ -136,7 +136,7 @@ class NlpIK:
         """Solve for a tip ``position`` [m] (3,), ``pitch`` [rad] and warm start ``q0``.
 
         With ``q0`` None the solve is cold: the posture preference is q = 0 and a few
-        fixed seeds (joint 1 facing the target, elbow up) are tried in turn.
+        fixed initial guesses (joint 1 facing the target, elbow up) are tried in turn.
         """
         t0 = time.perf_counter()
         target = finite_array(position, "position")
@@ -160,37 +160,37 @@ class NlpIK:
             k_next = k_near + (1 if k > k_near else -1)
             pitches = [phi + 2.0 * math.pi * k_near, phi + 2.0 * math.pi * k_next]
         # A warm start is tried first; should the SQP wander off from it (it can, near
-        # singular Jacobians), the cold seeds follow.
+        # singular Jacobians), the cold starts follow.
         tries = [(np.concatenate([target, [phi_k], q_ref]), q_ref) for phi_k in pitches]
         iterations = 0
         if q0 is not None:
             # Every link lies in the plane through the z axis at angle q1, so q1 is
-            # atan2(y, x) (or that plus pi when reaching back over the base): seed it
+            # atan2(y, x) (or that plus pi when reaching back over the base): start it
             # so. Near the z axis (the tip above the base) the Jacobian's q1 column
             # vanishes and an SQP step from a q1 that is off can run away.
-            seed = q_ref.copy()
+            guess = q_ref.copy()
             facing = math.atan2(target[1], target[0])
             turns = facing + np.array([0.0, math.pi, -math.pi])
-            seed[0] = np.clip(turns[np.argmin(np.abs(turns - q_ref[0]))], self._lbx[0], self._ubx[0])
+            guess[0] = np.clip(turns[np.argmin(np.abs(turns - q_ref[0]))], self._lbx[0], self._ubx[0])
             for params, _ in tries:
-                q, res, status, its = self._run(self._solver, seed, params, constrained=True)
+                q, res, status, its = self._run(self._solver, guess, params, constrained=True)
                 iterations += its
                 if res < SUCCESS_TOLERANCE:
                     return IKResult(q, True, res, iterations, time.perf_counter() - t0, status)
         facing = math.atan2(target[1], target[0])
         for params, _ in tries:
             phi_k = params[3]
-            for q2, q3 in _COLD_SEEDS:
-                seed = np.clip([facing, q2, q3, phi_k - q2 - q3], self._lbx, self._ubx)
-                q, res, status, its = self._run(self._solver, seed, params, constrained=True)
+            for q2, q3 in _COLD_STARTS:
+                guess = np.clip([facing, q2, q3, phi_k - q2 - q3], self._lbx, self._ubx)
+                q, res, status, its = self._run(self._solver, guess, params, constrained=True)
                 iterations += its
                 if res < SUCCESS_TOLERANCE:
                     return IKResult(q, True, res, iterations, time.perf_counter() - t0, status)
-        # No exact solution from any seed: the closest configuration in the limits,
+        # No exact solution from any initial guess: the closest configuration in the limits,
         # and if that turns out exact after all (the SQP stalled), polish it.
         best = (math.inf, None, None)
-        for params, seed in tries:
-            q_fb, _, _, its = self._run(self._fallback, seed, params, constrained=False)
+        for params, guess in tries:
+            q_fb, _, _, its = self._run(self._fallback, guess, params, constrained=False)
             iterations += its
             res_fb = self._residual_norm(q_fb, params)
             if res_fb < best[0]:
@@ -222,9 +222,9 @@ class NlpIK:
         return float(np.linalg.norm(np.asarray(self._residual(q, params))))
 
 
-#: Cold-start seeds (q2, q3) [rad], tried in turn with joint 1 facing the target and
+#: Cold-start guesses (q2, q3) [rad], tried in turn with joint 1 facing the target and
 #: q4 completing the pitch: home first, then reaching out, tucked in, elbow flexed.
-_COLD_SEEDS = (
+_COLD_STARTS = (
     (0.0, 0.0),
     (0.8, -0.3),
     (-0.8, 0.8),

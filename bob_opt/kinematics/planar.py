@@ -9,6 +9,7 @@ the lengths here, which are measured off the model's own forward kinematics at q
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,11 +48,16 @@ class PlanarArm:
         return abs(self.upper_arm - self.L3), self.upper_arm + self.L3
 
 
+#: Measured planar arms by the model's id; a model is frozen, so its arm never changes.
+_MEASURED: dict[int, tuple[weakref.ref, PlanarArm]] = {}
+
+
 def planar_arm(model: ArmModel) -> PlanarArm:
-    """Measure the planar chain from the model, checking the assumptions it needs."""
-    cached = model._cache.get("planar")
-    if cached is not None:
-        return cached
+    """Measure the planar chain from the model, checking the assumptions it needs (once
+    per model)."""
+    found = _MEASURED.get(id(model))
+    if found is not None and found[0]() is model:
+        return found[1]
     if model.n_joints != 4:
         raise ModelError("joints", f"the planar arm needs 4 joints, the model has {model.n_joints}")
     frames = chain_transforms(model.chain, np.zeros(4))
@@ -85,5 +91,5 @@ def planar_arm(model: ArmModel) -> PlanarArm:
         L2=float(upper[0]),
         L3=float(forearm[0]),
     )
-    model._cache["planar"] = result
+    _MEASURED[id(model)] = (weakref.ref(model, lambda _, key=id(model): _MEASURED.pop(key, None)), result)
     return result

@@ -8,15 +8,14 @@ project types link lengths by hand.
 from __future__ import annotations
 
 import math
-import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Mapping
 
 import numpy as np
 
-from bob_opt.errors import ModelError, UnknownToolError
+from bob_opt.errors import UnknownToolError
 
 DEFAULT_MODEL_PATH = Path(__file__).with_name("openmanipulator_x.toml")
 
@@ -64,6 +63,16 @@ class Joint:
 
 
 @dataclass(frozen=True)
+class LinkMass:
+    """A link's mass [kg] and centre of mass [m]: in the base frame at q = 0, relative
+    to the origin of ``frame``, the chain frame that carries it."""
+
+    frame: str
+    mass: float
+    com: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class Gripper:
     """The gripper servo (current-based position control) and its finger opening map."""
 
@@ -74,6 +83,7 @@ class Gripper:
     closed_opening: float  # [m] between the finger pads
     open_opening: float  # [m] between the finger pads
     current_limit: float  # [A] the most the gripper servo may draw (its grip)
+    inertia: float  # [kg m^2] at the servo
 
     def position_for_opening(self, opening: float) -> float:
         """Servo angle [rad] that leaves ``opening`` [m] between the finger pads."""
@@ -124,6 +134,13 @@ class ServoUnits:
     stall_current: float  # [A] at 12 V
     no_load_speed_rpm: float  # at 12 V, on the output shaft
     gear_ratio: float
+    profile_acceleration_unit_rpm2: float  # one unit of Profile Acceleration
+    rotor_inertia: float  # [kg m^2] reflected to the output shaft, with the horn
+    coulomb_friction: float  # [N m]
+    viscous_friction: float  # [N m s / rad]
+    stiction: float  # [N m] breakaway torque below stiction_speed
+    stiction_speed: float  # [rad/s]
+    backdrive_stiction: float  # [N m] what holds a torque-off motor still
 
     @property
     def torque_constant(self) -> float:
@@ -173,8 +190,9 @@ class ArmModel:
     gripper: Gripper
     tools: Mapping[str, Tool]
     servo: ServoUnits
+    rest_pose: tuple[float, ...] = ()
+    masses: tuple[LinkMass, ...] = ()
     source: str = "<memory>"
-    _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
 
     @property
     def n_joints(self) -> int:
@@ -228,151 +246,17 @@ class ArmModel:
         """A copy of this model with ``tool`` added (or replaced) under its name."""
         tools = dict(self.tools)
         tools[tool.name] = tool
-        return replace(self, tools=tools, _cache={})
+        return replace(self, tools=tools)
 
 
 def load_arm_model(path: str | Path | None = None) -> ArmModel:
     """Load and validate an arm model TOML file (the package's default when None)."""
-    path = Path(path) if path is not None else DEFAULT_MODEL_PATH
-    src = str(path)
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise ModelError("path", "arm model file not found", src) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError("file", f"not valid TOML ({exc})", src) from None
-    return _parse_model(data, src)
+    from bob_opt.model.loading import load
+
+    return load(Path(path) if path is not None else DEFAULT_MODEL_PATH)
 
 
 @lru_cache(maxsize=1)
 def default_model() -> ArmModel:
     """The package's OpenMANIPULATOR-X model, loaded once."""
     return load_arm_model()
-
-
-def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
-    def num(table: Mapping[str, Any], key: str, where: str, positive: bool = False) -> float:
-        if key not in table:
-            raise ModelError(f"{where}.{key}", "missing", src)
-        value = table[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ModelError(f"{where}.{key}", f"expected a number, got {value!r}", src)
-        if not math.isfinite(value):
-            raise ModelError(f"{where}.{key}", "must be finite", src)
-        if positive and value <= 0:
-            raise ModelError(f"{where}.{key}", f"must be > 0, got {value}", src)
-        return float(value)
-
-    def integer(table: Mapping[str, Any], key: str, where: str) -> int:
-        value = table.get(key)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ModelError(f"{where}.{key}", f"expected an integer, got {value!r}", src)
-        return value
-
-    def table(key: str) -> Any:
-        if key not in data:
-            raise ModelError(key, "missing", src)
-        return data[key]
-
-    servo_t = table("servo")
-    servo = ServoUnits(
-        model_number=integer(servo_t, "model_number", "servo"),
-        ticks_per_rev=integer(servo_t, "ticks_per_rev", "servo"),
-        zero_tick=integer(servo_t, "zero_tick", "servo"),
-        velocity_unit_rpm=num(servo_t, "velocity_unit_rpm", "servo", positive=True),
-        current_unit_ma=num(servo_t, "current_unit_ma", "servo", positive=True),
-        stall_torque=num(servo_t, "stall_torque", "servo", positive=True),
-        stall_current=num(servo_t, "stall_current", "servo", positive=True),
-        no_load_speed_rpm=num(servo_t, "no_load_speed_rpm", "servo", positive=True),
-        gear_ratio=num(servo_t, "gear_ratio", "servo", positive=True),
-    )
-
-    joints_t = table("joints")
-    joints = []
-    for i, jt in enumerate(joints_t):
-        where = f"joints[{i}]"
-        joint = Joint(
-            name=str(jt.get("name", f"joint{i + 1}")),
-            servo_id=integer(jt, "servo_id", where),
-            lower=num(jt, "lower", where),
-            upper=num(jt, "upper", where),
-            velocity_limit=num(jt, "velocity_limit", where, positive=True),
-            acceleration_limit=num(jt, "acceleration_limit", where, positive=True),
-            jerk_limit=num(jt, "jerk_limit", where, positive=True),
-            trajectory_velocity=(num(jt, "trajectory_velocity", where, positive=True)
-                                 if "trajectory_velocity" in jt else 0.0),
-        )
-        if joint.trajectory_velocity > joint.velocity_limit:
-            raise ModelError(f"{where}.trajectory_velocity", "must not exceed velocity_limit", src)
-        if joint.lower >= joint.upper:
-            raise ModelError(f"{where}", f"lower {joint.lower} >= upper {joint.upper}", src)
-        joints.append(joint)
-    if not joints:
-        raise ModelError("joints", "no joints defined", src)
-
-    chain = []
-    used = set()
-    for i, row in enumerate(table("chain")):
-        where = f"chain[{i}]"
-        joint_no = row.get("joint")
-        if joint_no is not None:
-            if isinstance(joint_no, bool) or not isinstance(joint_no, int):
-                raise ModelError(f"{where}.joint", f"expected an integer, got {joint_no!r}", src)
-            if not 1 <= joint_no <= len(joints):
-                raise ModelError(f"{where}.joint", f"must be 1..{len(joints)}", src)
-            if joint_no in used:
-                raise ModelError(f"{where}.joint", f"joint {joint_no} used twice", src)
-            used.add(joint_no)
-        chain.append(
-            DHRow(
-                frame=str(row.get("frame", f"frame{i + 1}")),
-                alpha=num(row, "alpha", where),
-                a=num(row, "a", where),
-                theta=num(row, "theta", where),
-                d=num(row, "d", where),
-                joint=None if joint_no is None else joint_no - 1,
-            )
-        )
-    if used != set(range(1, len(joints) + 1)):
-        missing = sorted(set(range(1, len(joints) + 1)) - used)
-        raise ModelError("chain", f"joints {missing} appear in no chain row", src)
-
-    g = table("gripper")
-    gripper = Gripper(
-        name=str(g.get("name", "gripper")),
-        servo_id=integer(g, "servo_id", "gripper"),
-        closed_position=num(g, "closed_position", "gripper"),
-        open_position=num(g, "open_position", "gripper"),
-        closed_opening=num(g, "closed_opening", "gripper"),
-        open_opening=num(g, "open_opening", "gripper", positive=True),
-        current_limit=num(g, "current_limit", "gripper", positive=True),
-    )
-    if gripper.open_position == gripper.closed_position:
-        raise ModelError("gripper.open_position", "equals closed_position", src)
-
-    tools = {}
-    for name, tt in table("tools").items():
-        where = f"tools.{name}"
-        tools[name] = Tool(
-            name=name,
-            L4=num(tt, "L4", where),
-            L5=num(tt, "L5", where),
-            description=str(tt.get("description", "")),
-        )
-    if not tools:
-        raise ModelError("tools", "no tools defined", src)
-
-    ids = [j.servo_id for j in joints] + [gripper.servo_id]
-    if len(set(ids)) != len(ids):
-        raise ModelError("servo_id", f"servo IDs are not unique: {ids}", src)
-
-    return ArmModel(
-        name=str(data.get("name", "arm")),
-        chain=tuple(chain),
-        joints=tuple(joints),
-        gripper=gripper,
-        tools=tools,
-        servo=servo,
-        source=src,
-    )

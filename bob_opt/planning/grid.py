@@ -29,29 +29,45 @@ from bob_opt.kinematics.planar import planar_arm
 from bob_opt.model.arm_model import ArmModel, Tool
 
 
+#: The grid's top [m] above the table: the highest a tip is planned through.
+Z_TOP = 0.35
+
+
 @dataclass(frozen=True)
 class GridSpec:
     """Grid limits and resolution. Lengths [m], angles [rad].
 
     Attributes:
+        h_min, h_max: Height range of the tip above the shoulder axis.
+        theta_min, theta_max: Base angle range.
         r_min, r_max: Radial range of the tip.
-        h_min, h_max: Height range of the tip above the shoulder axis (the default
-            spans the table top, z = 0, to z = 0.35 m).
-        theta_min, theta_max: Base angle range (default: joint 1's limits).
         dr, dh, dtheta: Cell sizes (5 mm x 5 mm x 1 deg by default).
         rho: The radius [m] that turns angle into length in the search metric.
+
+    :meth:`for_model` gives the grid of an arm: from the table top (z = 0) to z =
+    :data:`Z_TOP`, over joint 1's range.
     """
 
+    h_min: float
+    h_max: float
+    theta_min: float
+    theta_max: float
     r_min: float = 0.04
     r_max: float = 0.40
-    h_min: float = -0.077
-    h_max: float = 0.273
-    theta_min: float = -0.9 * math.pi
-    theta_max: float = 0.9 * math.pi
     dr: float = 0.005
     dh: float = 0.005
     dtheta: float = math.radians(1.0)
     rho: float = 0.20
+
+    @classmethod
+    def for_model(cls, model: ArmModel, **overrides) -> "GridSpec":
+        """The grid for ``model``'s arm: heights from the table top to :data:`Z_TOP` above
+        its shoulder axis, base angles over joint 1's limits; ``overrides`` any field."""
+        shoulder = planar_arm(model).shoulder_height
+        values = {"h_min": 0.0 - shoulder, "h_max": Z_TOP - shoulder,
+                  "theta_min": float(model.lower[0]), "theta_max": float(model.upper[0])}
+        values.update(overrides)
+        return cls(**values)
 
     def __post_init__(self) -> None:
         for name in ("dr", "dh", "dtheta", "rho"):

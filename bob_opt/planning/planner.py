@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,7 +36,7 @@ class PlannerConfig:
     """Planner settings. Lengths [m], angles [rad].
 
     Attributes:
-        grid: Grid limits and resolution.
+        grid: Grid limits and resolution (None: :meth:`GridSpec.for_model` of the world's arm).
         inflation: Tool size around the tip, added to every object in the grid (a held
             object's own radius is added on top).
         clearance_margin: Shortcut segments keep at least this clearance.
@@ -49,7 +49,7 @@ class PlannerConfig:
         elbow: IK branch.
     """
 
-    grid: GridSpec = field(default_factory=GridSpec)
+    grid: GridSpec | None = None
     inflation: float = 0.02
     clearance_margin: float = 0.003
     resolution: float = 1e-3
@@ -109,6 +109,7 @@ class Planner:
         self.world = world
         self.config = config or PlannerConfig()
         self.arm = planar_arm(world.model)
+        self.grid = self.config.grid or GridSpec.for_model(world.model)
         held = 0.0
         if world.attached is not None:
             held = float(np.linalg.norm(world.attached.mesh.bounds, axis=1).max())
@@ -147,7 +148,7 @@ class Planner:
         start_pitch = float(tool_pitch(start_q))
         zs = self.arm.shoulder_height
         start_g, goal_g = tip_to_grid(start_tip, zs), tip_to_grid(goal_position, zs)
-        spec = cfg.grid
+        spec = self.grid
         cells = []
         for label, (r, h, th) in ((start_label, start_g), (goal_label, goal_g)):
             cell = spec.index_of(r, h, th)
@@ -219,7 +220,7 @@ class Planner:
     def _nodes(self, cells, start_g, goal_g, start_pitch, goal_pitch) -> np.ndarray:
         """Turning points of the grid path in (r, h, theta, pitch), exact start and goal,
         pitch interpolated by metric arc length."""
-        spec = self.config.grid
+        spec = self.grid
         coords = np.column_stack([spec.r(cells[:, 0]), spec.h(cells[:, 1]), spec.theta(cells[:, 2])])
         coords = np.vstack([start_g, coords[1:-1], goal_g]) if len(coords) > 2 else np.array([start_g, goal_g])
         if len(cells) > 3:  # keep the turning points of straight runs of cells
@@ -239,7 +240,7 @@ class Planner:
         sampled every ``task_step`` of tip motion and at least the pitch rule's density;
         None where IK fails on it."""
         cfg = self.config
-        metric = np.array([1.0, 1.0, cfg.grid.rho])
+        metric = np.array([1.0, 1.0, self.grid.rho])
         length = float(np.linalg.norm((b[:3] - a[:3]) * metric))
         n_pitch = math.ceil(cfg.waypoints_per_90deg * abs(b[3] - a[3]) / (math.pi / 2))
         n = max(int(math.ceil(length / cfg.task_step)), n_pitch + 1, 1)
@@ -282,7 +283,7 @@ class Planner:
                         return False
                     if j == i + 1 and not res.ok:
                         pair = res.contact_pair or ("", "")
-                        robot = set(world.body_names[: len(world._robot)])
+                        robot = set(world.robot_names)
                         return next((n for n in pair if n not in robot), None)
                 elif direct_only:
                     return False

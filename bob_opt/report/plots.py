@@ -10,8 +10,11 @@ from bob_opt.kinematics.forward import forward_kinematics
 from bob_opt.report.arm_plot import _pyplot
 
 
-def run_plots(out: Path, plan, samples: dict, records) -> list[Path]:
+def run_plots(out: Path, timed, samples: dict, records) -> list[Path]:
+    """joints.png, tracking.png (when executed), scene.png, and drawing.png or squares.png
+    for the tasks that have them."""
     plt = _pyplot()
+    plan = timed.plan
     written = []
     # joint position, velocity, acceleration, jerk with the via points
     fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
@@ -21,11 +24,11 @@ def run_plots(out: Path, plan, samples: dict, records) -> list[Path]:
             ax.plot(samples["t"], samples[key][:, j], lw=1, label=f"joint {j + 1}")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    for start, traj in zip(samples["starts"], plan.trajectories):
+    for start, traj in zip(samples["starts"], timed.trajectories):
         axes[0].plot(traj.via_times + start, traj.vias, "k.", ms=2)
     axes[0].legend(ncol=4, fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    fig.suptitle(f"{Path(plan.source).name}: {plan.timing} timing, vias as dots")
+    fig.suptitle(f"{Path(plan.source).name or 'steps'}: {timed.method} timing, vias as dots")
     fig.tight_layout()
     fig.savefig(out / "joints.png", dpi=100)
     plt.close(fig)
@@ -78,7 +81,7 @@ def run_plots(out: Path, plan, samples: dict, records) -> list[Path]:
     fig.savefig(out / "scene.png", dpi=100)
     plt.close(fig)
     written.append(out / "scene.png")
-    if plan.kind == "drawing":
+    if any(ph.drawing for ph in plan.phases):
         written.append(_drawing_plot(plt, out, plan, records))
     if plan.kind == "square":
         from bob_opt.report.arm_plot import plot_squares

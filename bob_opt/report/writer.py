@@ -10,12 +10,13 @@ import numpy as np
 from bob_opt.timing.trajectory import sample_times
 
 
-def planned_samples(plan, dt: float = 1e-3) -> dict:
-    """All phases back to back at ``dt``: t, q, qd, qdd, qddd, gripper, phase index; one
-    sample per time (a phase's first sample is the one before's last, and is left out)."""
+def planned_samples(timed, dt: float = 1e-3) -> dict:
+    """All phases of a timed plan back to back at ``dt``: t, q, qd, qdd, qddd, gripper,
+    phase index; one sample per time (a phase's first sample is the one before's last,
+    and is left out)."""
     ts, qs, vs, accs, js, grips, idx, starts = [], [], [], [], [], [], [], []
     offset = 0.0
-    for k, (ph, traj) in enumerate(zip(plan.phases, plan.trajectories)):
+    for k, (ph, traj) in enumerate(zip(timed.plan.phases, timed.trajectories)):
         t = sample_times(traj.duration, dt)
         if k:
             t = t[1:]
@@ -38,14 +39,17 @@ def planned_samples(plan, dt: float = 1e-3) -> dict:
             "starts": np.array(starts)}
 
 
-def write_outputs(out_dir: str | Path, report: dict, plan, records, plots: bool = True) -> list[Path]:
-    """report.json, trajectory.csv, executed.csv and (unless ``plots`` is False) the PNGs."""
+def write_outputs(out_dir: str | Path, report: dict, run, plots: bool = True) -> list[Path]:
+    """``run``'s report.json, trajectory.csv, executed.csv and (unless ``plots`` is False)
+    the PNGs."""
+    records = run.records
+    timed = run.verified.timed
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     (out / "report.json").write_text(json.dumps(report, indent=2, default=_json))
     written.append(out / "report.json")
-    s = planned_samples(plan)
+    s = planned_samples(timed)
     header = ("t,q1,q2,q3,q4,qd1,qd2,qd3,qd4,qdd1,qdd2,qdd3,qdd4,gripper,phase")
     with open(out / "trajectory.csv", "w") as f:
         f.write(header + "\n")
@@ -69,7 +73,7 @@ def write_outputs(out_dir: str | Path, report: dict, plan, records, plots: bool 
     if plots:
         from bob_opt.report.plots import run_plots
 
-        written += run_plots(out, plan, s, records)
+        written += run_plots(out, timed, s, records)
     return written
 
 

@@ -42,14 +42,14 @@ class Holder:
 
 
 #: The BOB report's Task 2 layout: three holders in front of the arm, two with cubes.
-SEED_HOLDERS = (
+REPORT_HOLDERS = (
     Holder("holder_a", 0.20, 0.10, math.radians(26.6)),
     Holder("holder_b", 0.225, -0.075, math.radians(-18.4)),
     Holder("holder_c", 0.125, 0.15, math.radians(50.2), cube_edge=0.0),
 )
 
 
-def pick_and_place_scene(holders=SEED_HOLDERS, with_table: bool = True) -> list[Obstacle]:
+def pick_and_place_scene(holders=REPORT_HOLDERS, with_table: bool = True) -> list[Obstacle]:
     """Table, holders and the cubes on them (cube ``cube_<holder>``)."""
     obstacles = [Obstacle("table", geometry.table())] if with_table else []
     for h in holders:

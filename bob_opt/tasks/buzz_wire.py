@@ -28,13 +28,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bob_opt.collision import geometry
-from bob_opt.collision.world import CollisionWorld, Obstacle
 from bob_opt.errors import UnreachableError
 from bob_opt.model.arm_model import ArmModel
-from bob_opt.tasks.figures import Tolerance
-from bob_opt.tasks.phases import Sequence
+from bob_opt.planning.steps import Gripper, Move, Path
+from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import Table
+from bob_opt.tasks.tolerance import Tolerance
 
 PITCH = 0.0
 WIRE_STEP = 0.002  # [m] between vias along the wire
@@ -117,7 +116,8 @@ def buzzer_angles(task: BuzzWireTask, pts2d: np.ndarray, theta1: np.ndarray) -> 
     return smooth[ahead]
 
 
-def build(task: BuzzWireTask, model: ArmModel, seq: Sequence) -> dict:
+def describe(task: BuzzWireTask, model: ArmModel):
+    """The wire in the scene; turn the loop, thread it on, follow the wire, take it off."""
     g = model.gripper
     mid = 0.5 * (g.open_position + g.closed_position)
     half = 0.5 * abs(g.open_position - g.closed_position)
@@ -135,23 +135,20 @@ def build(task: BuzzWireTask, model: ArmModel, seq: Sequence) -> dict:
                                f"past its +-{math.degrees(task.range):.0f} deg range",
                                reason="joint_limit", joint=5, excess=float(over[k]))
     servo = mid + loop / task.range * half * np.sign(g.open_position - g.closed_position)
-    wire = Obstacle("wire", geometry.tube(wire_points(task), task.radius))
-    world = CollisionWorld(model, task.tool, [Obstacle("table", geometry.table()), wire],
-                           buzzer_angle=float(loop[0]))
+    scene = Scene(task.tool, model)
+    scene.add_wire("wire", wire_points(task), task.radius)
     # The ring threads onto the wire along the wire itself, from beyond its free end.
     t_start = (pts[1] - pts[0]) / np.linalg.norm(pts[1] - pts[0])
     t_end = (pts[-1] - pts[-2]) / np.linalg.norm(pts[-1] - pts[-2])
-    seq.hold("turn the buzzer to the wire's start", world, float(servo[0]))
-    seq.move("go beyond the wire's start", world, pts[0] - task.standoff * t_start, PITCH)
-    seq.path("thread the loop onto the wire", world, [pts[0] - task.standoff * t_start, pts[0]],
-             [PITCH, PITCH], loop=[loop[0], loop[0]])
-    # 2 mm vias: the timed trajectory may not stray between them with 3 mm to spare
-    phase = seq.path("follow the wire", world, pts, np.full(len(pts), PITCH), loop=loop,
-                     step=WIRE_STEP)
-    phase.info["servo"] = servo
-    end = CollisionWorld(model, task.tool, [Obstacle("table", geometry.table()), wire],
-                         buzzer_angle=float(loop[-1]))
-    seq.path("take the loop off the wire", end, [pts[-1], pts[-1] + task.standoff * t_end],
-             [PITCH, PITCH], loop=[loop[-1], loop[-1]])
-    return {"wire_points": int(len(pts)), "buzzer_range_deg": [float(np.degrees(bz.min())),
-                                                              float(np.degrees(bz.max()))]}
+    before, after = pts[0] - task.standoff * t_start, pts[-1] + task.standoff * t_end
+    steps = [
+        Gripper(position=float(servo[0]), loop=float(loop[0]), name="turn the buzzer to the wire's start"),
+        Move(before, PITCH, "go beyond the wire's start"),
+        Path([before, pts[0]], PITCH, "thread the loop onto the wire", loop=[loop[0], loop[0]]),
+        # 2 mm vias: the timed trajectory may not stray between them with 3 mm to spare
+        Path(pts, PITCH, "follow the wire", loop=loop, servo=servo, step=WIRE_STEP),
+        Path([pts[-1], after], PITCH, "take the loop off the wire", loop=[loop[-1], loop[-1]]),
+    ]
+    figures = {"wire_points": int(len(pts)),
+               "buzzer_range_deg": [float(np.degrees(bz.min())), float(np.degrees(bz.max()))]}
+    return scene, steps, figures, tolerances(task)

@@ -15,25 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from bob_opt.collision import geometry
-from bob_opt.collision.world import Attachment, CollisionWorld, Obstacle
 from bob_opt.model.arm_model import ArmModel
-from bob_opt.scene.library import pose
-from bob_opt.tasks.figures import Tolerance
-from bob_opt.tasks.phases import Sequence
+from bob_opt.planning.steps import Gripper, Line, Move, Path, Pick, Place, arc_points
+from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import Table
+from bob_opt.tasks.tolerance import Tolerance
 
 PITCH = 0.0  # the pen gripper holds the pen upright with the tool axis horizontal
-
-
-def arc_points(centre, start, sweep: float, samples: int) -> np.ndarray:
-    """Points on the arc about ``centre`` from ``start`` through ``sweep`` [rad]
-    (counterclockwise positive), ``samples`` of them, linearly spaced in angle
-    (x = r cos(theta) + x_c, y = r sin(theta) + y_c, as the BOB report's helper)."""
-    cx, cy = centre
-    r = math.hypot(start[0] - cx, start[1] - cy)
-    theta0 = math.atan2(start[1] - cy, start[0] - cx)
-    theta = theta0 + np.linspace(0.0, sweep, samples)
-    return np.column_stack([r * np.cos(theta) + cx, r * np.sin(theta) + cy])
 
 
 @dataclass(frozen=True)
@@ -101,42 +89,21 @@ def tolerances(task: DrawingTask) -> tuple[Tolerance, ...]:
     return (Tolerance("drawing_max_deviation_mm", task.tolerance * 1000.0, True, "tolerance_mm"),)
 
 
-def build(task: DrawingTask, model: ArmModel, seq: Sequence) -> dict:
-    g = model.gripper
-    floor = 0.003  # the pen holder's bottom plate
-    pen_tip = np.array([*task.holder_xy, floor])
-    pen_mesh = geometry.pen(task.pen_length, task.pen_radius)
-    holder = Obstacle("pen_holder", geometry.pen_holder(height=task.holder_height),
-                      pose(*task.holder_xy, 0.0))
-    board = Obstacle("whiteboard", geometry.whiteboard(*task.board_size), pose(*task.board_xy, 0.0))
-    table = Obstacle("table", geometry.table())
-    pen_in_holder = Obstacle("pen", pen_mesh, pose(*pen_tip))
+def describe(task: DrawingTask, model: ArmModel):
+    """The pen in its holder and the whiteboard; take the pen, draw, put it back."""
+    scene = Scene(task.tool, model)
+    scene.add_pen_holder("pen_holder", *task.holder_xy, height=task.holder_height)
+    scene.add_whiteboard("whiteboard", *task.board_xy, *task.board_size)
+    scene.add_pen("pen", on="pen_holder", length=task.pen_length, radius=task.pen_radius,
+                  mass=task.pen_mass)
     surface = task.board_size[2]
-    # the jaws must come down over the top of the pen
-    above_pen = pen_tip + [0, 0, task.pen_length - 0.045 + task.hover]
-    free = CollisionWorld(model, task.tool, [table, holder, board, pen_in_holder])
-    into = CollisionWorld(model, task.tool, [table, holder, board, pen_in_holder],
-                          allowed=[("tool", "pen")])
-    held = Attachment("pen", pen_mesh)  # the pen stands on the tip, along the tip's z
-    carry_out = CollisionWorld(model, task.tool, [table, holder, board], attached=held,
-                               allowed=[("pen", "pen_holder")])
-    carry = CollisionWorld(model, task.tool, [table, holder, board], attached=held)
-    draw = CollisionWorld(model, task.tool, [table, holder, board], attached=held,
-                          allowed=[("pen", "whiteboard")])
-    seq.hold("open the gripper", free, g.open_position)
-    seq.move("hover above the pen", free, above_pen, PITCH)
-    seq.line("lower the gripper over the pen", into, pen_tip, PITCH)
-    seq.hold("grip the pen", into, g.closed_position, event=("grasp", 2 * task.pen_radius, task.pen_mass))
-    seq.line("lift the pen out", carry_out, above_pen, PITCH)
+    board = ("whiteboard",)
+    steps = [Gripper.open("open the gripper"), Pick("pen", PITCH, task.hover, "take the pen")]
     for k, stroke in enumerate(task.strokes, start=1):
         pts = np.column_stack([stroke, np.full(len(stroke), surface)])
-        hover = pts[0] + [0, 0, task.hover]
-        seq.move(f"stroke {k}: hover over its start", carry, hover, PITCH)
-        seq.line(f"stroke {k}: pen down", draw, pts[0], PITCH)
-        seq.path(f"stroke {k}: draw", draw, pts, np.full(len(pts), PITCH), drawing=True)
-        seq.line(f"stroke {k}: pen up", draw, pts[-1] + [0, 0, task.hover], PITCH)
-    seq.move("hover above the pen holder", carry, above_pen, PITCH)
-    seq.line("put the pen back", carry_out, pen_tip, PITCH)
-    seq.hold("let go of the pen", carry_out, g.open_position, event=("release",))
-    seq.line("lift the gripper off the pen", into, above_pen, PITCH)
-    return {"strokes": len(task.strokes)}
+        steps += [Move(pts[0] + [0, 0, task.hover], PITCH, f"stroke {k}: hover over its start"),
+                  Line(pts[0], PITCH, f"stroke {k}: pen down", board),
+                  Path(pts, PITCH, f"stroke {k}: draw", board, drawing=True),
+                  Line(pts[-1] + [0, 0, task.hover], PITCH, f"stroke {k}: pen up", board)]
+    steps.append(Place("pen_holder", PITCH, task.hover, "put the pen back"))
+    return scene, steps, {"strokes": len(task.strokes)}, tolerances(task)

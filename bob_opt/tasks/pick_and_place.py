@@ -6,11 +6,10 @@ which tool pitch it is picked and placed -- picking at 0 deg and placing at 90 d
 the cube a quarter turn on the way. Pitches are this project's: the tool axis's angle
 below the horizontal (90 = pointing down); the BOB report's theta_g is minus that.
 
-Each step is: approach above, descend, close the gripper, lift, transfer, descend, open,
-retreat. Moves between holders are planned with the held cube attached to the gripper in
-the collision world; the straight descents and lifts allow the cube to touch the holder
-it leaves or lands on. The whole sequence is built (and then timed and verified) before
-anything moves.
+Each step is a :class:`~bob_opt.planning.steps.Pick` (approach above, descend, close the
+gripper, lift) and a :class:`~bob_opt.planning.steps.Place` (transfer, descend, open,
+retreat); planning attaches the held cube to the gripper and lets it touch the holder it
+leaves or lands on.
 """
 
 from __future__ import annotations
@@ -18,20 +17,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from bob_opt.collision import geometry
-from bob_opt.collision.world import Attachment, CollisionWorld, Obstacle
 from bob_opt.errors import InputError
-from bob_opt.ik.closed_form import solve_closed_form
-from bob_opt.kinematics.forward import forward_kinematics
 from bob_opt.model.arm_model import ArmModel
-from bob_opt.scene.library import pose
-from bob_opt.tasks.phases import Sequence
+from bob_opt.planning.steps import Gripper, Pick, Place
+from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import Table
 
 REACH = 0.40  # [m] no holder centre further than this from the base axis
-GRASP_SHORT_OF_CENTRE = 0.004  # [m] the tip grips this far short of the cube's centre
 MIN_RADIUS = 0.08  # [m] nor closer than this
 
 
@@ -144,94 +136,18 @@ def parse(root: Table, model: ArmModel) -> PickAndPlaceTask:
     return PickAndPlaceTask(root.source, tool, tuple(holders), tuple(steps), edge, mass, approach)
 
 
-def _scene(task: PickAndPlaceTask, cube_poses: dict[str, np.ndarray], held: str | None):
-    obstacles = [Obstacle("table", geometry.table())]
+def describe(task: PickAndPlaceTask, model: ArmModel):
+    """The holders and cubes as a scene; each step a pick and a place."""
+    scene = Scene(task.tool, model)
     for h in task.holders:
-        obstacles.append(Obstacle(h.name, geometry.cube_holder(h.width, h.height), pose(h.x, h.y, 0.0, h.angle)))
-    for cube, T in cube_poses.items():
-        if cube != held:
-            obstacles.append(Obstacle(cube, geometry.cube(task.cube_edge), T))
-    return obstacles
-
-
-def build(task: PickAndPlaceTask, model: ArmModel, seq: Sequence) -> dict:
-    """Add every step's phases to ``seq``. Returns task figures for the report."""
-    g = model.gripper
-    opened = g.open_position
-    gripped = g.position_for_opening(max(task.cube_edge - 0.002, g.closed_opening))
-    by_name = {h.name: h for h in task.holders}
-    cube_poses = {h.cube: pose(h.x, h.y, h.height + task.cube_edge / 2, h.angle)
-                  for h in task.holders if h.cube}
+        scene.add_holder(h.name, h.x, h.y, h.angle, h.height, h.width, cube=h.cube,
+                         cube_edge=task.cube_edge, cube_mass=task.cube_mass)
+    steps = [Gripper.open("open the gripper")]
     location = {h.cube: h.name for h in task.holders if h.cube}
-    cube_mesh = geometry.cube(task.cube_edge)
-    free_world = CollisionWorld(model, task.tool, _scene(task, cube_poses, None), opening=g.open_opening)
-    seq.hold("open the gripper", free_world, opened)
     for k, step in enumerate(task.steps, start=1):
-        src, dst = by_name[location[step.cube]], by_name[step.to]
-        label = f"step {k} ({step.cube}: {src.name} -> {dst.name})"
-        centre = cube_poses[step.cube][:3, 3]
-        # grip a little short of the centre along the tool axis: fingertips clear the holder
-        grasp = centre - GRASP_SHORT_OF_CENTRE * _tool_axis(centre, step.pick_pitch)
-        above = grasp + [0, 0, task.cube_edge / 2 + task.approach]
-        _check_reach(model, task, label, f"holder {src.name!r}", [above, grasp], step.pick_pitch)
-        world = CollisionWorld(model, task.tool, _scene(task, cube_poses, None), opening=g.open_opening)
-        seq.move(f"{label}: approach above {src.name}", world, above, step.pick_pitch)
-        seq.line(f"{label}: descend", world, grasp, step.pick_pitch)
-        # the cube rides with the tip from here on
-        T_tip = forward_kinematics(seq.q, task.tool, model)
-        tip_to_cube = np.linalg.inv(T_tip) @ cube_poses[step.cube]
-        held = Attachment(step.cube, cube_mesh, tip_to_cube)
-        grip_world = CollisionWorld(model, task.tool, _scene(task, cube_poses, step.cube),
-                                    opening=task.cube_edge, attached=held,
-                                    allowed=[(step.cube, src.name)])
-        seq.hold(f"{label}: close the gripper", grip_world, gripped,
-                 event=("grasp", task.cube_edge, task.cube_mass))
-        seq.line(f"{label}: lift", grip_world, above, step.pick_pitch)
-        place_centre = np.array([dst.x, dst.y, dst.height + task.cube_edge / 2])
-        # where the tip must be for the cube (held at tip_to_cube) to sit on the holder
-        place_tip = _tip_for_cube(place_centre, tip_to_cube[:3, 3], step.place_pitch)
-        place_above = place_tip + [0, 0, task.cube_edge / 2 + task.approach]
-        _check_reach(model, task, label, f"holder {dst.name!r}", [place_above, place_tip], step.place_pitch)
-        carry = CollisionWorld(model, task.tool, _scene(task, cube_poses, step.cube),
-                               opening=task.cube_edge, attached=held)
-        seq.move(f"{label}: transfer to above {dst.name}", carry, place_above, step.place_pitch)
-        land = CollisionWorld(model, task.tool, _scene(task, cube_poses, step.cube),
-                              opening=task.cube_edge, attached=held, allowed=[(step.cube, dst.name)])
-        seq.line(f"{label}: descend", land, place_tip, step.place_pitch)
-        seq.hold(f"{label}: open the gripper", land, opened, event=("release",))
-        cube_poses[step.cube] = forward_kinematics(seq.q, task.tool, model) @ tip_to_cube
-        location[step.cube] = dst.name
-        after = CollisionWorld(model, task.tool, _scene(task, cube_poses, None), opening=g.open_opening)
-        seq.line(f"{label}: retreat", after, place_above, step.place_pitch)
-    return {"steps": len(task.steps), "final_positions": {c: location[c] for c in location}}
-
-
-def _tool_axis(point: np.ndarray, pitch: float) -> np.ndarray:
-    """The tool axis (unit, base frame) when the tip is at ``point`` with ``pitch``."""
-    yaw = math.atan2(point[1], point[0])
-    return np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), -math.sin(pitch)])
-
-
-def _tip_for_cube(centre: np.ndarray, cube_in_tip: np.ndarray, pitch: float) -> np.ndarray:
-    """The tip position that puts a cube held at ``cube_in_tip`` (tip frame, in the arm
-    plane) at ``centre`` with tool pitch ``pitch``: the tip and the cube share the
-    vertical plane through the base axis."""
-    yaw = math.atan2(centre[1], centre[0])
-    c, s = math.cos(pitch), math.sin(pitch)
-    Ry = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-    cz, sz = math.cos(yaw), math.sin(yaw)
-    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return centre - Rz @ Ry @ cube_in_tip
-
-
-def _check_reach(model, task, label, what, points, pitch) -> None:
-    from bob_opt.errors import UnreachableError
-
-    sol = solve_closed_form(np.asarray(points), pitch, tool=task.tool, model=model)
-    if not np.all(sol.ok):
-        k = int(np.flatnonzero(~sol.ok)[0])
-        detail = (f"{sol.reach_excess[k] * 1000:.0f} mm out of reach" if not sol.in_reach[k]
-                  else f"joint {int(np.argmax(sol.limit_excess[k])) + 1} past its limit")
-        raise UnreachableError(f"{task.source}: {label}: {what} cannot be reached at pitch "
-                               f"{math.degrees(pitch):.0f} deg ({detail})",
-                               reason="out_of_reach" if not sol.in_reach[k] else "joint_limit")
+        label = f"step {k} ({step.cube}: {location[step.cube]} -> {step.to})"
+        steps += [Pick(step.cube, step.pick_pitch, task.approach, label),
+                  Place(step.to, step.place_pitch, task.approach, label)]
+        location[step.cube] = step.to
+    figures = {"steps": len(task.steps), "final_positions": dict(location)}
+    return scene, steps, figures, ()

@@ -119,16 +119,16 @@ __all__ = ["PLANES", "Square", "SquareTask", "SquareTrace", "load_square_task",
 parse = parse_square_task
 
 
-def build(task: SquareTask, model: ArmModel, seq) -> dict:
+def describe(task: SquareTask, model: ArmModel):
     """Through the pipeline: a planned move to each square's first corner, then the
     square itself as a tip path."""
-    from bob_opt.collision import geometry
-    from bob_opt.collision.world import CollisionWorld, Obstacle
+    from bob_opt.planning.steps import Move, Path
+    from bob_opt.scene.scene import Scene
 
-    world = CollisionWorld(model, task.tool, [Obstacle("table", geometry.table())])
+    steps = []
     for i, sq in enumerate(task.squares):
         pts = sq.points()
         corners = pts[:: sq.points_per_side]
-        seq.move(f"square {i + 1} ({sq.plane}): go to its first corner", world, pts[0], sq.pitch)
-        seq.path(f"square {i + 1} ({sq.plane}): trace", world, corners, np.full(len(corners), sq.pitch))
-    return {"squares": len(task.squares)}
+        steps += [Move(pts[0], sq.pitch, f"square {i + 1} ({sq.plane}): go to its first corner"),
+                  Path(corners, sq.pitch, f"square {i + 1} ({sq.plane}): trace")]
+    return Scene(task.tool, model), steps, {"squares": len(task.squares)}, ()

@@ -1,4 +1,4 @@
-"""Phases: the pieces every task is built from, in order, each a joint path in its own
+"""Phases: the pieces every plan is made of, in order, each a joint path in its own
 collision world (what is held, what may touch) with the gripper's goal during it.
 
 * ``move``  -- planned by the :class:`~bob_opt.planning.Planner` (grid A* + refinement);
@@ -14,6 +14,7 @@ where the last one ended.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,9 +26,8 @@ from bob_opt.ik.closed_form import solve_closed_form
 from bob_opt.kinematics.forward import forward_kinematics, tool_pitch
 from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning.planner import Planner, PlannerConfig
+from bob_opt.planning.steps import HOLD_TIME, LINE_STEP
 
-LINE_STEP = 0.005  # [m] between IK samples on a straight line
-HOLD_TIME = 0.6  # [s] for the gripper to open or close
 MAX_PATH_LENGTH = 5.0  # [m] a sanity bound on one tip path
 
 
@@ -72,8 +72,6 @@ class Sequence:
 
     def move(self, name: str, world: CollisionWorld, position, pitch: float) -> Phase:
         """A planned, collision-free move to the tip ``position`` [m] at ``pitch`` [rad]."""
-        import time
-
         t0 = time.perf_counter()
         planned = self._planner(world).plan(self.q, position, pitch, "current position", name)
         phase = Phase(name, "move", planned.q, world, self.gripper,
@@ -92,8 +90,6 @@ class Sequence:
              drawing: bool = False, step: float = LINE_STEP) -> Phase:
         """The tip along the polyline ``points`` (k, 3) [m] with ``pitches`` (k,) [rad]
         (and the buzzer loop at ``loop`` (k,) [rad]), sampled every ``step`` [m]."""
-        import time
-
         t0 = time.perf_counter()
         points = np.asarray(points, dtype=float)
         pitches = np.asarray(pitches, dtype=float)

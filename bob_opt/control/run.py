@@ -1,4 +1,4 @@
-"""Executing a planned task: every phase on the arm, with a record for every outcome.
+"""Executing a verified plan: every phase on the arm, with a record for every outcome.
 
 The arm is the emulated one (started for the run, in simulated time unless real time is
 asked for) or a real one, given as an open :class:`~bob_opt.hardware.bus.DynamixelBus`
@@ -23,8 +23,8 @@ EMPTY_GRASP = 0.002
 
 
 @dataclass
-class RunResult:
-    """What happened on the arm.
+class Run:
+    """What happened on the arm, for the verified plan it ran.
 
     Attributes:
         records: One ExecutionRecord per executed phase, the failed one included (up to
@@ -40,7 +40,7 @@ class RunResult:
             tip deviation [m] the monitor saw.
     """
 
-    plan: object
+    verified: object
     records: list
     faults: list[str]
     status: str
@@ -57,10 +57,26 @@ class RunResult:
         """Bus-clock seconds per wall-clock second (1 on a real port)."""
         return self.motion_time / self.wall_time if self.wall_time > 0 else None
 
+    @property
+    def plan(self):
+        return self.verified.plan if self.verified is not None else None
+
+    def report(self, out=None, plots: bool = True) -> dict:
+        """The report's figures (:func:`bob_opt.report.summary.summary`); with ``out``, also
+        written there: report.json, trajectory.csv, executed.csv and (``plots``) the PNGs."""
+        from bob_opt.report.summary import summary
+
+        figures = summary(self)
+        if out is not None:
+            from bob_opt.report.writer import write_outputs
+
+            write_outputs(out, figures, self, plots=plots)
+        return figures
+
 
 def gripper_schedule(phase, traj) -> Callable[[float], float]:
     """The gripper servo goal [rad] over the phase: constant, or (buzzer) per via."""
-    from bob_opt.tasks.runner import via_schedule
+    from bob_opt.timing.plan import via_schedule
 
     servo = phase.info.get("servo")
     if servo is None:
@@ -70,7 +86,7 @@ def gripper_schedule(phase, traj) -> Callable[[float], float]:
 
 def _monitor(phase, traj, check, margin: float):
     from bob_opt.control.monitor import ClearanceMonitor
-    from bob_opt.tasks.runner import via_schedule
+    from bob_opt.timing.plan import via_schedule
 
     planned = check.swept.min_clearance if check is not None and check.swept is not None else np.inf
     # (without a schedule, the world's own loop angle stands, as in verification)
@@ -78,13 +94,14 @@ def _monitor(phase, traj, check, margin: float):
     return ClearanceMonitor(phase.world, traj, planned, margin=margin, loop=loop)
 
 
-def execute_plan(plan, port: str | None = None, baud: int = 1_000_000,
+def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                  progress: Callable[[str], None] = lambda s: None, emulator_config=None,
                  realtime: bool = False, bus=None, configure: bool = False,
-                 margin: float = 0.001, stop=None) -> RunResult:
-    """Run the planned phases on ``bus`` (an open bus, left open), else on the real arm at
-    ``port``, else on the emulated arm (started here; in simulated time unless
-    ``realtime``). SIGINT and SIGTERM stop the arm and end the run ``interrupted``.
+                 margin: float = 0.001, stop=None) -> Run:
+    """Run the phases of ``verified`` (a :class:`~bob_opt.verify.plan.VerifiedPlan`) on
+    ``bus`` (an open bus, left open), else on the real arm at ``port``, else on the
+    emulated arm (started here; in simulated time unless ``realtime``). SIGINT and
+    SIGTERM stop the arm and end the run ``interrupted``.
 
     Args:
         configure: Write servo settings that do not match the model (real arm).
@@ -96,7 +113,8 @@ def execute_plan(plan, port: str | None = None, baud: int = 1_000_000,
     from bob_opt.control.stop import stop_on_signals
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
-    model = plan.model if hasattr(plan, "model") else None
+    plan = verified.plan
+    model = plan.model
     emu = None
     own_bus = bus is None
     records, faults, grasps, monitors = [], [], [], []
@@ -131,8 +149,8 @@ def execute_plan(plan, port: str | None = None, baud: int = 1_000_000,
                                      f"from its current position")
             bus.write_gripper(plan.phases[0].gripper)
             t_begin, wall_begin = clock.now(), time.perf_counter()
-            checks = list(plan.verification) + [None] * (len(plan.phases) - len(plan.verification))
-            for k, (ph, traj, check) in enumerate(zip(plan.phases, plan.trajectories, checks)):
+            trajectories = verified.timed.trajectories
+            for k, (ph, traj, check) in enumerate(zip(plan.phases, trajectories, verified.checks)):
                 if stop.requested:
                     raise Interrupted(f"interrupted ({stop.reason}) before {ph.name!r}; the arm "
                                       f"was commanded to rest")
@@ -180,8 +198,8 @@ def execute_plan(plan, port: str | None = None, baud: int = 1_000_000,
                 bus.close()
             if emu is not None:
                 emu.close()
-    return RunResult(plan, records, faults, status, True, clock_kind, motion_time, wall_time,
-                     fault_phase, grasps, monitors)
+    return Run(verified, records, faults, status, True, clock_kind, motion_time, wall_time,
+               fault_phase, grasps, monitors)
 
 
 def _check_grasp(bus, phase) -> dict:

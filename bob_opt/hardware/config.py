@@ -1,0 +1,72 @@
+"""The bus's settings and what it gives back: :class:`BusConfig`, :class:`BusState`,
+:class:`StopReport`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bob_opt.hardware import control_table as ct
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """Bus settings.
+
+    Attributes:
+        port: Serial device, e.g. ``/dev/ttyUSB0`` (or the emulator's pseudo-terminal).
+        baud: [bit/s].
+        gripper_mode: Operating mode of the gripper servo: 5 (current-based position,
+            with the model's current limit) or 3 (position).
+        watchdog: Bus Watchdog [s] (rounded to 20 ms units): the servos stop by
+            themselves when the host goes quiet for this long. 0 disables it.
+        hold_window: How long [s] the last good state may stand in for failed reads.
+        latency: The adapter's latency [s], part of every reply timeout. None: read it
+            from a USB serial adapter's latency timer (Linux), else 16 ms, the
+            SDK's default.
+        torque_on_close: ``"hold"`` (keep torque on, goal velocities 0) or ``"release"``.
+        joint_mode: Operating mode of the joints: 1 (velocity, the executor's) or 3
+            (position, for the position-streaming baseline).
+        fast_sync_read: Read the joints with Fast Sync Read (one status packet for
+            all; firmware that has it) instead of sync read.
+        configure: Write Velocity Limit, Drive Mode and Homing Offset where they do not
+            match the model, instead of refusing to start.
+    """
+
+    port: str
+    baud: int = 1_000_000
+    gripper_mode: int = ct.MODE_CURRENT_POSITION
+    watchdog: float = 0.1
+    hold_window: float = 0.1
+    latency: float | None = None
+    torque_on_close: str = "hold"
+    joint_mode: int = ct.MODE_VELOCITY
+    fast_sync_read: bool = False
+    configure: bool = False
+
+
+@dataclass(frozen=True)
+class BusState:
+    """One cycle's measurement. q [rad], v [rad/s] per joint; ``stale`` when the last
+    good state is standing in for a failed read; t [s] the bus clock's time when the
+    read began (:attr:`DynamixelBus.clock`)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    t: float
+    stale: bool
+
+
+@dataclass(frozen=True)
+class StopReport:
+    """What :meth:`DynamixelBus.stop` did: zero-velocity writes that went out (of 2), and
+    each joint's Goal Velocity read back [velocity units] (None: the read failed)."""
+
+    writes: int
+    goal_velocity: dict = field(default_factory=dict)
+
+    @property
+    def verified(self) -> bool:
+        """Every joint read back a Goal Velocity of 0."""
+        return bool(self.goal_velocity) and all(v == 0 for v in self.goal_velocity.values())

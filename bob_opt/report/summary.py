@@ -1,0 +1,69 @@
+"""The report of a run: its plan's figures, what happened on the arm, and the status
+judged by the task's own tolerances.
+
+Everything outside ``"wall_clock"`` is a function of the plan and, on the emulated arm in
+simulated time, of the run: the same on every run with the same inputs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bob_opt.report import figures as executed_figures
+from bob_opt.timing import motion_metrics
+
+
+def summary(run) -> dict:
+    """The report's figures for ``run`` (a :class:`~bob_opt.control.run.Run`)."""
+    verified = run.verified
+    timed, plan = verified.timed, verified.plan
+    limits = timed.limits
+    moving = [tr for ph, tr in zip(plan.phases, timed.trajectories) if ph.kind != "hold"]
+    metrics = [motion_metrics(tr, limits) for tr in moving]
+    figures = dict(plan.figures)
+    loops = [c.swept.min_clearance for ph, c in zip(plan.phases, verified.checks)
+             if ph.loop is not None and ph.kind != "hold" and c.swept is not None]
+    if loops:
+        figures["planned_wire_clearance_mm"] = float(min(loops) * 1000)
+    if run.records:
+        figures.update(executed_figures.executed(plan, timed.trajectories, run.records))
+    broken = [why for tol in plan.tolerances if (why := tol.broken(figures))] if run.records else []
+    status = "out_of_tolerance" if run.status == "ok" and broken else run.status
+    out = {
+        "task": plan.source, "kind": plan.kind, "tool": plan.tool, "timing": timed.method,
+        "status": status, "executed": run.executed, "clock": run.clock,
+        "phases": len(plan.phases),
+        "moves": sum(1 for ph in plan.phases if ph.kind == "move"),
+        "duration_s": timed.duration,
+        "peak_velocity": np.max([m.peak_velocity for m in metrics], axis=0).tolist() if metrics else [],
+        "peak_acceleration": np.max([m.peak_acceleration for m in metrics], axis=0).tolist() if metrics else [],
+        "peak_jerk": np.max([m.peak_jerk for m in metrics], axis=0).tolist() if metrics else [],
+        "integrated_squared_jerk": float(sum(m.integrated_squared_jerk for m in metrics)),
+        "max_limit_ratio": float(max((max(m.velocity_ratio.max(), m.acceleration_ratio.max())
+                                      for m in metrics), default=0.0)),
+        "min_clearance_m": verified.min_clearance,
+        "faults": run.faults,
+        "fault_phase": ({"index": run.fault_phase[0], "name": run.fault_phase[1]}
+                        if run.fault_phase else None),
+        "tolerances": [tol.as_dict() for tol in plan.tolerances],
+        "out_of_tolerance": broken,
+        "task_figures": figures,
+        "wall_clock": {"planning_s": plan.planning_time, "timing_s": timed.timing_time,
+                       "execution_s": run.wall_time, "realtime_factor": run.realtime_factor},
+    }
+    if run.grasps:
+        out["grasps"] = run.grasps
+    if run.monitors:
+        # measured clearances are exact below the monitor's cutoff (margin + 20 mm)
+        out["executed_min_clearance_m"] = float(min(m["min_clearance_m"] for m in run.monitors))
+        out["max_tip_deviation_mm"] = float(max(m["max_tip_deviation_m"] for m in run.monitors)) * 1000
+    if any(len(r.e) for r in run.records):
+        e = np.vstack([r.e for r in run.records if len(r.e)])
+        cycles = sum(max(len(r.t) - 1, 0) for r in run.records)
+        span = sum(float(r.t[-1] - r.t[0]) for r in run.records if len(r.t) > 1)
+        out["motion_time_s"] = run.motion_time
+        out["loop_rate_hz"] = cycles / span if span > 0 else None
+        out["overruns"] = int(sum(r.overruns for r in run.records))
+        out["tracking_rms_deg"] = np.degrees(np.sqrt((e**2).mean(axis=0))).tolist()
+        out["tracking_max_deg"] = np.degrees(np.abs(e).max(axis=0)).tolist()
+    return out

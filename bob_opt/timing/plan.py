@@ -1,0 +1,84 @@
+"""Timing a whole plan: every phase's joint path becomes a :class:`Trajectory`, by one
+method, in a :class:`TimedPlan` that carries the plan it was made from."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from bob_opt.errors import InputError
+from bob_opt.timing.heuristics import quintic_timing
+from bob_opt.timing.limits import JointLimits
+from bob_opt.timing.trajectory import Trajectory, hold
+
+#: The duration [s] of a phase that does not move and is not a hold.
+STILL = 0.05
+
+
+@dataclass
+class TimedPlan:
+    """A plan with one trajectory per phase, timed by ``method``."""
+
+    plan: object
+    method: str
+    trajectories: list[Trajectory]
+    limits: JointLimits
+    timing_time: float = 0.0
+
+    @property
+    def model(self):
+        return self.plan.model
+
+    @property
+    def duration(self) -> float:
+        return float(sum(tr.duration for tr in self.trajectories))
+
+    def verify(self):
+        """Check every trajectory before anything moves: a
+        :class:`~bob_opt.verify.plan.VerifiedPlan`, or :class:`PlanningError`."""
+        from bob_opt.verify.plan import verify_plan
+
+        return verify_plan(self)
+
+
+def moves(phase) -> bool:
+    """Whether the phase moves the arm (holds and zero-length paths do not)."""
+    return phase.kind != "hold" and np.abs(np.diff(phase.vias, axis=0)).max(initial=0.0) >= 1e-9
+
+
+def time_phase(phase, method: str, limits: JointLimits, raw: bool = False) -> Trajectory:
+    """A phase's trajectory by ``method``. The quintic heuristics are scaled to the
+    limits, as ``bob run`` executes them, unless ``raw`` (for comparing them as the BOB
+    report used them). A phase that does not move is a hold."""
+    if not moves(phase):
+        return hold(phase.vias[0], phase.duration if phase.kind == "hold" else STILL)
+    if method.startswith("quintic-") and method != "quintic-scaled":
+        return quintic_timing(phase.vias, method[len("quintic-"):], limits, scale_to_limits=not raw)
+    from bob_opt.timing import time_path
+
+    return time_path(phase.vias, method, limits)
+
+
+def time_plan(plan, method: str = "toppra", limits: JointLimits | None = None) -> TimedPlan:
+    """Time every phase of ``plan`` with ``method`` (see :data:`bob_opt.timing.METHODS`)."""
+    from bob_opt.timing import METHODS
+
+    if method not in METHODS:
+        raise InputError("timing", f"unknown timing method {method!r}; expected one of "
+                                   f"{', '.join(METHODS)}")
+    limits = limits or JointLimits.from_model(plan.model)
+    t0 = time.perf_counter()
+    trajectories = [time_phase(ph, method, limits) for ph in plan.phases]
+    return TimedPlan(plan, method, trajectories, limits, time.perf_counter() - t0)
+
+
+def via_schedule(traj: Trajectory, values) -> Callable:
+    """Per-via ``values`` as a function of time (vectorised), interpolated at the
+    trajectory's via times (evenly over its duration when the counts differ)."""
+    times = traj.via_times
+    if len(times) != len(values):
+        times = np.linspace(0.0, traj.duration, len(values))
+    return lambda t: np.interp(t, times, values)

@@ -1,0 +1,59 @@
+"""Verifying a whole timed plan: every phase's trajectory in its own collision world,
+with the buzzer loop's schedule where the tool has one. Nothing moves unless all pass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from bob_opt.errors import PlanningError
+from bob_opt.verify.checks import Verification, verify_trajectory
+
+
+@dataclass
+class VerifiedPlan:
+    """A timed plan whose every trajectory passed :func:`verify_trajectory`."""
+
+    timed: object
+    checks: list[Verification]
+
+    @property
+    def plan(self):
+        return self.timed.plan
+
+    @property
+    def model(self):
+        return self.timed.plan.model
+
+    @property
+    def min_clearance(self) -> float | None:
+        """The smallest planned clearance over all phases [m]."""
+        found = [c.swept.min_clearance for c in self.checks if c.swept is not None]
+        return float(min(found)) if found else None
+
+    def execute(self, port: str | None = None, **options):
+        """Run it: on the emulated arm (simulated time) by default, on the real arm at
+        ``port``. Options as :func:`bob_opt.control.run.execute_plan`."""
+        from bob_opt.control.run import execute_plan
+
+        return execute_plan(self, port, **options)
+
+
+def verify_plan(timed) -> VerifiedPlan:
+    """Check every trajectory of ``timed`` (limits, swept collision).
+
+    Raises:
+        PlanningError: naming the phase and the first problem found.
+    """
+    from bob_opt.timing.plan import via_schedule
+
+    plan = timed.plan
+    checks = []
+    for phase, traj in zip(plan.phases, timed.trajectories):
+        loop = via_schedule(traj, phase.loop) if phase.loop is not None and phase.kind != "hold" else None
+        check = verify_trajectory(traj, plan.model, timed.limits, phase.world, loop_angle=loop)
+        if not check.ok:
+            where = f"{plan.source}: " if plan.source else ""
+            raise PlanningError(f"{where}{phase.name}: the {timed.method}-timed trajectory fails "
+                                f"verification: {check.problems[0]}")
+        checks.append(check)
+    return VerifiedPlan(timed, checks)
