@@ -58,6 +58,14 @@ def _parser() -> argparse.ArgumentParser:
     meshes.add_argument("--check", action="store_true",
                         help="only report files that differ from a fresh generation")
 
+    export = sub.add_parser("export", help="write the arm model for other tools: MuJoCo (MJCF) "
+                            "or URDF (RViz, MoveIt, pinocchio)")
+    export.add_argument("format", choices=("mjcf", "urdf"))
+    export.add_argument("--tool", default="standard", help="the tool on the arm (default standard)")
+    export.add_argument("--task", type=Path, default=None,
+                        help="mjcf: with this task file's scene and tool (default: the bare table)")
+    export.add_argument("--out", type=Path, default=Path("out/model"), help="output directory")
+
     bench = sub.add_parser("bench", help="benchmarks that print measured figures")
     bench_sub = bench.add_subparsers(dest="what", required=True)
     ik = bench_sub.add_parser("ik", help="closed-form and NLP IK")
@@ -68,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
     coll.add_argument("--n", type=int, default=2000, help="configurations")
     bus = bench_sub.add_parser("bus", help="loop rate and tracking on the emulated arm")
     bus.add_argument("--seconds", type=float, default=5.0, help="per loop-rate figure")
+    sim = bench_sub.add_parser("sim", help="the emulated arm's MuJoCo step and each shipped "
+                               "task's real-time factor")
+    sim.add_argument("--steps", type=int, default=5000, help="MuJoCo steps per step-time figure")
     plan = bench_sub.add_parser("plan", help="the planner against OMPL's RRTConnect")
     plan.add_argument("--layouts", type=int, default=50, help="random holder layouts")
     plan.add_argument("--seed", type=int, default=0)
@@ -208,6 +219,35 @@ def _cmd_meshes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from bob_opt.model.arm_model import default_model
+
+    model = default_model()
+    out = args.out
+    if args.format == "mjcf":
+        from bob_opt.emulator.mjcf import build_mjcf
+
+        scene = None
+        if args.task is not None:
+            from bob_opt.tasks.task import load_task
+
+            scene = load_task(args.task, model).scene.spec()
+        elif args.tool != "standard":
+            from bob_opt.scene.scene import Scene
+
+            scene = Scene(model.tool(args.tool).name, model).spec()
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / f"{model.name.lower().replace('-', '_')}.xml"
+        path.write_text(build_mjcf(model, scene))
+        print(f"wrote {path} (load it with mujoco.MjModel.from_xml_path)")
+        return 0
+    from bob_opt.model.urdf import write_urdf
+
+    path, meshes = write_urdf(model, out, args.tool)
+    print(f"wrote {path} and {meshes} mesh files under {out / 'meshes'}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "ik":
         from bob_opt.bench import ik_bench
@@ -229,6 +269,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if not args.seconds > 0:
             raise InputError("--seconds", "must be > 0")
         bus_bench.run(seconds=args.seconds)
+    elif args.what == "sim":
+        from bob_opt.bench import sim_bench
+
+        if args.steps < 100:
+            raise InputError("--steps", "must be >= 100")
+        sim_bench.run(steps=args.steps)
     elif args.what == "plan":
         from bob_opt.bench import plan_bench
 
@@ -263,7 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes,
-                "emulator": _cmd_emulator, "bench": _cmd_bench}
+                "emulator": _cmd_emulator, "export": _cmd_export, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except BobError as exc:

@@ -379,26 +379,36 @@ def test_fast_sync_read_sees_the_alert_bit():
         bus.close()
 
 
+def _cube_between_the_fingers(edge=0.025):
+    """A scene with a cube standing where the fingers close at the rest pose (tool axis
+    level): on a holder just tall enough."""
+    from bob_opt.kinematics.forward import forward_kinematics
+    from bob_opt.model.arm_model import default_model
+    from bob_opt.scene.scene import Scene
+
+    model = default_model()
+    tip = forward_kinematics(np.array(model.rest_pose), "standard")[:3, 3]
+    scene = Scene("standard", model)
+    scene.add_holder("stand", tip[0], tip[1], height=tip[2] - edge / 2, cube="cube", cube_edge=edge)
+    return scene.spec()
+
+
 def test_the_gripper_goal_goes_out_without_a_reply_and_grips_within_its_current_limit():
-    with EmulatorProcess() as emu:
+    with EmulatorProcess(EmulatorConfig(scene=_cube_between_the_fingers())) as emu:
         bus = _bus(emu)
         g = bus.model.gripper
         n_writes = len(emu.command("writes"))
-        emu.command("object", 0.025, 0.02)  # a 25 mm cube between the fingers
         bus.write_gripper(g.closed_position)
         bus.write_gripper(g.closed_position)  # unchanged: not sent again
-        bus.clock.sleep(0.6)
+        bus.clock.sleep(0.8)
         position, current = bus.read_gripper()
         opening = g.opening_for_position(position)
         goal = ct.BY_NAME["goal_position"].address
         sent = [vals for _, addr, _, vals in emu.command("sync_writes") if addr == goal]
         assert len(sent) == 1 and list(sent[0]) == [15]
         assert _single_writes(emu, n_writes) == []  # no write that waits for a reply
-        assert opening == pytest.approx(0.025, abs=5e-4)
-        assert abs(current) == pytest.approx(g.current_limit, rel=0.05)  # pressing, at its limit
-        emu.command("object", None, 0.0)  # the cube is gone: the fingers close
-        bus.clock.sleep(0.6)
-        assert g.opening_for_position(bus.read_gripper()[0]) < 0.002
+        assert opening == pytest.approx(0.025, abs=1e-3)  # on the cube's faces, by contact
+        assert abs(current) == pytest.approx(g.current_limit, rel=0.1)  # pressing, at its limit
         bus.close()
 
 

@@ -66,7 +66,7 @@ def test_a_tip_far_from_its_plan_stops_the_arm(arm):
     with pytest.raises(CollisionRisk) as exc:
         execute(bus, traj, monitor=monitor)
     assert exc.value.pair is None and exc.value.distance > monitor.tip_limit
-    assert "from its planned position" in str(exc.value)
+    assert "from its planned path" in str(exc.value)
 
 
 def test_the_monitor_queries_often_enough_never_to_skip_a_clearance():

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import trimesh
@@ -40,6 +41,36 @@ LOOP_WIRE = 0.002
 CYLINDER_SECTIONS = 24
 
 
+class Primitive(NamedTuple):
+    """One convex piece of a generated mesh, in the mesh's own frame [m]: the meshes are
+    exactly the union of their primitives, so a physics engine can collide those instead
+    (:mod:`bob_opt.emulator.mjcf`).
+
+    ``kind``: ``"box"`` (``a``, ``b`` its low and high corners), ``"cylinder"`` (``a``,
+    ``b`` the centres of its ends, ``radius``), ``"sphere"`` (``a`` its centre,
+    ``radius``) or ``"torus"`` (``a`` its centre, ``b`` its axis, ``radius`` the ring's,
+    ``minor`` the tube's). ``tag`` names a part that moves on its own (a jaw) or is soft
+    (a pen's felt tip).
+    """
+
+    kind: str
+    a: tuple
+    b: tuple = ()
+    radius: float = 0.0
+    minor: float = 0.0
+    tag: str = ""
+
+
+def primitives(mesh: trimesh.Trimesh) -> list[Primitive]:
+    """The primitives a generated mesh was built from (empty for a mesh loaded from disk)."""
+    return list(mesh.metadata.get("primitives", []))
+
+
+def _tagged(mesh: trimesh.Trimesh, tag: str) -> trimesh.Trimesh:
+    mesh.metadata["primitives"] = [p._replace(tag=tag) for p in primitives(mesh)]
+    return mesh
+
+
 def box(size) -> trimesh.Trimesh:
     """A box of ``size`` (3,) [m] centred on its origin."""
     size = np.asarray(size, float)
@@ -48,22 +79,28 @@ def box(size) -> trimesh.Trimesh:
 
 def _box(lo, hi) -> trimesh.Trimesh:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    return trimesh.creation.box(extents=hi - lo,
+    mesh = trimesh.creation.box(extents=hi - lo,
                                 transform=trimesh.transformations.translation_matrix((lo + hi) / 2))
+    mesh.metadata = {"primitives": [Primitive("box", tuple(lo), tuple(hi))]}
+    return mesh
 
 
 def _cylinder(p0, p1, radius: float, sections: int = CYLINDER_SECTIONS) -> trimesh.Trimesh:
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
-    return trimesh.creation.cylinder(radius=radius, segment=np.stack([p0, p1]), sections=sections)
+    mesh = trimesh.creation.cylinder(radius=radius, segment=np.stack([p0, p1]), sections=sections)
+    mesh.metadata = {"primitives": [Primitive("cylinder", tuple(p0), tuple(p1), float(radius))]}
+    return mesh
 
 
 def _join(*parts: trimesh.Trimesh) -> trimesh.Trimesh:
-    """The boolean union of closed parts (manifold3d): one watertight mesh."""
+    """The boolean union of closed parts (manifold3d): one watertight mesh, which keeps
+    the parts' primitives."""
+    kept = [p for part in parts for p in primitives(part)]
     if len(parts) == 1:
         mesh = parts[0]
     else:
         mesh = trimesh.boolean.union(list(parts), engine="manifold")
-    mesh.metadata = {}
+    mesh.metadata = {"primitives": kept}
     return mesh
 
 
@@ -169,6 +206,8 @@ def tool_design(model: ArmModel, tool: Tool) -> dict[str, trimesh.Trimesh]:
         ring = trimesh.creation.torus(LOOP_RADIUS, LOOP_WIRE, 32, 12)
         ring.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
         ring.apply_translation(tip)
+        ring.metadata = {"primitives": [Primitive("torus", tuple(tip), (0.0, 1.0, 0.0), LOOP_RADIUS,
+                                                  LOOP_WIRE)]}
         parts["loop"] = ring
         return parts
     if tool.name == "pen" or tool.L5 > 0.04:
@@ -179,8 +218,10 @@ def tool_design(model: ArmModel, tool: Tool) -> dict[str, trimesh.Trimesh]:
             servo,
             _box([palm_x, -0.025, wrist[2] - 0.012], [palm_x + 0.006, 0.025, wrist[2] + 0.012]),
             _box([palm_x, -0.025, jaw_z[0]], [palm_x + 0.006, 0.025, wrist[2] - 0.012]),
-            _box([palm_x + 0.006, gap, jaw_z[0]], [tip[0] + PEN_RADIUS + 0.004, gap + 0.006, jaw_z[1]]),
-            _box([palm_x + 0.006, -gap - 0.006, jaw_z[0]], [tip[0] + PEN_RADIUS + 0.004, -gap, jaw_z[1]]),
+            _tagged(_box([palm_x + 0.006, gap, jaw_z[0]],
+                         [tip[0] + PEN_RADIUS + 0.004, gap + 0.006, jaw_z[1]]), "jaw_left"),
+            _tagged(_box([palm_x + 0.006, -gap - 0.006, jaw_z[0]],
+                         [tip[0] + PEN_RADIUS + 0.004, -gap, jaw_z[1]]), "jaw_right"),
         )
         return parts
     # Grippers: a palm plate, fingers from the palm to 12 mm past the tip.
@@ -211,7 +252,7 @@ def to_frame(model: ArmModel, tool: str | Tool, frame: str, mesh: trimesh.Trimes
 def cube(edge: float = 0.025) -> trimesh.Trimesh:
     """A wooden cube, origin at its centre."""
     e = positive(edge, "cube.edge")
-    return trimesh.creation.box(extents=(e, e, e))
+    return _box([-e / 2] * 3, [e / 2] * 3)
 
 
 def cube_holder(width: float = 0.035, height: float = 0.03) -> trimesh.Trimesh:
@@ -221,9 +262,11 @@ def cube_holder(width: float = 0.035, height: float = 0.03) -> trimesh.Trimesh:
 
 
 def pen(length: float = PEN_LENGTH, radius: float = PEN_RADIUS) -> trimesh.Trimesh:
-    """A pen, origin at its tip, body along +z."""
+    """A pen, origin at its tip, body along +z; the tip (tagged ``felt``) is soft in the
+    physics."""
     ln, r = positive(length, "pen.length"), positive(radius, "pen.radius")
-    return _join(_cylinder([0, 0, 0.003], [0, 0, ln], r), _cylinder([0, 0, 0.0], [0, 0, 0.0035], r / 3))
+    return _join(_cylinder([0, 0, 0.003], [0, 0, ln], r),
+                 _tagged(_cylinder([0, 0, 0.0], [0, 0, 0.0035], r / 3), "felt"))
 
 
 def pen_holder(inner: float = 0.016, height: float = 0.05, wall: float = 0.003) -> trimesh.Trimesh:
@@ -268,6 +311,7 @@ def tube(points, radius: float = 0.0015, sections: int = 12) -> trimesh.Trimesh:
     for p in pts[1:-1]:
         ball = trimesh.creation.icosphere(subdivisions=1, radius=r)
         ball.apply_translation(p)
+        ball.metadata = {"primitives": [Primitive("sphere", tuple(p), (), r)]}
         parts.append(ball)
     return _join(*parts)
 

@@ -11,9 +11,11 @@ measured configuration and stops the motion (:class:`~bob_opt.errors.CollisionRi
   a joint motion dq, so after a query that found clearance c the next is due before the
   measured motion since, plus twice the last cycle's, could use up c - margin. Far from
   everything that is every ``every`` cycles at most; near an obstacle, every cycle;
-* when the measured tip is further from the planned tip than the plan's clearance
+* when the measured tip is further from the planned tip path than the plan's clearance
   leaves room for: min(planned clearance - margin, ``tip_limit``) -- every cycle, a
-  forward-kinematics evaluation.
+  forward-kinematics evaluation. The distance is to the nearest point of the planned
+  path within :data:`WINDOW` of the present time: an arm that lags along its path (every
+  servo does, at the start of a motion) stays as clear as the path itself.
 
 The stop is commanded as soon as a check fails; the arm then brakes over its servos'
 velocity-loop response (~25 ms), coasting about 2.5-3.5 mm at 1.2-1.8 rad/s on the
@@ -35,6 +37,8 @@ from bob_opt.kinematics.forward import FrameEvaluator
 #: The tip deviation allowed never goes below this [m]: tracking alone reaches it, and a
 #: plan with less room than that is caught by the clearance check instead.
 MIN_TIP_LIMIT = 0.002
+#: [s] either side of the present time in which the planned path is searched.
+WINDOW = 0.25
 #: Measured clearances are exact up to margin + this [m]; pairs further apart are skipped.
 CUTOFF = 0.02
 
@@ -92,14 +96,29 @@ class ClearanceMonitor:
         w = min(x - k, 1.0)
         return (1.0 - w) * self._planned[k] + w * self._planned[k + 1]
 
+    def path_deviation(self, t: float, tip: np.ndarray) -> float:
+        """The distance [m] from ``tip`` to the planned tip path near time ``t``."""
+        n = len(self._planned)
+        lo = max(0, int((t - WINDOW) / self._dt))
+        hi = min(n, int((t + WINDOW) / self._dt) + 2)
+        if hi - lo < 1:
+            return float(np.linalg.norm(tip - self.planned_tip(t)))
+        pts = self._planned[lo:hi]
+        if len(pts) == 1:
+            return float(np.linalg.norm(tip - pts[0]))
+        a, b = pts[:-1], pts[1:]
+        ab = b - a
+        u = np.clip(np.einsum("ij,ij->i", tip - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18), 0, 1)
+        return float(np.min(np.linalg.norm(a + u[:, None] * ab - tip, axis=1)))
+
     def __call__(self, t: float, q: np.ndarray) -> None:
         world = self.world
         tip = self._tip(q)[0, :3, 3]
-        deviation = float(np.linalg.norm(tip - self.planned_tip(t)))
+        deviation = self.path_deviation(t, tip)
         self.max_tip_deviation = max(self.max_tip_deviation, deviation)
         if deviation > self.tip_limit:
             raise CollisionRisk(
-                f"the tip is {deviation * 1000:.1f} mm from its planned position at t = {t:.3f} s, "
+                f"the tip is {deviation * 1000:.1f} mm from its planned path at t = {t:.3f} s, "
                 f"more than the {self.tip_limit * 1000:.1f} mm the plan's clearance allows; "
                 f"stopped the arm", None, deviation)
         config = np.asarray(q, dtype=float) if self.loop is None else np.append(q, self.loop(t))

@@ -20,6 +20,8 @@ from bob_opt.errors import BobError, ExecutionError, Interrupted
 
 #: A grasp whose fingers end closer than this [m] closed on nothing.
 EMPTY_GRASP = 0.002
+#: [s] on the emulated arm's clock after the last phase, before the physics is read.
+SETTLE = 0.5
 
 
 @dataclass
@@ -38,6 +40,10 @@ class Run:
         grasps: Per grasp: phase name, finger opening [m] and gripper current [A].
         monitors: Per executed phase: the least measured clearance [m] and the largest
             tip deviation [m] the monitor saw.
+        observed: On the emulated arm, the physics at the end of each executed phase:
+            ``[(phase index, {object: pose 4x4})]``; ``physics`` at the end of the run,
+            once things have settled (objects, where the pen touched the board, the
+            buzzer loop against the wire). None on a real arm.
     """
 
     verified: object
@@ -51,6 +57,8 @@ class Run:
     fault_phase: tuple[int, str] | None = None
     grasps: list | None = None
     monitors: list | None = None
+    observed: list | None = None
+    physics: dict | None = None
 
     @property
     def realtime_factor(self) -> float | None:
@@ -117,7 +125,8 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
     model = plan.model
     emu = None
     own_bus = bus is None
-    records, faults, grasps, monitors = [], [], [], []
+    records, faults, grasps, monitors, observed = [], [], [], [], []
+    physics = None
     status = "ok"
     fault_phase = None
     clock_kind = "real"
@@ -130,7 +139,8 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                     from bob_opt.emulator.process import EmulatorProcess
 
                     config = emulator_config or EmulatorConfig(
-                        baud=baud, q0=tuple(plan.phases[0].vias[0]), realtime=realtime)
+                        baud=baud, q0=tuple(plan.phases[0].vias[0]), realtime=realtime,
+                        scene=plan.scene.spec())
                     emu = EmulatorProcess(config)
                     clock_kind = "real" if config.realtime else "simulated"
                     bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003), model,
@@ -155,11 +165,6 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                     raise Interrupted(f"interrupted ({stop.reason}) before {ph.name!r}; the arm "
                                       f"was commanded to rest")
                 progress(f"[{k + 1}/{len(plan.phases)}] {ph.name} ({traj.duration:.2f} s)")
-                if ph.event and emu is not None:
-                    if ph.event[0] == "grasp":
-                        emu.command("object", ph.event[1], ph.event[2])
-                    else:
-                        emu.command("object", None, 0.0)
                 monitor = _monitor(ph, traj, check, margin)
                 try:
                     rec = execute(bus, traj, gripper=gripper_schedule(ph, traj), stop=stop,
@@ -174,6 +179,8 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                                      "max_tip_deviation_m": monitor.max_tip_deviation})
                     motion_time, wall_time = clock.now() - t_begin, time.perf_counter() - wall_begin
                 records.append(rec)
+                if emu is not None:  # what a camera would see at the phase's end
+                    observed.append((k, emu.command("physics")["objects"]))
                 if ph.event and ph.event[0] == "grasp":
                     try:
                         grasps.append(_check_grasp(bus, ph))
@@ -194,12 +201,19 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
             faults.append(str(exc))
             status = "fault"
         finally:
+            if emu is not None and emu.alive:
+                try:  # let what was let go come to rest, then look
+                    if bus is not None and bus.is_open:
+                        bus.clock.sleep(SETTLE)
+                    physics = emu.command("physics")
+                except (BobError, RuntimeError, OSError, EOFError):
+                    physics = None
             if own_bus and bus is not None:
                 bus.close()
             if emu is not None:
                 emu.close()
     return Run(verified, records, faults, status, True, clock_kind, motion_time, wall_time,
-               fault_phase, grasps, monitors)
+               fault_phase, grasps, monitors, observed if emu is not None else None, physics)
 
 
 def _check_grasp(bus, phase) -> dict:

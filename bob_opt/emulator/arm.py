@@ -35,7 +35,7 @@ class EmulatedArm:
         self._servo_list = [self.servos[i] for i in self.ids]  # in physics order
         g = self.model.gripper
         q0 = list(self.model.rest_pose if self.config.q0 is None else self.config.q0) + [g.open_position]
-        self.physics = ArmPhysics(self.model, q0, gravity=self.config.gravity,
+        self.physics = ArmPhysics(self.model, q0, self.config.scene, gravity=self.config.gravity,
                                   friction=self.config.friction)
         for k, s in enumerate(self._servo_list):
             s.set("present_position", int(units.ticks_from_rad(q0[k])))
@@ -124,7 +124,8 @@ class EmulatedArm:
         ``("state",)``, ``("sync_writes",)``, ``("writes",)``; faults: ``("overload", id, after [s])``,
         ``("silent", id, after)``, ``("late", id, delay [s])`` (its next reply),
         ``("vanish", after)``, ``("drop_rate", p)``, ``("crc_rate", p)``; the world:
-        ``("object", width [m] or None, mass [kg])``, ``("set_q", q)``,
+        ``("physics",)`` (the objects' poses, where the pen touched the board, the buzzer
+        loop against the wire: observations only), ``("set_q", q)``,
         ``("set_register", id, name, value)``.
         """
         kind = cmd[0]
@@ -138,6 +139,11 @@ class EmulatedArm:
             return list(self.sync_writes)
         if kind == "writes":
             return list(self.writes)
+        if kind == "physics":  # what a camera and the wire's buzzer would tell
+            ph = self.physics
+            return {"t": self.sim_time, "objects": ph.object_poses(),
+                    "pen_contacts": list(ph.pen_contacts), "buzzes": ph.buzzes,
+                    "loop_wire_min_distance": ph.loop_wire_min, "contacts": ph.contacts()}
         if kind == "overload":
             self.overload_at[cmd[1]] = self.sim_time + cmd[2]
         elif kind == "silent":
@@ -150,14 +156,8 @@ class EmulatedArm:
             self.drop_rate = float(cmd[1])
         elif kind == "crc_rate":
             self.crc_rate = float(cmd[1])
-        elif kind == "object":  # (width [m] or None, mass [kg])
-            width, mass = cmd[1], cmd[2]
-            g = self.model.gripper
-            self.physics.object_stop = None if width is None else g.position_for_opening(width)
-            self.physics.held_mass = float(mass)
         elif kind == "set_q":
-            self.physics.q[:4] = cmd[1]
-            self.physics.v[:] = 0.0
+            self.physics.set_joints(cmd[1])
         elif kind == "set_register":  # (id, name, value): as a technician would, with a tool
             self.servos[cmd[1]].set(cmd[2], cmd[3])
         else:

@@ -38,6 +38,8 @@ class EmulatorConfig:
         silent_at: {servo id: time [s]} after which the servo never replies.
         vanish_at: Time [s] at which the whole port disappears.
         seed: Random seed for the fault draws.
+        scene: What stands around the arm, for its physics: a
+            :meth:`bob_opt.scene.scene.Scene.spec` (None: the bare table).
     """
 
     realtime: bool = False
@@ -54,6 +56,7 @@ class EmulatorConfig:
     silent_at: dict = field(default_factory=dict)
     vanish_at: float | None = None
     seed: int = 0
+    scene: dict | None = None
 
     def to_json(self) -> str:
         d = asdict(self)

@@ -1,17 +1,19 @@
-"""Physics of the emulated arm: XM430-W350 motors, friction, gravity from the link
-masses, hard stops, and the gripper closing on an object.
+"""The emulated arm's physics: MuJoCo, on the model :mod:`.mjcf` generates from the arm
+model and the task's scene.
 
-Per servo, on a fixed step (1 ms), from the PWM its firmware (:mod:`.servo`) puts out:
+Per servo, on the emulator's 1 ms step, from the PWM its firmware (:mod:`.servo`) puts out:
 
 * a DC-motor model at 12 V turns PWM into output torque:
-  tau = tau_stall * (u - omega / omega_no_load), u = PWM / 885, clamped to +-tau_stall;
-* the joint integrates J domega/dt = tau + tau_gravity - tau_friction, with Coulomb and
-  viscous friction and stiction below 0.02 rad/s (much higher with torque off: the
-  353.5:1 gear train is hard to back-drive, so a resting arm stays put); hard stops at
-  the joint limits.
+  tau = tau_stall * (u - omega / omega_no_load), u = PWM / 885, clamped to +-tau_stall
+  (and, in current-based position mode, to the current limit times the torque constant);
+* MuJoCo applies it to the joint -- the gripper servo's through its rack to the fingers
+  (or jaws, or the buzzer loop) -- with the rotor's inertia as armature, viscous and
+  Coulomb friction on every joint, gravity, the joint limits, and every contact between
+  the arm, the scene and its objects. A servo with torque off is held by its gear train
+  (friction ``backdrive_stiction``).
 
-Gravity uses the arm model's link masses (``model.masses``, from the ROBOTIS URDF), plus
-a held object at the tip; inertia and friction are the model's servo figures.
+What the judges of a run need from the physics is kept here too: where the pen touched
+the whiteboard, and when and how close the buzzer loop came to the wire.
 """
 
 from __future__ import annotations
@@ -20,167 +22,205 @@ import math
 
 import numpy as np
 
-from bob_opt.kinematics.forward import FrameEvaluator, frames
+from bob_opt.collision import geometry
+from bob_opt.emulator import mjcf
 from bob_opt.model.arm_model import ArmModel
 
-G = 9.81
 PWM_MAX = 885
+#: [m] spacing of the points along the wire for the loop's clearance
+WIRE_SAMPLE = 0.0004
 
 
 class ArmPhysics:
-    """State and integration of the four joints and the gripper servo.
+    """The arm (and its scene) in MuJoCo. ``q``, ``v`` (5,): the four joints [rad, rad/s]
+    and the gripper servo's angle and rate; ``motor_torque`` (5,) [N m] the last step's."""
 
-    Joint positions [rad], velocities [rad/s]; index 4 is the gripper servo.
+    def __init__(self, model: ArmModel, q0, scene: dict | None = None, gravity: bool = True,
+                 friction: bool = True) -> None:
+        import mujoco
 
-    Gravity is the gradient of the potential energy. Joint 1 turns about the vertical
-    and joints 2-4 about parallel horizontal axes, so every height in the arm is
-    ``c + sum_m A_m cos(S_m) + B_m sin(S_m)`` with ``S_m = sum_{j <= m} s_j q_j`` over
-    joints 2..m (``s_j`` = +-1, the axis's sense). The coefficients are fitted once from
-    the model's FK and checked exact; a step then costs a few sines, not a chain of
-    4x4 products (the emulator must answer the bus between steps).
-    """
-
-    def __init__(self, model: ArmModel, q0, gravity: bool = True, friction: bool = True) -> None:
+        self._mj = mujoco
         self.model = model
         self.motor = model.servo
         self.stall_torque = model.servo.stall_torque
         self.no_load_speed = model.servo.no_load_speed
-        #: motor torque [N m] of each servo in the last step (its current is this / Kt)
-        self.motor_torque = [0.0] * 5
-        self.gravity = gravity
-        self.friction = friction
-        self.q = np.array(q0, dtype=float)
-        self.v = np.zeros(5)
-        # per joint and the gripper, as lists: the step is scalar Python
-        self.lower = model.lower.tolist() + [min(model.gripper.closed_position, model.gripper.open_position) - 0.1]
-        self.upper = model.upper.tolist() + [max(model.gripper.closed_position, model.gripper.open_position) + 0.1]
-        self.inertia = [self.motor.rotor_inertia] * 4 + [model.gripper.inertia]
-        self.held_mass = 0.0
-        self.object_stop: float | None = None  # gripper position where the fingers meet an object
-        tool = model.tool_names[0]
-        self._frames = FrameEvaluator(model.chain_with_tool(tool),
-                                      ("link1", "link2", "link3", "link4", f"{tool}_tip"))
-        home = frames(np.zeros(4), tool, model)
-        names = ("link1", "link2", "link3", "link4")
-        self._mass = np.array([m.mass for m in model.masses])
-        self._carrier = np.array([names.index(m.frame) for m in model.masses])
-        self._local = np.array([np.linalg.inv(home[m.frame]) @ np.append(home[m.frame][:3, 3] + m.com, 1.0)
-                                for m in model.masses])
-        self._sense, self._links_ab, self._tip_ab = self._fit_potential()
+        self.xml = mjcf.build_mjcf(model, scene)
+        self.mj = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.mj)
+        if not gravity:
+            self.mj.opt.gravity[:] = 0.0
+        self._joints = [self.mj.joint(name) for name in mjcf.JOINTS]
+        self._qadr = [int(j.qposadr[0]) for j in self._joints]
+        self._dadr = [int(j.dofadr[0]) for j in self._joints]
+        if not friction:
+            self.mj.dof_frictionloss[:] = 0.0
+            self.mj.dof_damping[:] = 0.0
+        self._friction_on = self.mj.dof_frictionloss[self._dadr].copy()
         g = model.gripper
-        self._closing = float(np.sign(g.closed_position - g.open_position))
+        self._g = g
+        drive = next((n for n in ("finger_left", "jaw_left", "buzzer_loop")
+                      if mujoco.mj_name2id(self.mj, mujoco.mjtObj.mjOBJ_JOINT, n) >= 0), None)
+        self._drive = drive
+        if drive is not None:
+            joint = self.mj.joint(drive)
+            self._gq, self._gd = int(joint.qposadr[0]), int(joint.dofadr[0])
+            sense = 1.0 if g.open_position > g.closed_position else -1.0
+            per_servo = float((scene or {}).get("loop_per_servo") or 1.0)
+            # joint coordinate per rad of the servo, and the coordinate at the servo's zero
+            if drive == "finger_left":  # each finger at opening / 2
+                self._ratio = sense * g.rack
+                self._offset = g.closed_opening / 2 - self._ratio * g.closed_position
+            elif drive == "jaw_left":  # the jaws' inward travel: 0 when open
+                self._ratio = -sense * g.rack
+                self._offset = -self._ratio * g.open_position
+            else:  # the loop turns about the tool axis, 0 at mid range
+                self._ratio = per_servo
+                self._offset = -per_servo * 0.5 * (g.open_position + g.closed_position)
+        self.q = np.zeros(5)
+        self.v = np.zeros(5)
+        self.motor_torque = [0.0] * 5
+        self.data.qpos[self._qadr] = np.asarray(q0, dtype=float)[:4]
+        if drive is not None:
+            lo, hi = self.mj.jnt_range[self.mj.joint(drive).id]
+            self.data.qpos[self._gq] = min(hi, max(lo, self._ratio * float(q0[4]) + self._offset))
+            if drive == "finger_left":
+                right = self.mj.joint("finger_right")
+                self.data.qpos[int(right.qposadr[0])] = self.data.qpos[self._gq]
+        mujoco.mj_forward(self.mj, self.data)
+        self._substeps = max(1, int(round(0.001 / self.mj.opt.timestep)))
+        self._watch_contacts()
+        self._read()
 
-    # ------------------------------------------------------------------ gravity
+    # ------------------------------------------------------------------ state
 
-    def heights(self, q: np.ndarray) -> tuple[np.ndarray, float]:
-        """Heights [m] of the link COMs (3,) and of the tool tip, from the full FK."""
-        F = self._frames(np.asarray(q, dtype=float)[:4])
-        P = np.einsum("kij,kj->ki", F[self._carrier, :3, :], self._local)
-        return P[:, 2], float(F[4, 2, 3])
+    def _read(self) -> None:
+        d = self.data
+        self.q[:4] = d.qpos[self._qadr]
+        self.v[:4] = d.qvel[self._dadr]
+        if self._drive is not None:
+            self.q[4] = (d.qpos[self._gq] - self._offset) / self._ratio
+            self.v[4] = d.qvel[self._gd] / self._ratio
 
-    def _fit_potential(self):
-        """Per-joint axis sense and the (A_m, B_m) coefficients (m = joints 2..4) of the
-        link masses' potential height sum and of the tip's height, fitted from the FK."""
-        F0 = self._frames(np.zeros(4))
-        axes = F0[:4, :3, 2]
-        if abs(abs(axes[0, 2]) - 1.0) > 1e-9:
-            raise ValueError("the arm's gravity model needs joint 1 to turn about the vertical")
-        ref = axes[1]
-        sense = np.array([0.0] + [float(np.sign(ref @ a)) for a in axes[1:]])
-        if np.any(np.abs(np.abs(axes[1:] @ ref) - 1.0) > 1e-9) or abs(ref[2]) > 1e-9:
-            raise ValueError("the arm's gravity model needs joints 2-4 about parallel horizontal axes")
-        rng = np.random.default_rng(0)
-        Q = rng.uniform(-np.pi, np.pi, size=(64, 4))
+    def set_joints(self, q) -> None:
+        """Put the arm at ``q`` (4,) [rad], at rest."""
+        self.data.qpos[self._qadr] = np.asarray(q, dtype=float)
+        self.data.qvel[:] = 0.0
+        self._mj.mj_forward(self.mj, self.data)
+        self._read()
 
-        def basis(q):
-            S = np.cumsum(sense[1:] * q[..., 1:4], axis=-1)
-            return np.concatenate([np.ones(q.shape[:-1] + (1,)), np.cos(S), np.sin(S)], axis=-1)
+    def object_poses(self) -> dict[str, list]:
+        """Every free object's pose (4x4) in the base frame."""
+        out = {}
+        for name in self._objects:
+            body = self.data.body(name)
+            T = np.eye(4)
+            T[:3, :3] = body.xmat.reshape(3, 3)
+            T[:3, 3] = body.xpos
+            out[name] = T.tolist()
+        return out
 
-        X = basis(Q)
-        z = [self.heights(q) for q in Q]
-        zs = np.array([links for links, _ in z])  # (64, 3)
-        zt = np.array([tip for _, tip in z])
-        # links: sum_i m_i z_i; the tip: z_tip (times the held mass at run time)
-        y_links = zs @ self._mass
-        coef_links, *_ = np.linalg.lstsq(X, y_links, rcond=None)
-        coef_tip, *_ = np.linalg.lstsq(X, zt, rcond=None)
-        worst = max(np.abs(X @ coef_links - y_links).max() / self._mass.sum(),
-                    np.abs(X @ coef_tip - zt).max())
-        if worst > 1e-9:
-            raise ValueError(f"the arm is not planar enough for its gravity model ({worst:.2e} m)")
-        def cos_sin(c):  # (A_2..A_4), (B_2..B_4)
-            return tuple(c[1:4]), tuple(c[4:7])
+    def contacts(self) -> list[tuple[str, str, float]]:
+        """What touches what now: (geom, geom, distance [m], < 0 in contact)."""
+        mj, d, obj = self.mj, self.data, self._mj.mjtObj
+        return [(self._mj.mj_id2name(mj, obj.mjOBJ_GEOM, int(d.contact.geom1[k])),
+                 self._mj.mj_id2name(mj, obj.mjOBJ_GEOM, int(d.contact.geom2[k])), float(d.contact.dist[k]))
+                for k in range(d.ncon) if d.contact.dist[k] < 0]
 
-        return tuple(sense), cos_sin(coef_links), cos_sin(coef_tip)
-
-    def gravity_torque(self, q) -> list[float]:
-        """Torque [N m] gravity puts on each joint about its axis (4,)."""
-        if not self.gravity:
-            return [0.0, 0.0, 0.0, 0.0]
-        (a_l, b_l), (a_t, b_t) = self._links_ab, self._tip_ab
-        held = self.held_mass
-        sense = self._sense
-        s = 0.0
-        dv = [0.0, 0.0, 0.0]  # dV/dS_m / g
-        for m in range(3):
-            s += sense[m + 1] * float(q[m + 1])
-            c, sn = math.cos(s), math.sin(s)
-            a, b = a_l[m] + held * a_t[m], b_l[m] + held * b_t[m]
-            dv[m] = -a * sn + b * c
-        # dV/dq_j = s_j * sum_{m >= j} dV/dS_m; tau = -dV/dq
-        return [0.0,
-                -G * sense[1] * (dv[0] + dv[1] + dv[2]),
-                -G * sense[2] * (dv[1] + dv[2]),
-                -G * sense[3] * dv[2]]
-
-    # ------------------------------------------------------------------ integration
+    # ------------------------------------------------------------------ stepping
 
     def step(self, dt: float, u, torque_on, torque_limit=None) -> None:
-        """Advance by ``dt`` [s] with PWM fractions ``u`` (5,); torque-off motors are free;
-        ``torque_limit`` (5,) [N m] caps each motor (a servo's current limit), or None.
-
-        Scalar Python on purpose: for five joints it is several times faster than
-        numpy's per-call overhead."""
-        m = self.motor
+        """Advance by ``dt`` [s] (whole MuJoCo steps) with PWM fractions ``u`` (5,);
+        torque-off motors are free but for their gear trains' friction; ``torque_limit``
+        (5,) [N m] caps each motor (a servo's current limit), or None."""
         stall, no_load = self.stall_torque, self.no_load_speed
-        motor_torque = self.motor_torque
-        grav = self.gravity_torque(self.q)
-        q, v = self.q.tolist(), self.v.tolist()
-        lower, upper, inertia = self.lower, self.upper, self.inertia
+        d, mj = self.data, self.mj
+        v = self.v
         for k in range(5):
-            vk = v[k]
             on = bool(torque_on[k])
             if on:
                 uk = min(1.0, max(-1.0, float(u[k])))
                 cap = stall if torque_limit is None else min(stall, torque_limit[k])
-                tau = min(cap, max(-cap, stall * (uk - vk / no_load)))
+                tau = min(cap, max(-cap, stall * (uk - v[k] / no_load)))
             else:
                 tau = 0.0
-            motor_torque[k] = tau
+            self.motor_torque[k] = tau
             if k < 4:
-                tau += grav[k]
-            if self.friction:
-                if abs(vk) > m.stiction_speed:
-                    tau -= math.copysign(m.coulomb_friction, vk) + m.viscous_friction * vk
-                else:
-                    hold = m.stiction if on else m.backdrive_stiction
-                    if abs(tau) <= hold:
-                        tau, vk = 0.0, 0.0  # static friction takes it all
-                    else:
-                        tau -= math.copysign(hold, tau)
-            vk += tau / inertia[k] * dt
-            qk = q[k] + vk * dt
-            # hard stops: inelastic
-            if qk < lower[k]:
-                qk = lower[k]
-                vk = max(vk, 0.0)
-            elif qk > upper[k]:
-                qk = upper[k]
-                vk = min(vk, 0.0)
-            q[k], v[k] = qk, vk
-        if self.object_stop is not None and (q[4] - self.object_stop) * self._closing > 0:
-            q[4] = self.object_stop
-            if v[4] * self._closing > 0:
-                v[4] = 0.0
-        self.q[:] = q
-        self.v[:] = v
+                d.ctrl[k] = tau
+                mj.dof_frictionloss[self._dadr[k]] = (self._friction_on[k] if on
+                                                      else self.motor.backdrive_stiction)
+            elif self._drive is not None:
+                d.ctrl[4] = tau / self._ratio  # the servo's torque, through its transmission
+        n = max(1, int(round(dt / mj.opt.timestep)))
+        for _ in range(n):
+            self._mj.mj_step(mj, d)
+        self._read()
+        self._look_at_contacts()
+
+    # ------------------------------------------------------------------ what the judges see
+
+    def _watch_contacts(self) -> None:
+        mj, obj = self.mj, self._mj.mjtObj
+        names = [self._mj.mj_id2name(mj, obj.mjOBJ_GEOM, i) or "" for i in range(mj.ngeom)]
+        bodies = [self._mj.mj_id2name(mj, obj.mjOBJ_BODY, int(mj.geom_bodyid[i])) or "" for i in range(mj.ngeom)]
+        self._objects = [self._mj.mj_id2name(mj, obj.mjOBJ_BODY, b) for b in range(mj.nbody)
+                         if mj.body_jntnum[b] and mj.jnt_type[mj.body_jntadr[b]] == self._mj.mjtJoint.mjJNT_FREE]
+        self._pen = {i for i, b in enumerate(bodies) if b in ("pen", "pen_felt")}
+        self._pen_tip = "pen_felt" if "pen_felt" in bodies else "pen"  # its origin: the tip
+        self._board = {i for i, b in enumerate(bodies) if b == "whiteboard"}
+        self._loop = {i for i, n in enumerate(names) if n.startswith("buzzer_loop")}
+        self._wire = {i for i, b in enumerate(bodies) if b == "wire"}
+        self._wire_points, self._wire_radius = self._sample_wire(WIRE_SAMPLE)
+        self.pen_contacts: list[tuple[float, float, float]] = []
+        self.buzzes = 0
+        self.loop_wire_min = math.inf
+        self._touching = False
+
+    def _sample_wire(self, spacing: float):
+        """Points along the wire's axis (k, 3), ``spacing`` [m] apart, and its radius."""
+        if not (self._loop and self._wire):
+            return None, 0.0
+        d, pts, radius = self.data, [], 0.0
+        for i in sorted(self._wire):
+            size = self.mj.geom_size[i]
+            if int(self.mj.geom_type[i]) in (int(self._mj.mjtGeom.mjGEOM_CYLINDER), int(self._mj.mjtGeom.mjGEOM_CAPSULE)):
+                axis = d.geom_xmat[i].reshape(3, 3)[:, 2] * size[1]
+                a, b = d.geom_xpos[i] - axis, d.geom_xpos[i] + axis
+                n = max(2, int(math.ceil(2 * size[1] / spacing)) + 1)
+                pts.append(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
+                radius = max(radius, float(size[0]))
+        return (np.vstack(pts) if pts else None), radius
+
+    def loop_wire_distance(self) -> float:
+        """The gap [m] between the buzzer loop (the true ring: radius LOOP_RADIUS, tube
+        LOOP_WIRE, centred on its body, its axis the body's y) and the wire, from points
+        along the wire's axis (exact to half their spacing)."""
+        body = self.data.body("buzzer_loop")
+        n = body.xmat.reshape(3, 3)[:, 1]
+        v = self._wire_points - body.xpos
+        h = v @ n
+        rho = np.sqrt(np.maximum(np.einsum("ij,ij->i", v, v) - h * h, 0.0))
+        gap = np.sqrt((rho - geometry.LOOP_RADIUS) ** 2 + h * h) - geometry.LOOP_WIRE - self._wire_radius
+        return float(gap.min())
+
+    def _look_at_contacts(self) -> None:
+        if self._wire_points is not None:
+            self.loop_wire_min = min(self.loop_wire_min, self.loop_wire_distance())
+        d = self.data
+        if not d.ncon or not (self._pen or self._loop):
+            self._touching = False
+            return
+        touching = False
+        contact = d.contact
+        marked = False
+        for k in range(d.ncon):
+            a, b = int(contact.geom1[k]), int(contact.geom2[k])
+            dist = float(contact.dist[k])
+            if self._pen and not marked and dist < 1e-4 and (
+                    (a in self._pen and b in self._board) or (b in self._pen and a in self._board)):
+                marked = True  # the mark's centre: the tip's axis on the board
+                self.pen_contacts.append(tuple(float(x) for x in d.body(self._pen_tip).xpos))
+            if self._loop and ((a in self._loop and b in self._wire) or (b in self._loop and a in self._wire)):
+                touching = touching or dist <= 0.0
+        if touching and not self._touching:
+            self.buzzes += 1
+        self._touching = touching

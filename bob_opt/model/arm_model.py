@@ -64,12 +64,14 @@ class Joint:
 
 @dataclass(frozen=True)
 class LinkMass:
-    """A link's mass [kg] and centre of mass [m]: in the base frame at q = 0, relative
-    to the origin of ``frame``, the chain frame that carries it."""
+    """A link's mass [kg], centre of mass [m] and inertia tensor [kg m^2] about it: in
+    the base frame's axes at q = 0, the centre relative to the origin of ``frame``, the
+    chain frame that carries the link. ``inertia`` is (ixx, iyy, izz, ixy, ixz, iyz)."""
 
     frame: str
     mass: float
     com: tuple[float, float, float]
+    inertia: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,8 @@ class Gripper:
     open_opening: float  # [m] between the finger pads
     current_limit: float  # [A] the most the gripper servo may draw (its grip)
     inertia: float  # [kg m^2] at the servo
+    finger_mass: float = 0.001  # [kg] each
+    rack: float = 0.02  # [m] of each finger's travel per rad of the servo
 
     def position_for_opening(self, opening: float) -> float:
         """Servo angle [rad] that leaves ``opening`` [m] between the finger pads."""
@@ -138,8 +142,6 @@ class ServoUnits:
     rotor_inertia: float  # [kg m^2] reflected to the output shaft, with the horn
     coulomb_friction: float  # [N m]
     viscous_friction: float  # [N m s / rad]
-    stiction: float  # [N m] breakaway torque below stiction_speed
-    stiction_speed: float  # [rad/s]
     backdrive_stiction: float  # [N m] what holds a torque-off motor still
 
     @property

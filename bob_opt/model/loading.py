@@ -65,8 +65,6 @@ def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
         rotor_inertia=num(servo_t, "rotor_inertia", "servo", positive=True),
         coulomb_friction=num(servo_t, "coulomb_friction", "servo"),
         viscous_friction=num(servo_t, "viscous_friction", "servo"),
-        stiction=num(servo_t, "stiction", "servo"),
-        stiction_speed=num(servo_t, "stiction_speed", "servo", positive=True),
         backdrive_stiction=num(servo_t, "backdrive_stiction", "servo"),
     )
 
@@ -130,6 +128,8 @@ def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
         open_opening=num(g, "open_opening", "gripper", positive=True),
         current_limit=num(g, "current_limit", "gripper", positive=True),
         inertia=num(g, "inertia", "gripper", positive=True),
+        finger_mass=num(g, "finger_mass", "gripper", positive=True),
+        rack=num(g, "rack", "gripper", positive=True),
     )
     if gripper.open_position == gripper.closed_position:
         raise ModelError("gripper.open_position", "equals closed_position", src)
@@ -164,7 +164,11 @@ def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
         com = mt.get("com")
         if not isinstance(com, list) or len(com) != 3:
             raise ModelError(f"{where}.com", "expected [x, y, z] in metres", src)
-        masses.append(LinkMass(frame, num(mt, "mass", where, positive=True), tuple(float(v) for v in com)))
+        inertia = mt.get("inertia", [])
+        if inertia and (not isinstance(inertia, list) or len(inertia) != 6):
+            raise ModelError(f"{where}.inertia", "expected [ixx, iyy, izz, ixy, ixz, iyz]", src)
+        masses.append(LinkMass(frame, num(mt, "mass", where, positive=True), tuple(float(v) for v in com),
+                               tuple(float(v) for v in inertia)))
     return ArmModel(
         name=str(data.get("name", "arm")),
         chain=tuple(chain),

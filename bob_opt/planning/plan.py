@@ -30,6 +30,9 @@ class Plan:
     Attributes:
         source, kind: Where the steps came from (a task file and its kind, or "steps").
         figures: Task figures for the report. tolerances: The task's own Tolerance s.
+        final_poses: Where each object should be at the end (4x4, base frame), and
+            ``final_supports`` on what. A phase that ends with an object in the gripper
+            says which, and where relative to the tip: ``phase.info["held"]``.
     """
 
     scene: Scene
@@ -40,6 +43,8 @@ class Plan:
     kind: str = "steps"
     figures: dict = field(default_factory=dict)
     tolerances: tuple = ()
+    final_poses: dict = field(default_factory=dict)
+    final_supports: dict = field(default_factory=dict)
 
     @property
     def model(self):
@@ -78,8 +83,10 @@ def plan(scene: Scene, steps, start=None, config: PlannerConfig | None = None, s
     builder = _Builder(scene, start, config)
     for k, step in enumerate(steps, start=1):
         builder.add(step, k)
+    state = builder.state
     return Plan(scene, builder.seq.phases, start, time.perf_counter() - t0, source, kind,
-                dict(figures or {}), tuple(tolerances))
+                dict(figures or {}), tuple(tolerances), {n: p.copy() for n, p in state.poses.items()},
+                dict(state.support_of))
 
 
 class _Builder:
@@ -125,6 +132,13 @@ class _Builder:
     # ------------------------------------------------------------------ steps
 
     def add(self, step, k: int) -> None:
+        first = len(self.seq.phases)
+        self._add(step, k)
+        if self.state.held is not None and not isinstance(step, (st.Pick, st.Place)):
+            for phase in self.seq.phases[first:]:
+                phase.info["held"] = (self.state.held, self.state.tip_to_held.copy())
+
+    def _add(self, step, k: int) -> None:
         seq = self.seq
         pitch = getattr(step, "pitch", None)
         if isinstance(step, st.Move):
@@ -190,6 +204,8 @@ class _Builder:
                  g.position_for_opening(max(obj.grip_opening, g.closed_opening)),
                  event=("grasp", obj.width, obj.mass))
         seq.line(f"{label}lift", lift, above, step.pitch)
+        for phase in seq.phases[-2:]:  # in the fingers at the end of the grip and the lift
+            phase.info["held"] = (obj.name, state.tip_to_held.copy())
         self.pick = step
 
     def _place(self, step: st.Place, k: int) -> None:
@@ -209,9 +225,12 @@ class _Builder:
         tip = _tip_for_object(seat, state.tip_to_held[:3, 3], pitch)
         above = tip + [0, 0, obj.above + approach]
         self._check_reach(label, f"{obj.name} over {dst.name!r}", [above, tip], pitch)
+        held = (obj.name, state.tip_to_held.copy())
         seq.move(f"{label}transfer to above {dst.name}", self.world(True), above, pitch)
         land = self.world(True, [(obj.name, dst.name)])
         seq.line(f"{label}descend", land, tip, pitch)
+        for phase in seq.phases[-2:]:
+            phase.info["held"] = held
         seq.hold(f"{label}open the gripper", land, self.model.gripper.open_position,
                  event=("release",))
         state.poses[obj.name] = forward_kinematics(seq.q, scene.tool, self.model) @ state.tip_to_held

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from bob_opt.report import figures as executed_figures
+from bob_opt.report import physics
 from bob_opt.timing import motion_metrics
 
 
@@ -25,7 +26,12 @@ def summary(run) -> dict:
              if ph.loop is not None and ph.kind != "hold" and c.swept is not None]
     if loops:
         figures["planned_wire_clearance_mm"] = float(min(loops) * 1000)
-    if run.records:
+    if run.records and run.physics is not None:  # the emulated arm: judged by its physics
+        figures.update(physics.judge_objects(plan, run.observed or [], run.physics))
+        figures.update(physics.judge_drawing(plan, run.physics))
+        if loops:
+            figures.update(physics.judge_wire(run.physics))
+    elif run.records:  # a real arm: what its joints say
         figures.update(executed_figures.executed(plan, timed.trajectories, run.records))
     broken = [why for tol in plan.tolerances if (why := tol.broken(figures))] if run.records else []
     status = "out_of_tolerance" if run.status == "ok" and broken else run.status

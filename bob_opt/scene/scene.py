@@ -103,6 +103,8 @@ class Scene:
         self.supports: dict[str, Support] = {}
         self.objects: dict[str, SceneObject] = {}
         self.buzzer_angle = 0.0  # the buzzer loop's turn at the start [rad]
+        #: The buzzer loop's turn per rad of the gripper servo (its gearing), if any.
+        self.loop_per_servo: float | None = None
         if table:
             self.add_obstacle("table", geometry.table())
 
@@ -185,6 +187,30 @@ class Scene:
             raise InputError(key, f"unknown support {name!r}; supports: "
                              f"{', '.join(self.supports) or 'none'}")
         return self.supports[name]
+
+    # ------------------------------------------------------------------ the physics
+
+    def spec(self, poses: dict[str, np.ndarray] | None = None) -> dict:
+        """The scene as plain data for the emulated arm's physics: each obstacle's and
+        object's pose (4x4) and primitives (a mesh with none: its vertices and faces),
+        the objects' masses (``poses`` may move objects from where they stand)."""
+        def body(name, mesh, pose_in_base):
+            out = {"name": name, "pose": np.asarray(pose_in_base, dtype=float).tolist(),
+                   "primitives": [[p.kind, list(p.a), list(p.b), p.radius, p.minor, p.tag]
+                                  for p in geometry.primitives(mesh)]}
+            if not out["primitives"]:
+                out["mesh"] = {"vertices": np.asarray(mesh.vertices).tolist(),
+                               "faces": np.asarray(mesh.faces).tolist()}
+            return out
+
+        poses = poses or {}
+        objects = []
+        for name, obj in self.objects.items():
+            entry = body(name, obj.mesh, poses.get(name, obj.pose))
+            entry.update(kind=obj.kind, mass=obj.mass)
+            objects.append(entry)
+        return {"tool": self.tool, "obstacles": [body(o.name, o.mesh, o.pose) for o in self.obstacles],
+                "objects": objects, "loop_per_servo": self.loop_per_servo}
 
     # ------------------------------------------------------------------ worlds
 

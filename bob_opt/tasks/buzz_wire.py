@@ -53,6 +53,7 @@ class BuzzWireTask:
     neutral: float  # [rad]
     range: float  # [rad]
     standoff: float  # [m] approach distance in front of the plane
+    max_buzzes: int = 0  # separate touches of the loop on the wire allowed
 
 
 def parse(root: Table, model: ArmModel) -> BuzzWireTask:
@@ -76,13 +77,14 @@ def parse(root: Table, model: ArmModel) -> BuzzWireTask:
     rng = math.radians(b.number("range_deg", 90.0, positive=True, max=180.0))
     standoff = b.number("standoff", 0.04, min=0.01, max=0.2)
     b.done()
+    max_buzzes = root.integer("max_buzzes", 0, min=0, max=1000)
     return BuzzWireTask(root.source, tool, tuple(origin), angle, bends, radius, pps, lookahead,
-                        width, neutral, rng, standoff)
+                        width, neutral, rng, standoff, max_buzzes)
 
 
 def tolerances(task: BuzzWireTask) -> tuple[Tolerance, ...]:
-    """The executed loop never touches the wire: its clearance stays above 0."""
-    return (Tolerance("executed_wire_clearance_mm", 0.0, False, "the wire must not buzz"),)
+    """The loop touches the wire at most ``max_buzzes`` times (default never)."""
+    return (Tolerance("buzzes", task.max_buzzes, True, "max_buzzes"),)
 
 
 def wire_points(task: BuzzWireTask, bends=None) -> np.ndarray:
@@ -137,6 +139,7 @@ def describe(task: BuzzWireTask, model: ArmModel):
     servo = mid + loop / task.range * half * np.sign(g.open_position - g.closed_position)
     scene = Scene(task.tool, model)
     scene.add_wire("wire", wire_points(task), task.radius)
+    scene.loop_per_servo = task.range / half  # the loop's turn per rad of the servo
     # The ring threads onto the wire along the wire itself, from beyond its free end.
     t_start = (pts[1] - pts[0]) / np.linalg.norm(pts[1] - pts[0])
     t_end = (pts[-1] - pts[-2]) / np.linalg.norm(pts[-1] - pts[-2])

@@ -2,7 +2,9 @@
 
 Pick the pen from its holder (hover, grip, hover), go to the whiteboard, draw the
 strokes -- lines, and arcs from the semicircle helper -- lift between them, then return
-the pen to its holder. The pen tool works at pitch 0; its tip is the pen's tip. The pen
+the pen to its holder. It draws pressed ``press_mm`` (1 mm) into the board, as a hand
+presses a marker: its felt tip gives, and the pen stays on the board through the arm's
+tracking errors. The pen tool works at pitch 0; its tip is the pen's tip. The pen
 may touch its holder while it is taken out or put back, and the whiteboard while it
 draws; nothing else.
 """
@@ -34,16 +36,20 @@ class DrawingTask:
     board_size: tuple[float, float, float]  # width (x), depth (y), thickness
     strokes: tuple[np.ndarray, ...]  # each (k, 2) on the board surface
     hover: float
+    press: float  # [m] the pen tip's depth below the board's surface as it draws
     pen_length: float
     pen_radius: float
     pen_mass: float
     tolerance: float  # [m] largest allowed deviation of the executed pen tip from the strokes
+    drawn: float  # the least part of the strokes' length that must be drawn
 
 
 def parse(root: Table, model: ArmModel) -> DrawingTask:
     tool = root.string("tool", "pen", choices=("pen",))
     hover = root.number("hover_height", 0.03, min=0.01, max=0.1)
+    press = root.number("press_mm", 1.0, min=0.0, max=3.0) / 1000.0
     tolerance = root.number("tolerance_mm", 2.0, positive=True, max=50.0) / 1000.0
+    drawn = root.number("drawn_fraction", 0.95, min=0.0, max=1.0)
     pen_t = root.table("pen", {})
     length = pen_t.number("length", geometry.PEN_LENGTH, positive=True, max=0.2)
     radius = pen_t.number("radius", geometry.PEN_RADIUS, positive=True, max=0.02)
@@ -81,12 +87,14 @@ def parse(root: Table, model: ArmModel) -> DrawingTask:
         t.done()
         strokes.append(pts)
     return DrawingTask(root.source, tool, holder_xy, holder_height, board_xy, size,
-                       tuple(strokes), hover, length, radius, mass, tolerance)
+                       tuple(strokes), hover, press, length, radius, mass, tolerance, drawn)
 
 
 def tolerances(task: DrawingTask) -> tuple[Tolerance, ...]:
-    """The executed pen tip stays within ``tolerance_mm`` of the strokes."""
-    return (Tolerance("drawing_max_deviation_mm", task.tolerance * 1000.0, True, "tolerance_mm"),)
+    """The pen's marks stay within ``tolerance_mm`` of the strokes, and cover at least
+    ``drawn_fraction`` of them."""
+    return (Tolerance("drawing_max_deviation_mm", task.tolerance * 1000.0, True, "tolerance_mm"),
+            Tolerance("drawn_fraction", task.drawn, False, "drawn_fraction"))
 
 
 def describe(task: DrawingTask, model: ArmModel):
@@ -96,7 +104,7 @@ def describe(task: DrawingTask, model: ArmModel):
     scene.add_whiteboard("whiteboard", *task.board_xy, *task.board_size)
     scene.add_pen("pen", on="pen_holder", length=task.pen_length, radius=task.pen_radius,
                   mass=task.pen_mass)
-    surface = task.board_size[2]
+    surface = task.board_size[2] - task.press  # a marker's felt tip gives as it is pressed
     board = ("whiteboard",)
     steps = [Gripper.open("open the gripper"), Pick("pen", PITCH, task.hover, "take the pen")]
     for k, stroke in enumerate(task.strokes, start=1):

@@ -22,6 +22,7 @@ from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning.steps import Gripper, Pick, Place
 from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import Table
+from bob_opt.tasks.tolerance import Tolerance
 
 REACH = 0.40  # [m] no holder centre further than this from the base axis
 MIN_RADIUS = 0.08  # [m] nor closer than this
@@ -55,11 +56,14 @@ class PickAndPlaceTask:
     cube_edge: float
     cube_mass: float
     approach: float  # [m] above the cube's top
-
+    tolerance: float = 0.003  # [m] a cube's final position from its target
+    tolerance_deg: float = 3.0  # its final turn about the vertical from its target
 
 def parse(root: Table, model: ArmModel) -> PickAndPlaceTask:
     tool = root.string("tool", "standard", choices=("standard", "offset"))
     approach = root.number("approach_height", 0.05, min=0.01, max=0.2)
+    tol_mm = root.number("tolerance_mm", 3.0, positive=True, max=100.0)
+    tol_deg = root.number("tolerance_deg", 3.0, positive=True, max=45.0)
     cube_t = root.table("cube", {})
     edge = cube_t.number("edge", 0.025, positive=True, max=0.045)
     mass = cube_t.number("mass", 0.01, min=0.0, max=0.3)
@@ -133,7 +137,8 @@ def parse(root: Table, model: ArmModel) -> PickAndPlaceTask:
         t.done()
         where[cube] = to
         steps.append(StepSpec(cube, to, pick, place))
-    return PickAndPlaceTask(root.source, tool, tuple(holders), tuple(steps), edge, mass, approach)
+    return PickAndPlaceTask(root.source, tool, tuple(holders), tuple(steps), edge, mass, approach,
+                            tol_mm / 1000.0, tol_deg)
 
 
 def describe(task: PickAndPlaceTask, model: ArmModel):
@@ -150,4 +155,12 @@ def describe(task: PickAndPlaceTask, model: ArmModel):
                   Place(step.to, step.place_pitch, task.approach, label)]
         location[step.cube] = step.to
     figures = {"steps": len(task.steps), "final_positions": dict(location)}
-    return scene, steps, figures, ()
+    return scene, steps, figures, tolerances(task)
+
+
+def tolerances(task: PickAndPlaceTask) -> tuple[Tolerance, ...]:
+    """Every cube ends on its target: within ``tolerance_mm`` and ``tolerance_deg``, and
+    neither slipped, fell nor toppled on the way."""
+    return (Tolerance("cube_position_error_mm", task.tolerance * 1000.0, True, "tolerance_mm"),
+            Tolerance("cube_yaw_error_deg", task.tolerance_deg, True, "tolerance_deg"),
+            Tolerance("cubes_not_on_target", 0, True, "tolerance_mm, tolerance_deg"))

@@ -13,7 +13,7 @@ class Tolerance:
     Attributes:
         figure: The key in the report's ``task_figures``, e.g. ``"drawing_max_deviation_mm"``.
         limit: The bound, in the figure's unit.
-        at_most: True: the figure must be <= ``limit``; False: it must be > ``limit``.
+        at_most: True: the figure must be <= ``limit``; False: it must be >= ``limit``.
         key: Where the bound comes from, for the message (a task-file key).
     """
 
@@ -27,11 +27,11 @@ class Tolerance:
         value = figures.get(self.figure)
         if value is None:
             return None
-        if self.at_most and value <= self.limit or not self.at_most and value > self.limit:
+        if self.at_most and value <= self.limit or not self.at_most and value >= self.limit:
             return None
-        relation = "at most" if self.at_most else "more than"
+        relation = "at most" if self.at_most else "at least"
         return f"{self.figure} is {value:.3g}, the task allows {relation} {self.limit:g} ({self.key})"
 
     def as_dict(self) -> dict:
         return {"figure": self.figure, "limit": self.limit,
-                "bound": "max" if self.at_most else "greater_than", "key": self.key}
+                "bound": "max" if self.at_most else "min", "key": self.key}
