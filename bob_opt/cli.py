@@ -35,7 +35,15 @@ def _parser() -> argparse.ArgumentParser:
                      "Drive Mode and Homing Offset where they do not match the arm model "
                      "(default: refuse to start)")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
-    run.add_argument("--no-plots", action="store_true", help="write report.json and the CSVs only")
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--no-replay", action="store_true", help="skip replay.html")
+
+    view = sub.add_parser("view", help="show a run (its output directory) or a task's plan in 3-D "
+                          "on a local viser server, until Ctrl-C")
+    view.add_argument("what", type=Path, help="a run's output directory, or a task file")
+    view.add_argument("--plan-only", action="store_true",
+                      help="with a task file: plan it and show the plan (the default for a task)")
+    view.add_argument("--port", type=int, default=8080, help="local port (default 8080)")
     run.add_argument("--margin", type=float, default=1.0, help="stop the arm when its measured "
                      "clearance falls under this [mm] (default 1; it is also the room to brake)")
 
@@ -147,7 +155,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             _write_failure(args.out, args.task, "interrupted", "interrupted before the motion began")
             raise
-    report = run.report(args.out, plots=not args.no_plots)
+    report = run.report(args.out, plots=not args.no_plots, replay=not args.no_replay)
     line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "
             f"({timed.method}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
     if "tracking_rms_deg" in report:
@@ -216,6 +224,44 @@ def _cmd_meshes(args: argparse.Namespace) -> int:
         return 1 if stale else 0
     written = write_meshes(out)
     print(f"wrote {len(written)} mesh files into {out}")
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    import json
+
+    from bob_opt.report import replay
+    from bob_opt.tasks.task import load_task
+
+    what = args.what
+    if not 1 <= args.port <= 65535:
+        raise InputError("--port", f"must be a port number, got {args.port}")
+    if what.is_dir():
+        report_path = what / "report.json"
+        if not report_path.is_file():
+            raise InputError(str(what), "is not a run's output directory (no report.json)")
+        report = json.loads(report_path.read_text())
+        task_path = Path(report.get("task") or "")
+        if not task_path.is_file():
+            raise InputError(str(report_path), f"its task file {str(task_path)!r} is not there to "
+                             "rebuild the scene from")
+        task = load_task(task_path)
+        timed = task.plan().time(report.get("timing") or task.timing)
+        frames = replay.frames_from_outputs(timed, what)
+    elif what.is_file():
+        task = load_task(what)
+        timed = task.plan().time(task.timing)
+        frames = replay.frames_from_run(timed, [])
+    else:
+        raise InputError(str(what), "no such run directory or task file")
+    print(f"bob: showing {what} at http://127.0.0.1:{args.port} (Ctrl-C to stop)", file=sys.stderr,
+          flush=True)
+    try:
+        replay.serve(timed.plan, frames, port=args.port)
+    except OSError as exc:
+        raise InputError("--port", f"cannot serve on 127.0.0.1:{args.port} ({exc})") from exc
+    except KeyboardInterrupt:
+        print("bob: stopped the viewer", file=sys.stderr)
     return 0
 
 
@@ -309,7 +355,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes,
-                "emulator": _cmd_emulator, "export": _cmd_export, "bench": _cmd_bench}
+                "emulator": _cmd_emulator, "export": _cmd_export, "view": _cmd_view, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except BobError as exc:

@@ -65,7 +65,7 @@ def box_corners(mesh: trimesh.Trimesh) -> np.ndarray:
 class Body:
     """A robot part: ``mesh`` carried by chain frame ``frame`` at ``offset`` (4x4)."""
 
-    __slots__ = ("name", "frame", "offset", "obj", "corners")
+    __slots__ = ("name", "frame", "offset", "mesh", "obj", "corners")
 
     def __init__(self, name: str, frame: int, offset: np.ndarray, mesh: trimesh.Trimesh) -> None:
         import fcl
@@ -73,6 +73,7 @@ class Body:
         self.name = name
         self.frame = frame
         self.offset = offset
+        self.mesh = mesh
         self.obj = fcl.CollisionObject(bvh(mesh), fcl.Transform())
         self.corners = box_corners(mesh)
 

@@ -132,6 +132,11 @@ class CollisionWorld:
         """The robot's bodies: links, tool parts, the held object."""
         return list(self._robot_names)
 
+    def robot_meshes(self) -> list:
+        """Each robot body's mesh, in its own frame (posed by :meth:`body_transforms`),
+        in the order of :attr:`robot_names`."""
+        return [b.mesh for b in self._robot]
+
     def motion_radii(self) -> np.ndarray:
         """R_i [m] per coordinate: a bound on the distance from joint i's axis to any
         point that joint i moves, over all configurations (and, for a buzzer tool, from

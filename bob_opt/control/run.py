@@ -69,16 +69,17 @@ class Run:
     def plan(self):
         return self.verified.plan if self.verified is not None else None
 
-    def report(self, out=None, plots: bool = True) -> dict:
+    def report(self, out=None, plots: bool = True, replay: bool = True) -> dict:
         """The report's figures (:func:`bob_opt.report.summary.summary`); with ``out``, also
-        written there: report.json, trajectory.csv, executed.csv and (``plots``) the PNGs."""
+        written there: report.json, trajectory.csv, executed.csv, (``plots``) the PNGs and
+        (``replay``) replay.html, the run in 3-D to play in a browser."""
         from bob_opt.report.summary import summary
 
         figures = summary(self)
         if out is not None:
             from bob_opt.report.writer import write_outputs
 
-            write_outputs(out, figures, self, plots=plots)
+            write_outputs(out, figures, self, plots=plots, replay=replay)
         return figures
 
 

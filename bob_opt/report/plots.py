@@ -71,11 +71,20 @@ def run_plots(out: Path, timed, samples: dict, records) -> list[Path]:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    lo, hi = tip.min(axis=0), tip.max(axis=0)
-    c, half = (lo + hi) / 2, max((hi - lo).max() / 2, 0.1)
+    # equal axes around everything drawn: the scene, the tip's path, the arm as it moves
+    from bob_opt.kinematics.forward import frames
+
+    points = [tip, frames(samples["q"][::50], plan.tool, plan.model).transforms[..., :3, 3].reshape(-1, 3)]
+    for obs in world.obstacles:
+        if obs.name != "table":
+            points.append((obs.pose[:3, :3] @ np.asarray(obs.mesh.bounds).T).T + obs.pose[:3, 3])
+    points = np.vstack(points)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    c, half = (lo + hi) / 2, max((hi - lo).max() / 2 * 1.05, 0.1)
     ax.set_xlim(c[0] - half, c[0] + half)
     ax.set_ylim(c[1] - half, c[1] + half)
-    ax.set_zlim(0, 2 * half)
+    ax.set_zlim(c[2] - half, c[2] + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
     ax.legend(loc="upper left")
     fig.tight_layout()
     fig.savefig(out / "scene.png", dpi=100)

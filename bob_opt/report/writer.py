@@ -39,9 +39,10 @@ def planned_samples(timed, dt: float = 1e-3) -> dict:
             "starts": np.array(starts)}
 
 
-def write_outputs(out_dir: str | Path, report: dict, run, plots: bool = True) -> list[Path]:
-    """``run``'s report.json, trajectory.csv, executed.csv and (unless ``plots`` is False)
-    the PNGs."""
+def write_outputs(out_dir: str | Path, report: dict, run, plots: bool = True,
+                  replay: bool = True) -> list[Path]:
+    """``run``'s report.json, trajectory.csv, executed.csv, (unless ``plots`` is False)
+    the PNGs and (unless ``replay`` is False) replay.html."""
     records = run.records
     timed = run.verified.timed
     out = Path(out_dir)
@@ -74,6 +75,10 @@ def write_outputs(out_dir: str | Path, report: dict, run, plots: bool = True) ->
         from bob_opt.report.plots import run_plots
 
         written += run_plots(out, timed, s, records)
+    if replay:
+        from bob_opt.report.replay import write_replay
+
+        written.append(write_replay(run, out / "replay.html"))
     return written
 
 

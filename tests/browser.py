@@ -1,0 +1,130 @@
+"""Headless Chromium for the tests, driven over the DevTools protocol (a websocket).
+
+Debian's ``chromium`` package (``.ci/run`` installs it where it is missing), started with
+no network services of its own and a fresh profile; every request the page makes is
+recorded.
+"""
+
+from __future__ import annotations
+
+import base64
+import itertools
+import json
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+         "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--disable-default-apps", "--disable-extensions", "--window-size=1000,700")
+
+
+def chromium_path() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+class Browser:
+    """One headless Chromium with one page; ``requests`` holds every URL it asked for."""
+
+    def __init__(self, timeout: float = 30.0) -> None:
+        from websockets.sync.client import connect
+
+        exe = chromium_path()
+        if exe is None:
+            raise RuntimeError("chromium is not installed (apt-get install chromium)")
+        self.profile = tempfile.mkdtemp(prefix="bob-chromium-")
+        self.proc = subprocess.Popen([exe, *FLAGS, f"--user-data-dir={self.profile}",
+                                      "--remote-debugging-port=0", "about:blank"],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        port_file = Path(self.profile) / "DevToolsActivePort"
+        deadline = time.monotonic() + timeout
+        while not port_file.exists() or len(port_file.read_text().splitlines()) < 2:
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                self.close()
+                raise RuntimeError("chromium did not start its DevTools endpoint")
+            time.sleep(0.05)
+        port = port_file.read_text().splitlines()[0]
+        self.ws = connect(f"ws://127.0.0.1:{port}{port_file.read_text().splitlines()[1]}",
+                          max_size=None, open_timeout=timeout)
+        self.ids = itertools.count(1)
+        self.events: list[dict] = []
+        self.requests: list[str] = []
+        target = self.call("Target.createTarget", url="about:blank")["targetId"]
+        self.session = self.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+        self.call("Page.enable", session=True)
+        self.call("Network.enable", session=True)
+        self.call("Runtime.enable", session=True)
+
+    def call(self, method: str, session: bool = False, timeout: float = 60.0, **params) -> dict:
+        msg_id = next(self.ids)
+        msg = {"id": msg_id, "method": method, "params": params}
+        if session:
+            msg["sessionId"] = self.session
+        self.ws.send(json.dumps(msg))
+        deadline = time.monotonic() + timeout
+        while True:
+            reply = json.loads(self.ws.recv(timeout=max(0.01, deadline - time.monotonic())))
+            if reply.get("id") == msg_id:
+                if "error" in reply:
+                    raise RuntimeError(f"{method}: {reply['error']}")
+                return reply.get("result", {})
+            self._event(reply)
+
+    def _event(self, event: dict) -> None:
+        self.events.append(event)
+        if event.get("method") == "Network.requestWillBeSent":
+            self.requests.append(event["params"]["request"]["url"])
+
+    def wait_for(self, method: str, timeout: float = 30.0) -> dict:
+        deadline = time.monotonic() + timeout
+        for event in self.events:
+            if event.get("method") == method:
+                return event
+        while time.monotonic() < deadline:
+            try:
+                event = json.loads(self.ws.recv(timeout=max(0.01, deadline - time.monotonic())))
+            except TimeoutError:
+                break
+            self._event(event)
+            if event.get("method") == method:
+                return event
+        raise TimeoutError(f"no {method} within {timeout} s")
+
+    def pump(self, seconds: float) -> None:
+        """Take in events for ``seconds`` (the page keeps running meanwhile)."""
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            try:
+                self._event(json.loads(self.ws.recv(timeout=left)))
+            except TimeoutError:
+                return
+
+    def navigate(self, url: str, timeout: float = 30.0) -> float:
+        """Open ``url``; the seconds until its load event."""
+        t0 = time.monotonic()
+        self.call("Page.navigate", session=True, url=url)
+        self.wait_for("Page.loadEventFired", timeout)
+        return time.monotonic() - t0
+
+    def evaluate(self, expression: str):
+        result = self.call("Runtime.evaluate", session=True, expression=expression, returnByValue=True)
+        return result.get("result", {}).get("value")
+
+    def screenshot(self) -> bytes:
+        data = self.call("Page.captureScreenshot", session=True, format="png")["data"]
+        return base64.b64decode(data)
+
+    def close(self) -> None:
+        try:
+            if getattr(self, "ws", None) is not None:
+                self.ws.close()
+        finally:
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+            shutil.rmtree(self.profile, ignore_errors=True)

@@ -1,0 +1,117 @@
+"""replay.html, the run in 3-D: self-contained, and it plays in a real browser (headless
+Chromium), with no request leaving the file."""
+
+import io
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from browser import Browser, chromium_path
+
+ARM_MIN_PIXELS = 300
+VIEWPORT = (slice(160, 560), slice(0, 1000))  # below the viewer's notices, above its player
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    """Debian's Chromium; installed by .ci/install-chromium when the machine lacks it."""
+    if chromium_path() is None:
+        script = Path(__file__).resolve().parent.parent / ".ci" / "install-chromium"
+        done = subprocess.run(["bash", str(script)], capture_output=True, text=True)
+        assert done.returncode == 0, f"no chromium for the browser test: {done.stderr.strip()}"
+    return chromium_path()
+
+
+def _pixels(png: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def _arm_pixels(img: np.ndarray) -> int:
+    """Pixels of the arm's dark blue-grey (its links are (70, 75, 90), shaded)."""
+    r, g, b = (img[VIEWPORT][..., k] for k in range(3))
+    return int(((b - r >= 8) & (np.maximum(r, b) < 175)).sum())
+
+
+def test_replay_is_written_beside_the_report_and_small(shipped_runs):
+    for name, (code, out, _) in shipped_runs.items():
+        page = out / "replay.html"
+        assert code == 0 and page.is_file(), name
+        text = page.read_text()
+        assert "__VISER_EMBED_DATA__" in text
+        assert page.stat().st_size <= 10_000_000, name
+
+
+def test_replay_plays_in_headless_chromium_from_the_file_alone(shipped_runs, chromium):
+    page = shipped_runs["pick_and_place"][1] / "replay.html"
+    browser = Browser()
+    try:
+        browser.navigate(page.as_uri())
+        deadline = time.monotonic() + 20.0
+        first = _pixels(browser.screenshot())
+        while _arm_pixels(first) < ARM_MIN_PIXELS and time.monotonic() < deadline:
+            browser.pump(0.25)
+            first = _pixels(browser.screenshot())
+        browser.pump(1.0)
+        second = _pixels(browser.screenshot())
+        requests = list(browser.requests)
+    finally:
+        browser.close()
+    # nothing but the page itself and what it carries inline
+    assert requests and all(u == page.as_uri() or u.startswith(("data:", "blob:")) for u in requests), \
+        [u for u in requests if not u.startswith("data:")]
+    assert len(np.unique(first[VIEWPORT].reshape(-1, 3), axis=0)) > 50  # not blank
+    assert _arm_pixels(first) >= ARM_MIN_PIXELS  # the arm is in view
+    changed = np.any(first[VIEWPORT] != second[VIEWPORT], axis=-1).mean()
+    assert changed > 0.002  # it moved
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.mark.parametrize("what", ["plan", "run"])
+def test_bob_view_serves_on_localhost_and_stops_on_ctrl_c(shipped_runs, what):
+    import signal
+    import sys
+    import urllib.request
+
+    root = Path(__file__).resolve().parent.parent
+    target = str(root / "tasks" / "square.toml") if what == "plan" else str(shipped_runs["square"][1])
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "bob_opt.cli", "view", target, "--port", str(port)],
+                            cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline, page = time.monotonic() + 60.0, ""
+        while time.monotonic() < deadline and proc.poll() is None:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as reply:
+                    page = reply.read().decode("utf-8", "replace")
+                break
+            except OSError:
+                time.sleep(0.2)
+        assert "<html" in page.lower(), proc.stderr.read() if proc.poll() is not None else "no page"
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "stopped the viewer" in err and "Traceback" not in err
+
+
+def test_bob_view_of_nothing_is_one_line(tmp_path, capsys):
+    from bob_opt.cli import main
+
+    assert main(["view", str(tmp_path / "nowhere")]) == 2
+    assert main(["view", str(tmp_path)]) == 2  # a folder with no report.json
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "nowhere" in err[0] and "report.json" in err[1]
