@@ -24,7 +24,8 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="plan, verify, execute and report a task file (tasks/*.toml)")
     run.add_argument("task", type=Path)
     run.add_argument("--timing", default=None, help="quintic-linear | quintic-velocity | "
-                     "quintic-acceleration | toppra | ruckig (default: the file's, else toppra)")
+                     "quintic-acceleration | toppra | toppra-torque | ruckig (default: the "
+                     "file's, else toppra)")
     run.add_argument("--port", default=None, help="serial device of the real arm "
                      "(default: the emulated arm)")
     run.add_argument("--baud", type=int, default=1_000_000)
@@ -38,12 +39,24 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-replay", action="store_true", help="skip replay.html")
 
+    teach = sub.add_parser("teach", help="hold the arm weightless (current mode) and record "
+                           "waypoints by hand: Enter records one, q and Enter (or Ctrl-C) ends")
+    teach.add_argument("--port", default=None, help="serial device of the real arm (default: "
+                       "the emulated arm, in real time)")
+    teach.add_argument("--baud", type=int, default=1_000_000)
+    teach.add_argument("--tool", default="standard")
+    teach.add_argument("--out", type=Path, default=Path("out/taught.toml"),
+                       help="the task-file fragment to write")
+
     view = sub.add_parser("view", help="show a run (its output directory) or a task's plan in 3-D "
                           "on a local viser server, until Ctrl-C")
     view.add_argument("what", type=Path, help="a run's output directory, or a task file")
     view.add_argument("--plan-only", action="store_true",
                       help="with a task file: plan it and show the plan (the default for a task)")
     view.add_argument("--port", type=int, default=8080, help="local port (default 8080)")
+    run.add_argument("--controller", default="velocity-pid", choices=("velocity-pid", "computed-torque"),
+                     help="velocity-pid (velocity mode, the default) or computed-torque (current "
+                     "mode: inverse dynamics with gravity and friction, PID on the error)")
     run.add_argument("--margin", type=float, default=1.0, help="stop the arm when its measured "
                      "clearance falls under this [mm] (default 1; it is also the room to brake)")
 
@@ -84,6 +97,9 @@ def _parser() -> argparse.ArgumentParser:
     coll.add_argument("--n", type=int, default=2000, help="configurations")
     bus = bench_sub.add_parser("bus", help="loop rate and tracking on the emulated arm")
     bus.add_argument("--seconds", type=float, default=5.0, help="per loop-rate figure")
+    dyn = bench_sub.add_parser("dynamics", help="toppra-torque against the capped timings; "
+                               "velocity PID against computed torque on the emulated arm")
+    dyn.add_argument("--no-tasks", action="store_true", help="skip tracking the shipped tasks' phases")
     sim = bench_sub.add_parser("sim", help="the emulated arm's MuJoCo step and each shipped "
                                "task's real-time factor")
     sim.add_argument("--steps", type=int, default=5000, help="MuJoCo steps per step-time figure")
@@ -131,7 +147,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
                 stop = stack.enter_context(stop_on_signals())
-                bus = DynamixelBus(BusConfig(args.port, baud=args.baud, configure=args.configure))
+                from bob_opt.hardware import control_table as ct
+
+                mode = ct.MODE_CURRENT if args.controller == "computed-torque" else ct.MODE_VELOCITY
+                bus = DynamixelBus(BusConfig(args.port, baud=args.baud, configure=args.configure,
+                                             joint_mode=mode))
                 stack.callback(bus.close)
                 progress(f"opening {args.port} at {args.baud} bit/s")
                 bus.open()
@@ -148,7 +168,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             else:
                 run = execute_plan(verified, args.port, args.baud, progress=progress,
                                    realtime=args.realtime, bus=bus, stop=stop,
-                                   margin=args.margin / 1000.0)
+                                   margin=args.margin / 1000.0, controller=args.controller)
         except BobError as exc:
             _write_failure(args.out, args.task, "rejected" if exc.exit_code in (2, 3) else "fault", exc)
             raise
@@ -227,6 +247,56 @@ def _cmd_meshes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_teach(args: argparse.Namespace) -> int:
+    import select
+
+    from bob_opt.control.teach import hold_weightless, task_fragment, waypoint
+    from bob_opt.hardware import control_table as ct
+    from bob_opt.hardware.bus import BusConfig, DynamixelBus
+    from bob_opt.model.arm_model import default_model
+    from bob_opt.model.dynamics import ArmDynamics
+
+    model = default_model()
+    tool = model.tool(args.tool).name
+    emu = None
+    with contextlib.ExitStack() as stack:
+        if args.port is None:
+            from bob_opt.emulator import EmulatorConfig
+            from bob_opt.emulator.process import EmulatorProcess
+
+            emu = stack.enter_context(EmulatorProcess(EmulatorConfig(baud=args.baud, realtime=True)))
+            port, clock = emu.port, emu.clock
+        else:
+            port, clock = args.port, None
+        bus = DynamixelBus(BusConfig(port, baud=args.baud, joint_mode=ct.MODE_CURRENT), model, clock=clock)
+        stack.callback(bus.close)
+        bus.open()
+        points: list[dict] = []
+        done = []
+        print("bob: the arm is weightless: move it by hand; Enter records a waypoint, q and Enter "
+              "ends", file=sys.stderr, flush=True)
+
+        def on_cycle(t, q):
+            if select.select([sys.stdin], [], [], 0)[0]:
+                line = sys.stdin.readline()
+                if not line or line.strip().lower() == "q":
+                    done.append(True)
+                else:
+                    points.append(waypoint(q, tool, model))
+                    w = points[-1]
+                    print(f"bob: waypoint {len(points)}: ({w['x']:.3f}, {w['y']:.3f}, {w['z']:.3f}) m, "
+                          f"pitch {w['pitch_deg']:.1f} deg", file=sys.stderr, flush=True)
+
+        try:
+            hold_weightless(bus, ArmDynamics(model, tool), lambda t, q: bool(done), on_cycle=on_cycle)
+        except KeyboardInterrupt:
+            pass
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(task_fragment(points, tool))
+    print(f"wrote {len(points)} waypoints into {args.out}")
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     import json
 
@@ -271,7 +341,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     model = default_model()
     out = args.out
     if args.format == "mjcf":
-        from bob_opt.emulator.mjcf import build_mjcf
+        from bob_opt.model.mjcf import build_mjcf
 
         scene = None
         if args.task is not None:
@@ -315,6 +385,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if not args.seconds > 0:
             raise InputError("--seconds", "must be > 0")
         bus_bench.run(seconds=args.seconds)
+    elif args.what == "dynamics":
+        from bob_opt.bench import dynamics_bench
+
+        dynamics_bench.run(tasks=not args.no_tasks)
     elif args.what == "sim":
         from bob_opt.bench import sim_bench
 
@@ -355,7 +429,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes,
-                "emulator": _cmd_emulator, "export": _cmd_export, "view": _cmd_view, "bench": _cmd_bench}
+                "emulator": _cmd_emulator, "export": _cmd_export, "view": _cmd_view,
+                "teach": _cmd_teach, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except BobError as exc:

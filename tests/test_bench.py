@@ -38,7 +38,7 @@ def test_bench_timing_writes_tables_and_plots(tmp_path):
     for name in ("results.csv", "summary.md", "jerk_vs_duration.png", "profiles_pick_and_place.png"):
         assert (tmp_path / name).stat().st_size > 0
     rows = (tmp_path / "results.csv").read_text().splitlines()
-    assert len(rows) == 1 + 6 * 6  # header, (4 shipped + 2 random) scenes x 6 methods
+    assert len(rows) == 1 + 6 * 7  # header, (4 shipped + 2 random) scenes x 7 methods
     assert "bob bench timing [" in err  # the progress bar
 
 

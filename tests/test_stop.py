@@ -209,7 +209,7 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
         delay = delays[0]
         out = tmp_path / f"run{runs}"
         last = len(delays) == 1
-        plots = () if last else ("--no-plots",)  # plots cost ~1 s: the last run makes them
+        plots = () if last else ("--no-plots", "--no-replay")  # ~2 s: the last run makes them
         proc = _bob_run(task, out, standalone.port, *plots)
         _wait_for(proc, "[1/" if delay > 0 else "opening")
         time.sleep(delay)
@@ -242,7 +242,7 @@ def test_a_lost_port_is_exit_4_one_line_and_a_report(tmp_path):
         out = tmp_path / f"out{attempt}"
         emu = StandaloneEmulator()
         try:
-            proc = _bob_run(task, out, emu.port, "--no-plots")
+            proc = _bob_run(task, out, emu.port, "--no-plots", "--no-replay")
             try:
                 _wait_for(proc, "[2/")
             except AssertionError:  # the run ended (faulted) before its second phase
@@ -271,7 +271,7 @@ def test_an_overloaded_servo_is_named_and_reported(tmp_path):
     emu = StandaloneEmulator("--overload", "13@0.5")
     try:
         time.sleep(1.0)  # overloaded before the run: found at start-up, nothing moves
-        proc = _bob_run(task, tmp_path / "out", emu.port)
+        proc = _bob_run(task, tmp_path / "out", emu.port, "--no-replay")
         _, err = proc.communicate(timeout=120)
         goals, _ = emu.registers()
     finally:

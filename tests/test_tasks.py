@@ -107,7 +107,8 @@ def _run(path, out_dir):
     import sys
 
     return subprocess.run([sys.executable, "-m", "bob_opt.cli", "run", str(path), "--out",
-                           str(out_dir)], capture_output=True, text=True, timeout=600)
+                           str(out_dir), "--no-plots", "--no-replay"], capture_output=True,
+                          text=True, timeout=600)
 
 
 def test_a_run_is_byte_identical_idle_and_under_load(tmp_path):

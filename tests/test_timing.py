@@ -76,7 +76,15 @@ def test_named_via_sets(name, method):
     if method in LIMITED:
         assert m.within_limits(tol=1e-6, jerk=(method != "toppra"))
         assert_within_limits(traj, LIMITS, dt=1e-3, jerk=(method != "toppra"))
-    if method != "toppra":
+    if method == "toppra-torque":  # the servos' velocity limit and torque bind it instead
+        from bob_opt.model.arm_model import default_model
+        from bob_opt.model.dynamics import ArmDynamics
+        from bob_opt.timing.limits import JointLimits
+        from bob_opt.timing.torque_retime import peak_load
+
+        assert motion_metrics(traj, JointLimits.servo()).within_limits(tol=1e-6, jerk=False)
+        assert peak_load(traj, ArmDynamics(default_model())) <= 1.0 + 1e-9
+    elif method != "toppra":
         assert m.max_acceleration_step < 1e-6  # C2: acceleration continuous
 
 

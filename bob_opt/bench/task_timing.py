@@ -31,12 +31,13 @@ from bob_opt.model.arm_model import default_model
 from bob_opt.planning.sequence import Phase
 from bob_opt.timing import JointLimits, motion_metrics
 from bob_opt.timing.heuristics import quintic_timing
+from bob_opt.timing.metrics import acceleration_steps, sent_jerk
 from bob_opt.timing.trajectory import hold
 
 TASKS_DIR = Path(__file__).resolve().parents[2] / "tasks"
 SHIPPED = ("pick_and_place", "drawing", "buzz_wire", "square")
 METHODS = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "quintic-scaled",
-           "toppra", "ruckig")
+           "toppra", "toppra-torque", "ruckig")
 RAW = ("quintic-linear", "quintic-velocity", "quintic-acceleration")
 
 
@@ -139,6 +140,9 @@ def evaluate(phases: list[Phase], method: str, with_clearance: bool = True) -> d
         "a_ratio": max(float(m.acceleration_ratio.max()) for m in metrics),
         "j_ratio": max(float(m.jerk_ratio.max()) for m in metrics),
         "acc_step": max(m.max_acceleration_step for m in metrics),
+        "acc_steps": sum(acceleration_steps(tr.pp.derivative(2)) for _, tr in timed),
+        "isj_sent": sum(sent_jerk(tr)[0] for _, tr in timed),
+        "peak_jerk_sent": max(sent_jerk(tr)[1] for _, tr in timed),
         "compute_ms": compute * 1e3,
         "phase_durations": [m.duration for m in metrics],
         "phase_isj": [m.integrated_squared_jerk for m in metrics],
@@ -240,7 +244,7 @@ def _execute(planned: list[dict], echo) -> None:
 
 COLUMNS = ("duration", "scaled_duration", "isj", "isj_at_toppra_duration", "peak_jerk", "peak_acc",
            "v_ratio", "a_ratio", "j_ratio", "min_clearance", "collisions", "compute_ms",
-           "tracking_rms_deg", "tracking_max_deg")
+           "tracking_rms_deg", "tracking_max_deg", "acc_steps", "isj_sent", "peak_jerk_sent")
 
 
 def _with_derived(row: dict) -> dict:
@@ -267,8 +271,9 @@ def _summary_table(planned: list[dict]) -> str:
         _with_derived(row)
     lines = ["| method | duration s (median / p95) | vs TOPP-RA (median) | duration scaled to limits s | "
              "ISJ rad²/s⁵ (median) | ISJ at TOPP-RA's duration (median) | peak jerk (median) | "
+             "ISJ of the 1 ms trajectory sent (median) | acceleration steps (total) | "
              "max a/limit (median) | min clearance mm (min) | collisions | compute ms (median) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for method in METHODS:
         vals = {c: np.array([r["results"][method].get(c, np.nan) for r in planned], dtype=float)
                 for c in COLUMNS}
@@ -280,6 +285,7 @@ def _summary_table(planned: list[dict]) -> str:
             f"| {np.median(ratio):.2f}x | {np.median(vals['scaled_duration']):.2f} "
             f"({np.median(scaled_ratio):.2f}x) | {np.median(vals['isj']):.3g} | "
             f"{np.median(vals['isj_at_toppra_duration']):.3g} | {np.median(vals['peak_jerk']):.3g} | "
+            f"{np.median(vals['isj_sent']):.3g} | {int(np.nansum(vals['acc_steps']))} | "
             f"{np.median(vals['a_ratio']):.2f} | {np.nanmin(vals['min_clearance']) * 1000:.1f} | "
             f"{int(np.nansum(vals['collisions']))} | {np.median(vals['compute_ms']):.1f} |")
     return "\n".join(lines) + "\n"
@@ -294,13 +300,16 @@ def _plots(out: Path, planned: list[dict]) -> None:
     fig, ax = plt.subplots(figsize=(8, 6))
     for k, method in enumerate(METHODS):
         d = [r["results"][method]["duration"] for r in planned]
-        j = [max(r["results"][method]["isj"], 1e-3) for r in planned]
-        ax.scatter(d, j, s=10, label=method, color=f"C{k}", alpha=0.7)
+        j = [max(r["results"][method].get("isj_sent", r["results"][method]["isj"]), 1e-3) for r in planned]
+        steps = sum(r["results"][method].get("acc_steps", 0) for r in planned)
+        label = method + (" (acceleration steps: jerk unbounded)" if steps else "")
+        ax.scatter(d, j, s=14 if steps else 10, label=label, alpha=0.7,
+                   facecolors="none" if steps else f"C{k}", edgecolors=f"C{k}")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("duration [s]")
-    ax.set_ylabel("integrated squared jerk [rad²/s⁵]")
-    ax.set_title("jerk against duration, one point per scene")
+    ax.set_ylabel("∫|jerk|² dt of the 1 ms trajectory sent [rad²/s⁵]")
+    ax.set_title("jerk against duration, one point per scene (hollow: steps, shown at 1 ms)")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     fig.tight_layout()

@@ -44,7 +44,7 @@ CYLINDER_SECTIONS = 24
 class Primitive(NamedTuple):
     """One convex piece of a generated mesh, in the mesh's own frame [m]: the meshes are
     exactly the union of their primitives, so a physics engine can collide those instead
-    (:mod:`bob_opt.emulator.mjcf`).
+    (:mod:`bob_opt.model.mjcf`).
 
     ``kind``: ``"box"`` (``a``, ``b`` its low and high corners), ``"cylinder"`` (``a``,
     ``b`` the centres of its ends, ``radius``), ``"sphere"`` (``a`` its centre,

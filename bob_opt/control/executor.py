@@ -138,7 +138,8 @@ class _Recorder:
 def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             gripper: Callable[[float], float] | None = None,
             position_mode: bool = False, stop: StopRequest | None = None,
-            monitor: Callable[[float, np.ndarray], None] | None = None) -> ExecutionRecord:
+            monitor: Callable[[float, np.ndarray], None] | None = None,
+            computed_torque=None) -> ExecutionRecord:
     """Run ``traj`` on ``bus`` (a :class:`~bob_opt.hardware.bus.DynamixelBus`).
 
     Args:
@@ -149,6 +150,10 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             :class:`Interrupted` raised.
         monitor: Called every cycle with (t [s], measured q [rad]) once the state is
             fresh; raises (e.g. :class:`CollisionRisk`) to stop the motion.
+        computed_torque: A :class:`~bob_opt.control.computed_torque.ComputedTorque`:
+            command Goal Current from it instead of the velocity PID (the joints must be
+            in current mode); the record's ``v_cmd`` is then the torque [N m]. Monitored
+            the same way; the stop holds the arm weightless (``bus.hold_currents``).
 
     Raises:
         TrackingError: start, path, goal or time tolerance broken, or the host stalled
@@ -157,7 +162,9 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
 
     Every way out of the motion -- these errors, KeyboardInterrupt, anything else --
     goes through ``bus.stop()`` (all goal velocities 0, read back), and the exception
-    carries the record up to the last cycle as ``record``.
+    carries the record up to the last cycle as ``record``. A computed-torque phase that
+    ends well leaves the arm held weightless at its end, for the next phase; the caller
+    stops the bus when the run is over.
     """
     cfg = config or ExecutorConfig()
     g = cfg.gains
@@ -180,6 +187,8 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
                 f"refusing to start: joint {worst + 1} is {start_err[worst]:+.3f} rad from the "
                 f"trajectory's first point (start tolerance {cfg.start_tolerance} rad)",
                 "start", worst + 1, float(start_err[worst]))
+        if computed_torque is not None:
+            bus.hold_currents = computed_torque.hold
         if hasattr(bus, "arm_watchdog"):
             bus.arm_watchdog()
         integral = np.zeros(n)
@@ -209,7 +218,13 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
                     "path", worst + 1, float(e[worst]))
             if monitor is not None and not state.stale:
                 monitor(t, state.q)
-            if position_mode:
+            if computed_torque is not None:
+                # On a stale state the feedback would act on old data: feedforward only.
+                q_m, v_m = (q_des, traj.velocity(t)) if state.stale else (state.q, state.v)
+                v_cmd = computed_torque.torque(q_m, v_m, q_des, traj.velocity(t), traj.acceleration(t),
+                                               None if state.stale else t)
+                bus.write_currents(computed_torque.currents(v_cmd))
+            elif position_mode:
                 v_cmd = v_ff
                 bus.write_positions(q_des)
             elif state.stale:
@@ -249,5 +264,8 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
         except KeyboardInterrupt:
             pass  # a second interrupt, during the stop: the stop went on; raise the first
         raise
-    bus.stop()
+    if computed_torque is not None:  # done: hold it weightless where it should be; the
+        bus.write_currents(computed_torque.hold(traj.position(duration)))  # run goes on
+    else:
+        bus.stop()
     return rec.build(duration, n, t0)

@@ -16,12 +16,14 @@ from typing import Callable
 
 import numpy as np
 
-from bob_opt.errors import BobError, ExecutionError, Interrupted
+from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted
 
 #: A grasp whose fingers end closer than this [m] closed on nothing.
 EMPTY_GRASP = 0.002
 #: [s] on the emulated arm's clock after the last phase, before the physics is read.
 SETTLE = 0.5
+#: The joint controllers ``execute_plan`` and ``bob run --controller`` offer.
+CONTROLLERS = ("velocity-pid", "computed-torque")
 
 
 @dataclass
@@ -106,7 +108,7 @@ def _monitor(phase, traj, check, margin: float):
 def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                  progress: Callable[[str], None] = lambda s: None, emulator_config=None,
                  realtime: bool = False, bus=None, configure: bool = False,
-                 margin: float = 0.001, stop=None) -> Run:
+                 margin: float = 0.001, stop=None, controller: str = "velocity-pid") -> Run:
     """Run the phases of ``verified`` (a :class:`~bob_opt.verify.plan.VerifiedPlan`) on
     ``bus`` (an open bus, left open), else on the real arm at ``port``, else on the
     emulated arm (started here; in simulated time unless ``realtime``). SIGINT and
@@ -115,6 +117,10 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
     Args:
         configure: Write servo settings that do not match the model (real arm).
         margin: The clearance monitor's margin [m].
+        controller: ``"velocity-pid"`` (the joints in velocity mode) or
+            ``"computed-torque"`` (current mode; :mod:`bob_opt.control.computed_torque`
+            with each phase's dynamics, the held object included). An open ``bus`` must
+            already be in the matching mode.
         stop: A :class:`~bob_opt.control.stop.StopRequest` the caller's signal handlers
             set; None: SIGINT and SIGTERM are handled here while the arm moves.
     """
@@ -122,8 +128,14 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
     from bob_opt.control.stop import stop_on_signals
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
+    from bob_opt.hardware import control_table as ct
+
+    if controller not in CONTROLLERS:
+        raise InputError("controller", f"unknown controller {controller!r}; expected one of "
+                                       f"{', '.join(CONTROLLERS)}")
     plan = verified.plan
     model = plan.model
+    joint_mode = ct.MODE_CURRENT if controller == "computed-torque" else ct.MODE_VELOCITY
     emu = None
     own_bus = bus is None
     records, faults, grasps, monitors, observed = [], [], [], [], []
@@ -144,10 +156,11 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                         scene=plan.scene.spec())
                     emu = EmulatorProcess(config)
                     clock_kind = "real" if config.realtime else "simulated"
-                    bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003), model,
-                                       clock=emu.clock)
+                    bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003,
+                                                 joint_mode=joint_mode), model, clock=emu.clock)
                 else:
-                    bus = DynamixelBus(BusConfig(port, baud=baud, configure=configure), model)
+                    bus = DynamixelBus(BusConfig(port, baud=baud, configure=configure,
+                                                 joint_mode=joint_mode), model)
                 progress(f"opening {bus.config.port} at {baud} bit/s ({clock_kind} time)")
                 bus.open()
             elif type(bus.clock).__name__ == "SimulatedClock":
@@ -158,6 +171,9 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
             if err > 0.05:
                 raise ExecutionError(f"the arm is {err:.3f} rad from the planned start; re-plan "
                                      f"from its current position")
+            if joint_mode == ct.MODE_CURRENT:  # hold it weightless from the first cycle on
+                bus.hold_currents = _controller(plan, plan.phases[0]).hold
+                bus.write_currents(bus.hold_currents(state.q))
             bus.write_gripper(plan.phases[0].gripper)
             t_begin, wall_begin = clock.now(), time.perf_counter()
             trajectories = verified.timed.trajectories
@@ -169,7 +185,8 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                 monitor = _monitor(ph, traj, check, margin)
                 try:
                     rec = execute(bus, traj, gripper=gripper_schedule(ph, traj), stop=stop,
-                                  monitor=monitor)
+                                  monitor=monitor, computed_torque=(_controller(plan, ph) if
+                                                                    joint_mode == ct.MODE_CURRENT else None))
                 except ExecutionError as exc:
                     fault_phase = (k + 1, ph.name)
                     if exc.record is not None:
@@ -188,7 +205,11 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                     except ExecutionError:
                         fault_phase = (k + 1, ph.name)
                         raise
+            if joint_mode == ct.MODE_CURRENT:
+                bus.stop()  # from the weightless hold to rest, in velocity mode
         except Interrupted as exc:
+            if bus is not None and bus.is_open and bus.joint_mode == ct.MODE_CURRENT:
+                bus.stop()  # between phases: still held weightless
             faults.append(str(exc))
             status = "interrupted"
         except KeyboardInterrupt:  # outside the loop: no handler was installed yet, or any more
@@ -215,6 +236,13 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                 emu.close()
     return Run(verified, records, faults, status, True, clock_kind, motion_time, wall_time,
                fault_phase, grasps, monitors, observed if emu is not None else None, physics)
+
+
+def _controller(plan, phase):
+    from bob_opt.control.computed_torque import ComputedTorque
+    from bob_opt.model.dynamics import for_phase
+
+    return ComputedTorque(for_phase(plan.model, plan.tool, phase))
 
 
 def _check_grasp(bus, phase) -> dict:

@@ -88,10 +88,13 @@ class EmulatedArm:
             torque[k] = s.torque_on
             if torque[k]:
                 u[k] = s.pwm(q[k] / rad_per_tick + zero, v[k] / per_unit, dt) / PWM_MAX
-                if s.get("operating_mode") == ct.MODE_CURRENT_POSITION:
+                mode = s.get("operating_mode")
+                if mode == ct.MODE_CURRENT_POSITION:
                     current = min(s.get("current_limit"), abs(s.get("goal_current")))
                     limit[k] = current * self._amps_per_unit * self._kt
-        self.physics.step(dt, u, torque, limit)
+                elif mode == ct.MODE_CURRENT:
+                    limit[k] = s.get("current_limit") * self._amps_per_unit * self._kt
+        self.physics.step(dt, u, torque, limit, now)
         self.steps += 1
         q, v = self.physics.q.tolist(), self.physics.v.tolist()
         tau = self.physics.motor_torque
@@ -126,7 +129,8 @@ class EmulatedArm:
         ``("vanish", after)``, ``("drop_rate", p)``, ``("crc_rate", p)``; the world:
         ``("physics",)`` (the objects' poses, where the pen touched the board, the buzzer
         loop against the wire: observations only), ``("set_q", q)``,
-        ``("set_register", id, name, value)``.
+        ``("set_register", id, name, value)``, ``("push", force [N] (3,), after [s], for [s])``
+        (a hand on the tip).
         """
         kind = cmd[0]
         if kind == "state":
@@ -158,6 +162,9 @@ class EmulatedArm:
             self.crc_rate = float(cmd[1])
         elif kind == "set_q":
             self.physics.set_joints(cmd[1])
+        elif kind == "push":  # (force (3,) [N] in the base frame, after [s], for [s]): a hand
+            start = self.sim_time + float(cmd[2])
+            self.physics.push(cmd[1], start, start + float(cmd[3]))
         elif kind == "set_register":  # (id, name, value): as a technician would, with a tool
             self.servos[cmd[1]].set(cmd[2], cmd[3])
         else:

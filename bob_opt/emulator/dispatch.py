@@ -166,7 +166,7 @@ class Dispatcher:
                 if i in servos:
                     s = servos[i]
                     s.last_packet = now
-                    if s.write(addr, data) == 0 and length == 4:
+                    if s.write(addr, data) == 0 and length in (1, 2, 4):
                         values[i] = p.from_le(data, signed=True)
             self.arm.sync_writes.append((now, addr, length, values))
             return []

@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from bob_opt.collision import geometry
-from bob_opt.emulator import mjcf
+from bob_opt.model import mjcf
 from bob_opt.model.arm_model import ArmModel
 
 PWM_MAX = 885
@@ -79,6 +79,7 @@ class ArmPhysics:
         self.q = np.zeros(5)
         self.v = np.zeros(5)
         self.motor_torque = [0.0] * 5
+        self._push = None
         self.data.qpos[self._qadr] = np.asarray(q0, dtype=float)[:4]
         if drive is not None:
             lo, hi = self.mj.jnt_range[self.mj.joint(drive).id]
@@ -128,12 +129,25 @@ class ArmPhysics:
 
     # ------------------------------------------------------------------ stepping
 
-    def step(self, dt: float, u, torque_on, torque_limit=None) -> None:
+    def push(self, force, start: float, end: float) -> None:
+        """Push the tip with ``force`` (3,) [N, base frame] from emulator time ``start``
+        to ``end`` [s] (a hand, for teaching)."""
+        self._push = (np.asarray(force, dtype=float), float(start), float(end))
+
+    def step(self, dt: float, u, torque_on, torque_limit=None, now: float | None = None) -> None:
         """Advance by ``dt`` [s] (whole MuJoCo steps) with PWM fractions ``u`` (5,);
         torque-off motors are free but for their gear trains' friction; ``torque_limit``
-        (5,) [N m] caps each motor (a servo's current limit), or None."""
+        (5,) [N m] caps each motor (a servo's current limit), or None. ``now``: the
+        emulator's time, for a push."""
         stall, no_load = self.stall_torque, self.no_load_speed
         d, mj = self.data, self.mj
+        d.qfrc_applied[:] = 0.0
+        if self._push is not None and now is not None:
+            force, start, end = self._push
+            if start <= now < end:  # the force at the tip, as joint torques
+                site = self.mj.site("tip").id
+                self._mj.mj_applyFT(mj, d, force, np.zeros(3), d.site_xpos[site],
+                                    int(self.mj.site_bodyid[site]), d.qfrc_applied)
         v = self.v
         for k in range(5):
             on = bool(torque_on[k])

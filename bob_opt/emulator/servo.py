@@ -4,12 +4,13 @@ that turn a goal into PWM.
 * **Control table** (:mod:`bob_opt.hardware.control_table`): EEPROM items refused while
   torque is on, read-only items refused, range and limit checks as the e-Manual lists
   them, torque refused while a hardware error is latched.
-* **Loops**, with the control table's gains and units:
+* **Loops**, with the control table's gains and units (current mode: the PWM that gives
+  Goal Current, within Current Limit, at the present speed):
   velocity mode -- a PI on velocity units (KvP / 128, KvI / 65536 per firmware tick);
   (current-based) position mode -- a PID on ticks (KpP / 128, KpI / 65536, KpD / 16)
   behind the trapezoidal profile of Profile Velocity and Profile Acceleration.
-* **Bus Watchdog**: goal velocity 0 and the register at 255 once the bus has been quiet
-  for longer than its setting while torque is on.
+* **Bus Watchdog**: goal velocity 0 (in current mode goal current 0) and the register at
+  255 once the bus has been quiet for longer than its setting while torque is on.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from bob_opt.hardware import control_table as ct
 from bob_opt.hardware import protocol as p
 from bob_opt.model.arm_model import ServoUnits
 
+#: Full PWM (the register's unit): 885 = 100 % of the supply.
+PWM_FULL = 885
 #: Velocity-loop integration rate of the emulated firmware [1/s].
 FIRMWARE_TICKS_PER_S = 8000.0
 
@@ -153,6 +156,8 @@ class Servo:
         wd = self.get("bus_watchdog")
         if 0 < wd < 255 and self.torque_on and now - self.last_packet > wd * ct.WATCHDOG_UNIT:
             self.set("goal_velocity", 0)
+            if self.get("operating_mode") == ct.MODE_CURRENT:
+                self.set("goal_current", 0)  # it stops driving
             self.set("bus_watchdog", 255)
 
     def pwm(self, position_ticks: float, velocity_units: float, dt: float) -> float:
@@ -176,6 +181,15 @@ class Servo:
             out = (self.get("position_p_gain") / 128.0 * err
                    + self.get("position_i_gain") / 65536.0 * self.integral
                    - self.get("position_d_gain") / 16.0 * velocity_units)
+        elif mode == ct.MODE_CURRENT:
+            # The current loop: the PWM that makes the motor give Goal Current (within
+            # Current Limit) at the present speed, as far as the supply allows.
+            amps = self.get("goal_current") * self.units.current_unit_ma / 1000.0
+            cap = self.get("current_limit") * self.units.current_unit_ma / 1000.0
+            amps = max(-cap, min(cap, amps))
+            speed = velocity_units * self.units.rad_s_per_velocity_unit
+            u = amps * self.units.torque_constant / self.units.stall_torque + speed / self.units.no_load_speed
+            out = u * PWM_FULL
         else:
             out = 0.0
         return max(-limit, min(limit, out))

@@ -78,6 +78,15 @@ class DynamixelBus:
         self._write = self._sdk.GroupSyncWrite(self.port, self.packet, A["goal_velocity"], 4)
         self._write_pos = self._sdk.GroupSyncWrite(self.port, self.packet, A["goal_position"], 4)
         self._write_gripper = self._sdk.GroupSyncWrite(self.port, self.packet, A["goal_position"], 4)
+        self._write_cur = self._sdk.GroupSyncWrite(self.port, self.packet, A["goal_current"], 2)
+        self._write_torque = self._sdk.GroupSyncWrite(self.port, self.packet, A["torque_enable"], 1)
+        self._write_mode = self._sdk.GroupSyncWrite(self.port, self.packet, A["operating_mode"], 1)
+        #: The joints' operating mode now (a stop in current mode leaves them in velocity).
+        self.joint_mode = config.joint_mode
+        self.current_limit_units = self.units.current_units_from_amps(self.units.stall_current)
+        #: Current mode: the joint currents [A] (4,) that hold the arm at q, written by
+        #: stop() -- the controller's gravity and friction feedforward; None: zero.
+        self.hold_currents = None
         self.velocity_limit_units = int(self.units.velocity_units_from_rad_s(
             self.model.velocity_limit.min()))
         g = self.model.gripper
@@ -246,10 +255,11 @@ class DynamixelBus:
                                     f"(Hardware Error Status {value:#04x}); stopped the arm",
                                     dxl_id, value, names)
 
-    def _sync_write(self, group, ids, values: list[int], what: str) -> None:
-        """One sync write of a 4-byte item to ``ids`` (``values`` in servo units)."""
+    def _sync_write(self, group, ids, values: list[int], what: str, size: int = 4) -> None:
+        """One sync write of a ``size``-byte item to ``ids`` (``values`` in servo units)."""
+        mask = (1 << (8 * size)) - 1
         for dxl_id, u in zip(ids, values):
-            data = list((u & 0xFFFFFFFF).to_bytes(4, "little"))
+            data = list((u & mask).to_bytes(size, "little"))
             if not group.changeParam(dxl_id, data):
                 group.addParam(dxl_id, data)
         result = self._io(group.txPacket)
@@ -269,6 +279,15 @@ class DynamixelBus:
         """Goal Position [rad] for the four joints in one sync write (position mode)."""
         ticks = self.units.ticks_from_rad(np.asarray(q, float)).tolist()
         self._sync_write(self._write_pos, self.joint_ids, ticks, "goal positions")
+
+    def write_currents(self, amps) -> None:
+        """Goal Current [A] for the four joints, in one sync write (current mode),
+        within the stall current."""
+        per_unit = self.units.current_unit_ma / 1000.0
+        limit = self.current_limit_units
+        units = [max(-limit, min(limit, round(value / per_unit)))
+                 for value in np.asarray(amps, dtype=float).tolist()]
+        self._sync_write(self._write_cur, self.joint_ids, units, "goal currents", size=2)
 
     def write_gripper(self, position: float) -> None:
         """Goal Position [rad] of the gripper servo, kept within its open/closed range:
@@ -294,8 +313,12 @@ class DynamixelBus:
 
         Clears the SDK's busy flag (set by a transaction that was cut short, e.g. by an
         exception inside a reply wait), writes zero goal velocity twice (in position
-        mode: the last good position), reads each joint's Goal Velocity back and
-        leaves torque on. Never raises for a failed step; a KeyboardInterrupt that
+        mode: the last good position), reads each joint's Goal Velocity back and leaves
+        torque on. In current mode it first writes ``hold_currents`` of the last good
+        position (the arm weightless, pushed no further), then puts the joints in velocity
+        mode -- torque off, Operating Mode, Goal Velocity 0, torque on, each one sync write
+        for all four, well under a millisecond at 1 Mbps -- and goes on as there: the
+        servos' own velocity loops brake the arm to rest. Never raises for a failed step; a KeyboardInterrupt that
         arrives meanwhile (a second Ctrl-C) is held until every step has been tried,
         then raised."""
         interrupted = False
@@ -314,9 +337,26 @@ class DynamixelBus:
                 pass
             return False
 
-        velocity_mode = self.config.joint_mode == ct.MODE_VELOCITY
+        n = len(self.joint_ids)
+        if self.joint_mode == ct.MODE_CURRENT:
+            def float_arm():
+                hold, last = self.hold_currents, self._last_good
+                self.write_currents(hold(last.q) if hold is not None and last is not None else np.zeros(n))
+
+            def to_velocity_mode():
+                ids = self.joint_ids
+                self._sync_write(self._write_torque, ids, [0] * n, "torque off", size=1)
+                self._sync_write(self._write_mode, ids, [ct.MODE_VELOCITY] * n, "velocity mode", size=1)
+                self._sync_write(self._write, ids, [0] * n, "goal velocities")
+                self._sync_write(self._write_torque, ids, [1] * n, "torque on", size=1)
+                self.joint_mode = ct.MODE_VELOCITY
+
+            attempt(float_arm)
+            if not attempt(to_velocity_mode):
+                attempt(to_velocity_mode)
+        velocity_mode = self.joint_mode == ct.MODE_VELOCITY
         if velocity_mode:
-            rest = lambda: self.write_velocities(np.zeros(len(self.joint_ids)))  # noqa: E731
+            rest = lambda: self.write_velocities(np.zeros(n))  # noqa: E731
         else:
             rest = lambda: self._last_good is not None and self.write_positions(self._last_good.q)  # noqa: E731
         writes = sum(attempt(rest) for _ in range(2))

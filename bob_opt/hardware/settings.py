@@ -115,6 +115,11 @@ def start_servos(bus) -> None:
             bus.write_register(dxl_id, name, value, f"set {name.replace('_', ' ')}")
             bus.settings_written.append((dxl_id, name, value))
     bus.arm_watchdog({i: found[i]["bus_watchdog"] for i in bus.ids})
+    current_mode = bus.config.joint_mode == ct.MODE_CURRENT
     for dxl_id in bus.ids:
         if not found[dxl_id]["torque_enable"]:
+            if current_mode and dxl_id != bus.gripper_id:
+                # Goal Current stands at its default (up to the Current Limit): torque on
+                # with it would slam the joint. The controller takes over from zero.
+                bus.write_register(dxl_id, "goal_current", 0, "goal current 0 before torque on")
             bus.write_register(dxl_id, "torque_enable", 1, "torque on")

@@ -32,7 +32,8 @@ class Plan:
         figures: Task figures for the report. tolerances: The task's own Tolerance s.
         final_poses: Where each object should be at the end (4x4, base frame), and
             ``final_supports`` on what. A phase that ends with an object in the gripper
-            says which, and where relative to the tip: ``phase.info["held"]``.
+            says which, and where relative to the tip: ``phase.info["held"]``, and
+            its mass with the same pose, ``phase.info["payload"]`` (for its dynamics).
     """
 
     scene: Scene
@@ -136,7 +137,7 @@ class _Builder:
         self._add(step, k)
         if self.state.held is not None and not isinstance(step, (st.Pick, st.Place)):
             for phase in self.seq.phases[first:]:
-                phase.info["held"] = (self.state.held, self.state.tip_to_held.copy())
+                _hold(phase, self.scene.objects[self.state.held], self.state.tip_to_held)
 
     def _add(self, step, k: int) -> None:
         seq = self.seq
@@ -205,7 +206,7 @@ class _Builder:
                  event=("grasp", obj.width, obj.mass))
         seq.line(f"{label}lift", lift, above, step.pitch)
         for phase in seq.phases[-2:]:  # in the fingers at the end of the grip and the lift
-            phase.info["held"] = (obj.name, state.tip_to_held.copy())
+            _hold(phase, obj, state.tip_to_held)
         self.pick = step
 
     def _place(self, step: st.Place, k: int) -> None:
@@ -225,12 +226,12 @@ class _Builder:
         tip = _tip_for_object(seat, state.tip_to_held[:3, 3], pitch)
         above = tip + [0, 0, obj.above + approach]
         self._check_reach(label, f"{obj.name} over {dst.name!r}", [above, tip], pitch)
-        held = (obj.name, state.tip_to_held.copy())
+        held = state.tip_to_held.copy()
         seq.move(f"{label}transfer to above {dst.name}", self.world(True), above, pitch)
         land = self.world(True, [(obj.name, dst.name)])
         seq.line(f"{label}descend", land, tip, pitch)
         for phase in seq.phases[-2:]:
-            phase.info["held"] = held
+            _hold(phase, obj, held)
         seq.hold(f"{label}open the gripper", land, self.model.gripper.open_position,
                  event=("release",))
         state.poses[obj.name] = forward_kinematics(seq.q, scene.tool, self.model) @ state.tip_to_held
@@ -267,3 +268,9 @@ def _tip_for_object(centre: np.ndarray, object_in_tip: np.ndarray, pitch: float)
     cz, sz = math.cos(yaw), math.sin(yaw)
     Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
     return centre - Rz @ Ry @ object_in_tip
+
+
+def _hold(phase, obj, tip_to_held) -> None:
+    """Mark ``phase`` as ending with ``obj`` in the gripper at ``tip_to_held``."""
+    phase.info["held"] = (obj.name, np.array(tip_to_held, dtype=float))
+    phase.info["payload"] = (float(obj.mass), np.array(tip_to_held, dtype=float))

@@ -21,6 +21,7 @@ METHODS = (
     "quintic-acceleration",
     "quintic-scaled",
     "toppra",
+    "toppra-torque",
     "ruckig",
 )
 
@@ -31,13 +32,20 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -
     ``quintic-*`` are the BOB report's heuristics as they are (limits not enforced);
     ``quintic-scaled`` is the acceleration heuristic scaled to just meet the velocity,
     acceleration and jerk limits; ``toppra`` is time-optimal under velocity and
-    acceleration limits; ``ruckig`` adds the jerk limit.
+    acceleration limits; ``toppra-torque`` is time-optimal under the servos' speed-torque
+    line (:mod:`~bob_opt.timing.torque_retime`); ``ruckig`` adds the jerk limit.
     """
     limits = limits or JointLimits.from_model()
     if method == "toppra":
         from bob_opt.timing.toppra_retime import toppra_retime
 
         return toppra_retime(vias, limits)
+    if method == "toppra-torque":  # the bare arm with the standard tool; per phase, see time_plan
+        from bob_opt.model.arm_model import default_model
+        from bob_opt.model.dynamics import ArmDynamics
+        from bob_opt.timing.torque_retime import toppra_torque_retime
+
+        return toppra_torque_retime(vias, ArmDynamics(default_model()))
     if method == "ruckig":
         from bob_opt.timing.ruckig_retime import ruckig_retime
 

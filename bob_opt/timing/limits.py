@@ -40,3 +40,12 @@ class JointLimits:
         model = model or default_model()
         return cls(model.timing_velocity * scale, model.acceleration_limit * scale,
                    model.jerk_limit * scale)
+
+    @classmethod
+    def servo(cls, model: ArmModel | None = None) -> "JointLimits":
+        """What bounds a torque-limited timing kinematically: each servo's own velocity
+        limit; acceleration and jerk are left to the torque (bounds far above them)."""
+        model = model or default_model()
+        n = model.n_joints
+        velocity = np.array([j.velocity_limit for j in model.joints], dtype=float)
+        return cls(velocity, np.full(n, 1e4), np.full(n, 1e7))

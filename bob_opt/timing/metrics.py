@@ -101,6 +101,33 @@ def acceleration_step(pp_acc: PPoly) -> float:
     return float(np.abs(start[1:] - end[:-1]).max())
 
 
+def acceleration_steps(pp_acc: PPoly, tol: float = 1e-6) -> int:
+    """How many interior breakpoints the acceleration jumps at (by more than ``tol``
+    rad/s^2 on some joint): where the jerk is a Dirac, unbounded."""
+    c, h = pp_acc.c, np.diff(pp_acc.x)
+    if h.size < 2:
+        return 0
+    end = np.zeros((h.size, c.shape[2]))
+    for coeff in c:
+        end = end * h[:, None] + coeff
+    return int((np.abs(c[-1][1:] - end[:-1]).max(axis=1) > tol).sum())
+
+
+def sent_jerk(traj: Trajectory, dt: float = 1e-3) -> tuple[float, float]:
+    """The jerk of what the servos are sent: the trajectory sampled every ``dt`` [s],
+    jerk by differences of the sampled acceleration. (integral of |jerk|^2 dt
+    [rad^2/s^5], peak |jerk| [rad/s^3]) -- the same for every method; an acceleration
+    step of size a counts as a / dt for one sample, so it grows without bound as dt
+    shrinks, as the step's true jerk is unbounded."""
+    from bob_opt.timing.trajectory import sample_times
+
+    t = sample_times(traj.duration, dt)
+    if len(t) < 2:
+        return 0.0, 0.0
+    j = np.diff(traj.acceleration(t), axis=0) / np.diff(t)[:, None]
+    return float((j**2).sum(axis=1) @ np.diff(t)), float(np.abs(j).max())
+
+
 def motion_metrics(traj: Trajectory, limits: JointLimits) -> MotionMetrics:
     """Duration, peaks, limit ratios, integrated squared jerk and via deviation."""
     d1, d2, d3 = (traj.pp.derivative(k) for k in (1, 2, 3))

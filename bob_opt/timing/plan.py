@@ -49,12 +49,23 @@ def moves(phase) -> bool:
     return phase.kind != "hold" and np.abs(np.diff(phase.vias, axis=0)).max(initial=0.0) >= 1e-9
 
 
-def time_phase(phase, method: str, limits: JointLimits, raw: bool = False) -> Trajectory:
+def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model=None,
+               tool: str | None = None) -> Trajectory:
     """A phase's trajectory by ``method``. The quintic heuristics are scaled to the
     limits, as ``bob run`` executes them, unless ``raw`` (for comparing them as the BOB
-    report used them). A phase that does not move is a hold."""
+    report used them). A phase that does not move is a hold. ``toppra-torque`` times it
+    to the torque of ``model``'s servos with ``tool`` (default: the phase world's) and
+    the phase's payload."""
     if not moves(phase):
         return hold(phase.vias[0], phase.duration if phase.kind == "hold" else STILL)
+    if method == "toppra-torque":
+        from bob_opt.model.arm_model import default_model
+        from bob_opt.model.dynamics import for_phase
+        from bob_opt.timing.torque_retime import toppra_torque_retime
+
+        model = model or default_model()
+        tool = tool or phase.world.tool.name
+        return toppra_torque_retime(phase.vias, for_phase(model, tool, phase), JointLimits.servo(model))
     if method.startswith("quintic-") and method != "quintic-scaled":
         return quintic_timing(phase.vias, method[len("quintic-"):], limits, scale_to_limits=not raw)
     from bob_opt.timing import time_path
@@ -69,9 +80,11 @@ def time_plan(plan, method: str = "toppra", limits: JointLimits | None = None) -
     if method not in METHODS:
         raise InputError("timing", f"unknown timing method {method!r}; expected one of "
                                    f"{', '.join(METHODS)}")
-    limits = limits or JointLimits.from_model(plan.model)
+    if limits is None:
+        limits = JointLimits.servo(plan.model) if method == "toppra-torque" else JointLimits.from_model(plan.model)
     t0 = time.perf_counter()
-    trajectories = [time_phase(ph, method, limits) for ph in plan.phases]
+    trajectories = [time_phase(ph, method, limits, model=plan.model, tool=plan.tool)
+                    for ph in plan.phases]
     return TimedPlan(plan, method, trajectories, limits, time.perf_counter() - t0)
 
 

@@ -30,6 +30,7 @@ class Verification:
     metrics: MotionMetrics
     swept: SweptResult | None
     problems: tuple[str, ...]
+    peak_load: float | None = None  # the largest needed / available torque, if checked
 
     @property
     def ok(self) -> bool:
@@ -38,8 +39,10 @@ class Verification:
 
 def verify_trajectory(traj: Trajectory, model: ArmModel, limits: JointLimits,
                       world: CollisionWorld | None, loop_angle=None, dt: float = 1e-3,
-                      resolution: float = 1e-3) -> Verification:
-    """Check ``traj`` against the limits and, when ``world`` is given, for collisions.
+                      resolution: float = 1e-3, dynamics=None) -> Verification:
+    """Check ``traj`` against the limits, when ``dynamics`` is given (an
+    :class:`~bob_opt.model.dynamics.ArmDynamics`) against the torque the servos have at
+    each sample's speed, and when ``world`` is given, for collisions.
 
     Args:
         loop_angle: The buzzer loop angle [rad] as a vectorised function of time, for
@@ -57,6 +60,18 @@ def verify_trajectory(traj: Trajectory, model: ArmModel, limits: JointLimits,
         if ratio.max() > 1.0 + _TOL:
             j = int(np.argmax(ratio))
             problems.append(f"joint {j + 1} {name} reaches {ratio[j]:.2f} x its limit")
+    peak_load = None
+    if dynamics is not None and traj.duration > 0:
+        s = traj.sample(t)
+        need = dynamics.torque(s.position, s.velocity, s.acceleration)
+        avail = dynamics.available(s.velocity)
+        load = np.abs(need) / np.maximum(avail, 1e-12)
+        peak_load = float(load.max())
+        if peak_load > 1.0 + _TOL:
+            k, j = np.unravel_index(np.argmax(load), load.shape)
+            problems.append(f"joint {j + 1} needs {abs(need[k, j]):.2f} N m at t = {t[k]:.3f} s, "
+                            f"more than the {avail[k, j]:.2f} N m its servo has at "
+                            f"{abs(s.velocity[k, j]):.2f} rad/s ({dynamics.margin:.0%} of its line)")
     swept = None
     if world is not None:
         path = q
@@ -67,4 +82,4 @@ def verify_trajectory(traj: Trajectory, model: ArmModel, limits: JointLimits,
             k = int(swept.contact_index)
             problems.append(f"collision: {swept.contact_pair[0]} meets {swept.contact_pair[1]} "
                             f"at t = {t[min(k, len(t) - 1)]:.3f} s")
-    return Verification(m, swept, tuple(problems))
+    return Verification(m, swept, tuple(problems), peak_load)

@@ -95,9 +95,11 @@ def _inertial(mass) -> str:
             f'fullinertia="{_v([ixx, iyy, izz, ixy, ixz, iyz])}"/>')
 
 
-def build_mjcf(model: ArmModel, scene: dict | None = None) -> str:
+def build_mjcf(model: ArmModel, scene: dict | None = None, payload=None) -> str:
     """The MJCF XML of the arm with ``scene`` (a :meth:`bob_opt.scene.scene.Scene.spec`);
-    without one, the standard tool over the bare table."""
+    without one, the standard tool over the bare table. ``payload``: (mass [kg], position
+    [m] in the tip frame) of a held object fixed to the tip, for inverse dynamics (a
+    25 mm cube's inertia)."""
     scene = scene or {"tool": "standard", "obstacles": [{"name": "table", "pose": np.eye(4).tolist(),
                       "primitives": _prims(geometry.table())}], "objects": []}
     tool = model.tool(scene["tool"])
@@ -195,6 +197,12 @@ def build_mjcf(model: ArmModel, scene: dict | None = None) -> str:
         lines += geoms(_prims(parts["loop"]), tip, "robot", "buzzer_loop")
         lines.append('</body>')
     lines.append(f'<site name="tip" pos="{_v(tip - o4)}" size="0.002"/>')  # on link4
+    if payload is not None and payload[0] > 0:
+        mass, at = float(payload[0]), F[f"{tool.name}_tip"][:3, :3] @ np.asarray(payload[1], dtype=float)
+        inertia = mass * 0.025**2 / 6.0
+        lines += [f'<body name="payload" pos="{_v(tip + at - o4)}">',
+                  f'<inertial pos="0 0 0" mass="{mass:.9g}" diaginertia="{_v([inertia] * 3)}"/>',
+                  '</body>']
     lines += ['</body>'] * 4
     for obj in scene["objects"]:
         T = np.asarray(obj["pose"], dtype=float)
