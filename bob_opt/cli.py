@@ -16,6 +16,7 @@ log = logging.getLogger("bob_opt")
 
 
 def _parser() -> argparse.ArgumentParser:
+    from bob_opt.control.run import CONTROLLERS
     parser = argparse.ArgumentParser(prog="bob", description="bob_opt motion stack for the "
                                      "OpenMANIPULATOR-X")
     parser.add_argument("-v", "--verbose", action="store_true", help="log details")
@@ -54,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("--plan-only", action="store_true",
                       help="with a task file: plan it and show the plan (the default for a task)")
     view.add_argument("--port", type=int, default=8080, help="local port (default 8080)")
-    run.add_argument("--controller", default="velocity-pid", choices=("velocity-pid", "computed-torque"),
+    run.add_argument("--controller", default="velocity-pid", choices=CONTROLLERS,
                      help="velocity-pid (velocity mode, the default) or computed-torque (current "
                      "mode: inverse dynamics with gravity and friction, PID on the error)")
     run.add_argument("--margin", type=float, default=1.0, help="stop the arm when its measured "
@@ -147,11 +148,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
                 stop = stack.enter_context(stop_on_signals())
-                from bob_opt.hardware import control_table as ct
+                from bob_opt.control.run import joint_mode
 
-                mode = ct.MODE_CURRENT if args.controller == "computed-torque" else ct.MODE_VELOCITY
                 bus = DynamixelBus(BusConfig(args.port, baud=args.baud, configure=args.configure,
-                                             joint_mode=mode))
+                                             joint_mode=joint_mode(args.controller)))
                 stack.callback(bus.close)
                 progress(f"opening {args.port} at {args.baud} bit/s")
                 bus.open()

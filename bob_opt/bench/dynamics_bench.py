@@ -16,6 +16,7 @@ import numpy as np
 from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
 from bob_opt.control import ExecutorConfig, execute
 from bob_opt.control.computed_torque import ComputedTorque
+from bob_opt.control.run import CONTROLLERS, joint_mode
 from bob_opt.emulator import EmulatorConfig
 from bob_opt.emulator.process import EmulatorProcess
 from bob_opt.errors import BobError
@@ -27,7 +28,6 @@ from bob_opt.tasks.task import load_task
 from bob_opt.timing import time_path
 from bob_opt.timing.plan import moves
 
-CONTROLLERS = ("velocity-pid", "computed-torque")
 
 
 def hard_cases(model=None) -> dict:
@@ -46,7 +46,7 @@ def hard_cases(model=None) -> dict:
 
 def track(traj, controller: str, dynamics=None, config: ExecutorConfig | None = None) -> dict:
     """Run ``traj`` on a fresh emulated arm in simulated time; its tracking figures."""
-    mode = ct.MODE_CURRENT if controller == "computed-torque" else ct.MODE_VELOCITY
+    mode = joint_mode(controller)
     q0 = tuple(traj.position(0.0))
     with EmulatorProcess(EmulatorConfig(q0=q0)) as emu:
         bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode), clock=emu.clock).open()

@@ -67,5 +67,4 @@ class ComputedTorque:
 
     def hold(self, q) -> np.ndarray:
         """The currents [A] that hold the arm weightless at ``q``."""
-        zero = np.zeros(4)
-        return self.currents(self.dyn.rigid(q, zero, zero))
+        return self.currents(self.dyn.gravity(q))

@@ -30,6 +30,7 @@ from typing import Callable
 
 import numpy as np
 
+from bob_opt._geometry import distance_to_polyline
 from bob_opt.collision.swept import motion_radii
 from bob_opt.errors import CollisionRisk
 from bob_opt.kinematics.forward import FrameEvaluator
@@ -103,13 +104,7 @@ class ClearanceMonitor:
         hi = min(n, int((t + WINDOW) / self._dt) + 2)
         if hi - lo < 1:
             return float(np.linalg.norm(tip - self.planned_tip(t)))
-        pts = self._planned[lo:hi]
-        if len(pts) == 1:
-            return float(np.linalg.norm(tip - pts[0]))
-        a, b = pts[:-1], pts[1:]
-        ab = b - a
-        u = np.clip(np.einsum("ij,ij->i", tip - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18), 0, 1)
-        return float(np.min(np.linalg.norm(a + u[:, None] * ab - tip, axis=1)))
+        return float(distance_to_polyline(tip, self._planned[lo:hi])[0])
 
     def __call__(self, t: float, q: np.ndarray) -> None:
         world = self.world

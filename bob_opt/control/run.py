@@ -26,6 +26,16 @@ SETTLE = 0.5
 CONTROLLERS = ("velocity-pid", "computed-torque")
 
 
+def joint_mode(controller: str) -> int:
+    """The joints' Operating Mode for ``controller`` (one of :data:`CONTROLLERS`)."""
+    from bob_opt.hardware import control_table as ct
+
+    if controller not in CONTROLLERS:
+        raise InputError("controller", f"unknown controller {controller!r}; expected one of "
+                                       f"{', '.join(CONTROLLERS)}")
+    return ct.MODE_CURRENT if controller == "computed-torque" else ct.MODE_VELOCITY
+
+
 @dataclass
 class Run:
     """What happened on the arm, for the verified plan it ran.
@@ -126,16 +136,12 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
     """
     from bob_opt.control import execute
     from bob_opt.control.stop import stop_on_signals
+    from bob_opt.hardware import control_table as ct
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
-    from bob_opt.hardware import control_table as ct
-
-    if controller not in CONTROLLERS:
-        raise InputError("controller", f"unknown controller {controller!r}; expected one of "
-                                       f"{', '.join(CONTROLLERS)}")
+    mode = joint_mode(controller)
     plan = verified.plan
     model = plan.model
-    joint_mode = ct.MODE_CURRENT if controller == "computed-torque" else ct.MODE_VELOCITY
     emu = None
     own_bus = bus is None
     records, faults, grasps, monitors, observed = [], [], [], [], []
@@ -157,10 +163,10 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                     emu = EmulatorProcess(config)
                     clock_kind = "real" if config.realtime else "simulated"
                     bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003,
-                                                 joint_mode=joint_mode), model, clock=emu.clock)
+                                                 joint_mode=mode), model, clock=emu.clock)
                 else:
                     bus = DynamixelBus(BusConfig(port, baud=baud, configure=configure,
-                                                 joint_mode=joint_mode), model)
+                                                 joint_mode=mode), model)
                 progress(f"opening {bus.config.port} at {baud} bit/s ({clock_kind} time)")
                 bus.open()
             elif type(bus.clock).__name__ == "SimulatedClock":
@@ -171,7 +177,7 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
             if err > 0.05:
                 raise ExecutionError(f"the arm is {err:.3f} rad from the planned start; re-plan "
                                      f"from its current position")
-            if joint_mode == ct.MODE_CURRENT:  # hold it weightless from the first cycle on
+            if mode == ct.MODE_CURRENT:  # hold it weightless from the first cycle on
                 bus.hold_currents = _controller(plan, plan.phases[0]).hold
                 bus.write_currents(bus.hold_currents(state.q))
             bus.write_gripper(plan.phases[0].gripper)
@@ -186,7 +192,7 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                 try:
                     rec = execute(bus, traj, gripper=gripper_schedule(ph, traj), stop=stop,
                                   monitor=monitor, computed_torque=(_controller(plan, ph) if
-                                                                    joint_mode == ct.MODE_CURRENT else None))
+                                                                    mode == ct.MODE_CURRENT else None))
                 except ExecutionError as exc:
                     fault_phase = (k + 1, ph.name)
                     if exc.record is not None:
@@ -205,7 +211,7 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                     except ExecutionError:
                         fault_phase = (k + 1, ph.name)
                         raise
-            if joint_mode == ct.MODE_CURRENT:
+            if mode == ct.MODE_CURRENT:
                 bus.stop()  # from the weightless hold to rest, in velocity mode
         except Interrupted as exc:
             if bus is not None and bus.is_open and bus.joint_mode == ct.MODE_CURRENT:

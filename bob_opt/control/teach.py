@@ -28,8 +28,7 @@ def hold_weightless(bus, dynamics, until: Callable[[float, np.ndarray], bool],
     ``until(t, q)`` is true, calling ``on_cycle(t, q)`` every cycle; every way out goes
     through ``bus.stop()``. Returns the last measured q [rad]."""
     kt = bus.model.servo.torque_constant
-    zero = np.zeros(4)
-    bus.hold_currents = lambda q: dynamics.rigid(q, zero, zero) / kt
+    bus.hold_currents = lambda q: dynamics.gravity(q) / kt
     clock = bus.clock
     t0 = clock.now()
     try:
@@ -39,7 +38,7 @@ def hold_weightless(bus, dynamics, until: Callable[[float, np.ndarray], bool],
             state = bus.read_state()
             t = state.t - t0
             if not state.stale:
-                tau = dynamics.rigid(state.q, zero, zero) - damping * state.v
+                tau = dynamics.gravity(state.q) - damping * state.v
                 bus.write_currents(tau / kt)
             if on_cycle is not None:
                 on_cycle(t, state.q)

@@ -15,8 +15,8 @@ import random
 from collections import deque
 
 from bob_opt.emulator.config import EmulatorConfig
-from bob_opt.emulator.physics import PWM_MAX, ArmPhysics
-from bob_opt.emulator.servo import Servo
+from bob_opt.emulator.physics import ArmPhysics
+from bob_opt.emulator.servo import PWM_MAX, Servo
 from bob_opt.hardware import control_table as ct
 from bob_opt.model.arm_model import ArmModel, default_model
 

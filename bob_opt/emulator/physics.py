@@ -26,7 +26,6 @@ from bob_opt.collision import geometry
 from bob_opt.model import mjcf
 from bob_opt.model.arm_model import ArmModel
 
-PWM_MAX = 885
 #: [m] spacing of the points along the wire for the loop's clearance
 WIRE_SAMPLE = 0.0004
 

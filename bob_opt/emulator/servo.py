@@ -23,7 +23,7 @@ from bob_opt.hardware import protocol as p
 from bob_opt.model.arm_model import ServoUnits
 
 #: Full PWM (the register's unit): 885 = 100 % of the supply.
-PWM_FULL = 885
+PWM_MAX = 885
 #: Velocity-loop integration rate of the emulated firmware [1/s].
 FIRMWARE_TICKS_PER_S = 8000.0
 
@@ -189,7 +189,7 @@ class Servo:
             amps = max(-cap, min(cap, amps))
             speed = velocity_units * self.units.rad_s_per_velocity_unit
             u = amps * self.units.torque_constant / self.units.stall_torque + speed / self.units.no_load_speed
-            out = u * PWM_FULL
+            out = u * PWM_MAX
         else:
             out = 0.0
         return max(-limit, min(limit, out))

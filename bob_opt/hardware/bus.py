@@ -84,8 +84,8 @@ class DynamixelBus:
         #: The joints' operating mode now (a stop in current mode leaves them in velocity).
         self.joint_mode = config.joint_mode
         self.current_limit_units = self.units.current_units_from_amps(self.units.stall_current)
-        #: Current mode: the joint currents [A] (4,) that hold the arm at q, written by
-        #: stop() -- the controller's gravity and friction feedforward; None: zero.
+        #: Current mode: the joint currents [A] (4,) that hold the arm weightless at q
+        #: (gravity only), written by stop(); None: zero.
         self.hold_currents = None
         self.velocity_limit_units = int(self.units.velocity_units_from_rad_s(
             self.model.velocity_limit.min()))

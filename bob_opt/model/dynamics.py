@@ -68,6 +68,11 @@ class ArmDynamics:
             out[k] = d.qfrc_inverse[self._d]
         return out.reshape(shape)
 
+    def gravity(self, q) -> np.ndarray:
+        """g(q) [N m], shape (..., 4): what holds the arm still (and weightless)."""
+        zero = np.zeros(np.shape(q))
+        return self.rigid(q, zero, zero)
+
     def torque(self, q, qd, qdd) -> np.ndarray:
         """The joint torque the motion needs [N m]: rigid body plus friction."""
         qd = np.asarray(qd, dtype=float)

@@ -27,6 +27,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from bob_opt._geometry import quaternion_wxyz
 from bob_opt.collision import geometry
 from bob_opt.kinematics.forward import frames
 from bob_opt.model.arm_model import ArmModel
@@ -140,7 +141,7 @@ def build_mjcf(model: ArmModel, scene: dict | None = None, payload=None) -> str:
 
     for obs in scene["obstacles"]:
         T = np.asarray(obs["pose"], dtype=float)
-        quat = _quat(T[:3, :3])
+        quat = quaternion_wxyz(T[:3, :3])
         cls = "wire" if obs["name"] == "wire" else "scene"
         lines.append(f'<body name={quoteattr(obs["name"])} pos="{_v(T[:3, 3])}" quat="{_v(quat)}">')
         lines += geoms(obs["primitives"], np.zeros(3), cls, obs["name"], obs.get("mesh"))
@@ -206,7 +207,7 @@ def build_mjcf(model: ArmModel, scene: dict | None = None, payload=None) -> str:
     lines += ['</body>'] * 4
     for obj in scene["objects"]:
         T = np.asarray(obj["pose"], dtype=float)
-        lines.append(f'<body name={quoteattr(obj["name"])} pos="{_v(T[:3, 3])}" quat="{_v(_quat(T[:3, :3]))}">')
+        lines.append(f'<body name={quoteattr(obj["name"])} pos="{_v(T[:3, 3])}" quat="{_v(quaternion_wxyz(T[:3, :3]))}">')
         lines.append(f'<freejoint name={quoteattr(obj["name"])}/>')
         prims = obj["primitives"]
         per = float(obj["mass"]) / max(len(prims), 1)
@@ -238,12 +239,3 @@ def build_mjcf(model: ArmModel, scene: dict | None = None, payload=None) -> str:
     lines += ['</actuator>', '</mujoco>']
     lines[assets_end:assets_end] = mesh_assets
     return "\n".join(lines) + "\n"
-
-
-def _quat(R: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) of a rotation matrix."""
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(R, dtype=float).ravel())
-    return q

@@ -5,16 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bob_opt._geometry import distance_to_polyline
 from bob_opt.kinematics.forward import forward_kinematics
-
-
-def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    best = np.full(len(points), np.inf)
-    for a, b in zip(line[:-1], line[1:]):
-        ab = b - a
-        t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-18), 0.0, 1.0)
-        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
-    return best
 
 
 def executed(plan, trajectories, records) -> dict:
@@ -26,7 +18,7 @@ def executed(plan, trajectories, records) -> dict:
         for ph, rec in zip(plan.phases, records):
             if ph.drawing and ph.ideal is not None and len(rec.q):
                 tip = forward_kinematics(rec.q, plan.tool)[:, :3, 3]
-                devs.append(_distance_to_polyline(tip, ph.ideal))
+                devs.append(distance_to_polyline(tip, ph.ideal))
         if devs:
             d = np.concatenate(devs)
             out["drawing_max_deviation_mm"] = float(d.max() * 1000)

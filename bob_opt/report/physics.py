@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from bob_opt._geometry import distance_to_polyline
 from bob_opt.kinematics.forward import forward_kinematics
 
 DROP = 0.005  # [m]
@@ -101,7 +102,7 @@ def judge_drawing(plan, physics: dict) -> dict:
     samples = np.vstack([_resample(s) for s in strokes])
     out = {"drawing_touches": int(len(touches))}
     if len(touches):
-        dev = np.min([_distance_to_polyline(touches[:, :2], s[:, :2]) for s in strokes], axis=0)
+        dev = np.min([distance_to_polyline(touches[:, :2], s[:, :2]) for s in strokes], axis=0)
         out["drawing_max_deviation_mm"] = float(dev.max() * 1000)
         out["drawing_rms_deviation_mm"] = float(np.sqrt((dev**2).mean()) * 1000)
         near = np.array([np.min(np.linalg.norm(touches[:, :2] - p[:2], axis=1)) <= tol for p in samples])
@@ -126,12 +127,3 @@ def _resample(points: np.ndarray) -> np.ndarray:
     s = np.concatenate([[0.0], np.cumsum(seg)])
     t = np.arange(0.0, s[-1] + 1e-12, STROKE_STEP)
     return np.column_stack([np.interp(t, s, points[:, i]) for i in range(points.shape[1])])
-
-
-def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    best = np.full(len(points), np.inf)
-    for a, b in zip(line[:-1], line[1:]):
-        ab = b - a
-        t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-18), 0.0, 1.0)
-        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
-    return best

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bob_opt._geometry import quaternion_wxyz
 from bob_opt.kinematics.forward import forward_kinematics
 
 FPS = 25  # frames per second of motion
@@ -97,20 +98,6 @@ class _Record:
     q: np.ndarray
 
 
-def _quat(T: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) of a rotation matrix."""
-    R = T[:3, :3]
-    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
-    y = np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2
-    z = np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2
-    x = np.copysign(x, R[2, 1] - R[1, 2])
-    y = np.copysign(y, R[0, 2] - R[2, 0])
-    z = np.copysign(z, R[1, 0] - R[0, 1])
-    q = np.array([w, x, y, z])
-    return q / np.linalg.norm(q)
-
-
 def _colour(name: str, kind: str = "") -> tuple[int, int, int]:
     if name in ("base", "link1", "link2", "link3", "link4"):
         return COLOURS["robot"]
@@ -151,7 +138,7 @@ class _Scene:
         return self.s.add_mesh_simple(name, np.asarray(mesh.vertices, dtype=np.float32),
                                       np.asarray(mesh.faces, dtype=np.uint32), color=colour,
                                       opacity=opacity, flat_shading=True, cast_shadow=False,
-                                      receive_shadow=False, wxyz=_quat(pose),
+                                      receive_shadow=False, wxyz=quaternion_wxyz(pose),
                                       position=np.asarray(pose)[:3, 3])
 
     def _arm(self, world):
@@ -229,7 +216,7 @@ class _Scene:
 
     @staticmethod
     def _pose(handle, T) -> None:
-        handle.wxyz = _quat(T)
+        handle.wxyz = quaternion_wxyz(T)
         handle.position = np.asarray(T)[:3, 3]
 
     def paths(self, frames: list[Frame]) -> None:

@@ -89,28 +89,29 @@ def integrated_squared_jerk(pp_jerk: PPoly) -> float:
     return float(((val**2).sum(axis=2) * weights[None, :] * (h[:, None] / 2.0)).sum())
 
 
-def acceleration_step(pp_acc: PPoly) -> float:
-    """Largest |a(x+) - a(x-)| at the interior breakpoints of an acceleration PPoly."""
+def _acceleration_jumps(pp_acc: PPoly) -> np.ndarray:
+    """|a(x+) - a(x-)| at each interior breakpoint of an acceleration PPoly, per joint:
+    shape (breakpoints, joints)."""
     c, h = pp_acc.c, np.diff(pp_acc.x)
     if h.size < 2:
-        return 0.0
+        return np.zeros((0, c.shape[2]))
     end = np.zeros((h.size, c.shape[2]))
     for coeff in c:
         end = end * h[:, None] + coeff
-    start = c[-1]
-    return float(np.abs(start[1:] - end[:-1]).max())
+    return np.abs(c[-1][1:] - end[:-1])
+
+
+def acceleration_step(pp_acc: PPoly) -> float:
+    """Largest |a(x+) - a(x-)| at the interior breakpoints of an acceleration PPoly."""
+    jumps = _acceleration_jumps(pp_acc)
+    return float(jumps.max()) if jumps.size else 0.0
 
 
 def acceleration_steps(pp_acc: PPoly, tol: float = 1e-6) -> int:
     """How many interior breakpoints the acceleration jumps at (by more than ``tol``
     rad/s^2 on some joint): where the jerk is a Dirac, unbounded."""
-    c, h = pp_acc.c, np.diff(pp_acc.x)
-    if h.size < 2:
-        return 0
-    end = np.zeros((h.size, c.shape[2]))
-    for coeff in c:
-        end = end * h[:, None] + coeff
-    return int((np.abs(c[-1][1:] - end[:-1]).max(axis=1) > tol).sum())
+    jumps = _acceleration_jumps(pp_acc)
+    return int((jumps.max(axis=1) > tol).sum()) if jumps.size else 0
 
 
 def sent_jerk(traj: Trajectory, dt: float = 1e-3) -> tuple[float, float]:

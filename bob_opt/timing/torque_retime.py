@@ -56,7 +56,7 @@ def _constraint(dyn, x0: np.ndarray):
         def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
             p, ps, pss = path.eval(gridpoints), path.evald(gridpoints), path.evaldd(gridpoints)
             zero = np.zeros_like(p)
-            c = dyn.rigid(p, zero, zero)
+            c = dyn.gravity(p)
             a = dyn.rigid(p, zero, ps) - c
             b = dyn.rigid(p, ps, pss) - c
             limit = dyn.margin * dyn.stall - dyn.coulomb  # at rest, friction paid
