@@ -23,12 +23,14 @@ def test_bench_ik():
 
 def test_bench_collision():
     code, out, _ = _bob("bench", "collision", "--n", 50)
-    assert code == 0 and "in_collision: median" in out and "configurations/s" in out
+    assert code == 0 and "same answer for every one" in out
+    assert "collision_free_batch per config" in out and "swept (FCL only): clear" in out
 
 
 def test_bench_plan_without_or_with_ompl():
     code, out, _ = _bob("bench", "plan", "--layouts", 1)
-    assert code == 0 and "bob_opt" in out and "success" in out
+    assert code == 0 and "bob_opt, FCL + Python A*" in out and "success" in out
+    assert "faster" in out
 
 
 def test_bench_timing_writes_tables_and_plots(tmp_path):

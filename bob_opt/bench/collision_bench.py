@@ -1,5 +1,9 @@
-"""``bob bench collision``: in_collision / clearance cost and swept-check throughput on
-the pick-and-place scene."""
+"""``bob bench collision``: query costs on the pick-and-place scene, the sphere-bounded
+world against FCL with bounding boxes alone (the earlier path), in the same run.
+
+Figures are wall-clock medians of this run; the same configurations go to both worlds
+and their answers are compared (they must agree exactly).
+"""
 
 from __future__ import annotations
 
@@ -25,48 +29,77 @@ def _reachable_configs(world: CollisionWorld, n: int, seed: int) -> np.ndarray:
     return np.concatenate(out)[:n]
 
 
-def run(n: int = 2000, seed: int = 0, echo=print) -> dict:
-    world = CollisionWorld(tool="standard", obstacles=pick_and_place_scene())
-    qs = _reachable_configs(world, n, seed)
+def _median_us(f, items) -> float:
+    times = np.empty(len(items))
+    for k, item in enumerate(items):
+        t0 = time.perf_counter()
+        f(item)
+        times[k] = time.perf_counter() - t0
+    return float(np.median(times) * 1e6)
+
+
+def _per_config_us(f, qs, repeats: int = 3) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f(qs)
+        best = min(best, time.perf_counter() - t0)
+    return best / len(qs) * 1e6
+
+
+def _figures(world: CollisionWorld, qs: np.ndarray, path: np.ndarray) -> dict:
     world.in_collision(qs[0])
-    t_coll = np.empty(n)
-    colliding = 0
-    for k, q in enumerate(qs):
-        t0 = time.perf_counter()
-        colliding += world.in_collision(q).colliding
-        t_coll[k] = time.perf_counter() - t0
-    t_clear = np.empty(n)
-    for k, q in enumerate(qs):
-        t0 = time.perf_counter()
-        world.clearance(q)
-        t_clear[k] = time.perf_counter() - t0
+    world.collision_free_batch(qs[:2])
+    check_path(world, path[:2])
+    out = {
+        "in_collision_median_us": _median_us(world.in_collision, qs),
+        "in_collision_batch_us": _per_config_us(world.in_collision_batch, qs),
+        "free_batch_us": _per_config_us(world.collision_free_batch, qs),
+        "clearance_median_us": _median_us(world.clearance, qs[: len(qs) // 4]),
+    }
     t0 = time.perf_counter()
-    world.in_collision_batch(qs)
-    t_batch = (time.perf_counter() - t0) / n
+    res = check_path(world, path)
+    out["swept_ms"] = (time.perf_counter() - t0) * 1e3
+    out["swept"] = res
+    return out
+
+
+def run(n: int = 2000, seed: int = 0, echo=print) -> dict:
+    scene = pick_and_place_scene()
+    new = CollisionWorld(tool="standard", obstacles=scene)
+    old = CollisionWorld(tool="standard", obstacles=scene, spheres=False)
+    qs = _reachable_configs(new, n, seed)
+    answers = [r.pairs for r in new.in_collision_batch(qs)]
+    if answers != [r.pairs for r in old.in_collision_batch(qs)]:  # pragma: no cover
+        raise AssertionError("the sphere-bounded world and FCL disagree")
+    colliding = sum(bool(a) for a in answers)
     # Swept: a sweep over the holders at pick height.
     h = REPORT_HOLDERS
     targets = np.array([[h[0].x, h[0].y, 0.11], [h[1].x, h[1].y, 0.11], [h[2].x, h[2].y, 0.11]])
     path = inverse_kinematics(targets, 1.2)
     path = np.vstack([path, path[::-1]])
-    t0 = time.perf_counter()
-    res = check_path(world, path)
-    t_swept = time.perf_counter() - t0
-    figures = {
-        "in_collision_median_us": float(np.median(t_coll) * 1e6),
-        "in_collision_batch_us": t_batch * 1e6,
-        "clearance_median_us": float(np.median(t_clear) * 1e6),
-        "swept_configs_per_s": res.checks / t_swept,
-        "colliding_fraction": colliding / n,
-    }
-    echo(f"scene: table + {len(REPORT_HOLDERS)} holders + cubes, standard gripper; "
-         f"{n} configurations over the holders ({colliding / n:.0%} colliding)")
-    echo(f"in_collision: median {figures['in_collision_median_us']:.1f} us, "
-         f"p95 {np.percentile(t_coll, 95) * 1e6:.1f} us  (target <= 100 us); batched "
-         f"{figures['in_collision_batch_us']:.1f} us per configuration")
-    echo(f"clearance: median {figures['clearance_median_us']:.1f} us, "
-         f"p95 {np.percentile(t_clear, 95) * 1e6:.1f} us")
-    echo(f"swept check over the holders at 1 mm: {res.checks} clearance queries in "
-         f"{t_swept * 1e3:.1f} ms = {figures['swept_configs_per_s']:,.0f} configurations/s, "
-         f"{'clear' if res.ok else 'contact ' + str(res.contact_pair)}, min clearance "
-         f"{res.min_clearance * 1e3:.1f} mm")
+    figures = {"new": _figures(new, qs, path), "old": _figures(old, qs, path),
+               "colliding_fraction": colliding / n, "spheres": new.bounds.n_spheres}
+    echo(f"scene: table + {len(REPORT_HOLDERS)} holders + cubes, standard gripper; {n} "
+         f"configurations over the holders ({colliding / n:.0%} colliding); both worlds "
+         f"give the same answer for every one")
+    echo(f"sphere covers: {new.bounds.n_spheres} spheres over {len(new.robot_names)} bodies "
+         f"(slack <= 3 mm)")
+    echo(f"{'query':34s} {'spheres + FCL':>14s} {'FCL + boxes':>12s} {'ratio':>6s}")
+    rows = (("in_collision, one configuration [us]", "in_collision_median_us"),
+            ("in_collision_batch per config [us]", "in_collision_batch_us"),
+            ("collision_free_batch per config [us]", "free_batch_us"),
+            ("clearance, one configuration [us]", "clearance_median_us"),
+            ("swept check over the holders [ms]", "swept_ms"))
+    for label, key in rows:
+        a, b = figures["new"][key], figures["old"][key]
+        echo(f"{label:34s} {a:14.1f} {b:12.1f} {b / a:5.1f}x")
+    for name in ("new", "old"):
+        res = figures[name]["swept"]
+        echo(f"swept ({'spheres' if name == 'new' else 'FCL only'}): "
+             f"{'clear' if res.ok else 'contact ' + str(res.contact_pair)}, min clearance "
+             f"{res.min_clearance * 1e3:.1f} mm, {res.checks} FCL queries, "
+             f"{res.bounded} sphere bounds")
+    echo("(wall-clock medians of this run; collision_free_batch stops at the first "
+         "colliding pair, in_collision_batch names every pair)")
     return figures

@@ -1,8 +1,14 @@
-"""``bob bench plan``: this planner against OMPL's RRTConnect + path simplification.
+"""``bob bench plan``: this planner against its earlier path and OMPL's RRTConnect + path
+simplification, in the same run.
 
-Both plan the same moves in the same scenes with the same FCL world: OMPL's state
-validity checker is ``CollisionWorld.in_collision``. Every returned path, from either
-planner, must then pass the same 1 mm swept check to count as a success.
+* ``bob_opt``: sphere-bounded collision world, compiled A*.
+* ``bob_opt, FCL + Python A*``: the same planner on the earlier path -- a world without
+  sphere covers (FCL with bounding boxes) and the pure-Python search.
+* ``ompl RRTConnect``: OMPL with ``CollisionWorld.in_collision`` as its state validity
+  checker.
+
+All plan the same moves in the same scenes. Every returned path, from any planner, must
+then pass the same 1 mm swept check (FCL's exact clearance figure) to count as a success.
 
 Scenes: the BOB report's Task-2 layout and seeded random holder layouts. Moves: from above one
 holder to above another, 5 cm over the cube tops (high transfers) and 12 mm over them
@@ -20,7 +26,7 @@ from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import BobError
 from bob_opt.ik.closed_form import solve_closed_form
-from bob_opt.planning.planner import Planner, path_lengths
+from bob_opt.planning.planner import Planner, PlannerConfig, path_lengths
 from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene
 
 APPROACHES = (0.05, 0.012)  # [m] tip above the cube top: high transfers and low ones
@@ -97,6 +103,7 @@ def _summary(rows: list[dict]) -> dict:
     for key in ("joint_length", "tip_length", "min_clearance"):
         vals = np.array([r[key] for r in ok]) if ok else np.array([np.nan])
         out[key] = float(np.median(vals))
+    out["worst_clearance"] = float(min((r["min_clearance"] for r in ok), default=np.nan))
     return out
 
 
@@ -110,20 +117,27 @@ def run(n_layouts: int = 50, seed: int = 0, ompl_time: float = 2.0, echo=print) 
     except ImportError:
         have_ompl = False
         echo("ompl is not installed (pip install -e '.[bench]'): running bob_opt's planner only")
-    rows: dict[str, list[dict]] = {"bob_opt": [], "ompl RRTConnect": []}
+    old_name = "bob_opt, FCL + Python A*"
+    rows: dict[str, list[dict]] = {"bob_opt": [], old_name: [], "ompl RRTConnect": []}
     for holders in layouts:
-        world = CollisionWorld(obstacles=pick_and_place_scene(holders))
-        planner = Planner(world)
+        scene = pick_and_place_scene(holders)
+        world = CollisionWorld(obstacles=scene)
+        planners = {"bob_opt": Planner(world),
+                    old_name: Planner(CollisionWorld(obstacles=scene, spheres=False),
+                                      PlannerConfig(compiled_search=False))}
         for qa, tip_b, qb in _moves(holders, world):
-            t0 = time.perf_counter()
-            try:
-                res = planner.plan(qa, tip_b, PITCH)
-                row = {"ok": True, "time": time.perf_counter() - t0,
-                       "joint_length": res.joint_length, "tip_length": res.tip_length,
-                       "min_clearance": res.min_clearance}
-            except BobError:
-                row = {"ok": False, "time": time.perf_counter() - t0}
-            rows["bob_opt"].append(row)
+            for name, planner in planners.items():
+                t0 = time.perf_counter()
+                try:
+                    res = planner.plan(qa, tip_b, PITCH)
+                    dt = time.perf_counter() - t0
+                    check = check_path(world, res.q)
+                    row = {"ok": check.ok, "time": dt, "joint_length": res.joint_length,
+                           "tip_length": res.tip_length, "min_clearance": check.min_clearance,
+                           "grid": res.used_grid}
+                except BobError:
+                    row = {"ok": False, "time": time.perf_counter() - t0}
+                rows[name].append(row)
             if have_ompl:
                 q, dt = _ompl_plan(world, qa, qb, ompl_time)
                 row = {"ok": False, "time": dt}
@@ -136,11 +150,17 @@ def run(n_layouts: int = 50, seed: int = 0, ompl_time: float = 2.0, echo=print) 
     figures = {name: _summary(r) for name, r in rows.items() if r}
     echo(f"{len(layouts)} scenes (the BOB report's Task-2 layout + {n_layouts} random), "
          f"{len(rows['bob_opt'])} moves between holder approach poses")
-    echo(f"{'planner':18s} {'success':>8s} {'median ms':>10s} {'p95 ms':>8s} {'joint rad':>10s} "
-         f"{'tip m':>7s} {'min clear mm':>13s}")
+    echo(f"{'planner':26s} {'success':>8s} {'median ms':>10s} {'p95 ms':>8s} {'joint rad':>10s} "
+         f"{'tip m':>7s} {'min clear mm':>13s} {'worst mm':>9s}")
     for name, f in figures.items():
-        echo(f"{name:18s} {f['success']:8.1%} {f['median_ms']:10.1f} {f['p95_ms']:8.1f} "
-             f"{f['joint_length']:10.3f} {f['tip_length']:7.3f} {f['min_clearance'] * 1e3:13.1f}")
-    echo("(lengths and clearance: medians over successful moves; a path counts as a success "
-         "only if it passes the 1 mm swept check)")
+        echo(f"{name:26s} {f['success']:8.1%} {f['median_ms']:10.2f} {f['p95_ms']:8.2f} "
+             f"{f['joint_length']:10.3f} {f['tip_length']:7.3f} {f['min_clearance'] * 1e3:13.1f} "
+             f"{f['worst_clearance'] * 1e3:9.1f}")
+    new, old = figures["bob_opt"], figures[old_name]
+    grid = [r for r in rows["bob_opt"] if r.get("grid")]
+    echo(f"bob_opt against its earlier path: median {old['median_ms'] / new['median_ms']:.1f}x, "
+         f"p95 {old['p95_ms'] / new['p95_ms']:.1f}x faster; {len(grid)} of "
+         f"{len(rows['bob_opt'])} moves needed the grid search")
+    echo("(wall-clock, this run; lengths and clearance: medians over successful moves; a path "
+         "counts as a success only if it passes the 1 mm swept check)")
     return figures

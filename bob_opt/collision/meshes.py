@@ -7,7 +7,9 @@ Files are binary STL in metres:
 * ``robot/<link>.stl`` -- base, link1..link4, each in its link's frame;
 * ``tools/<tool>.stl`` and ``tools/<tool>_finger.stl`` / ``tools/buzzer_loop.stl`` --
   in joint 4's frame (``link4``); one finger centred on the tool plane;
-* ``props/<prop>.stl`` -- the default props, each in its own frame (see geometry.py).
+* ``props/<prop>.stl`` -- the default props, each in its own frame (see geometry.py);
+* ``spheres.json`` -- the sphere covers of the robot and tool files
+  (:mod:`bob_opt.collision.spheres`), each keyed by its file's SHA-256.
 """
 
 from __future__ import annotations
@@ -47,6 +49,10 @@ def _stl_files(model: ArmModel | None = None) -> dict[str, bytes]:
 
 
 def write_meshes(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[Path]:
+    """Write every STL file, then the sphere covers of the robot and tool files whose
+    cover is missing or stale."""
+    from bob_opt.collision.spheres import stale_covers, write_sphere_file
+
     directory = Path(directory)
     written = []
     for rel, data in _stl_files(model).items():
@@ -54,7 +60,15 @@ def write_meshes(directory: str | Path = MESH_DIR, model: ArmModel | None = None
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(data)
         written.append(path)
+    bodies = _robot_files(model)
+    if stale_covers(directory, bodies):
+        written.append(write_sphere_file(directory, bodies))
     return written
+
+
+def _robot_files(model: ArmModel | None = None) -> list[str]:
+    """The files of robot bodies: the links and every tool's parts."""
+    return sorted(rel for rel in generate(model) if not rel.startswith("props/"))
 
 
 def load_mesh(path: str | Path) -> trimesh.Trimesh:
@@ -76,10 +90,14 @@ def load_mesh(path: str | Path) -> trimesh.Trimesh:
 
 def stale_files(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[str]:
     """Files in ``directory`` that differ from a fresh generation (or are missing)."""
+    from bob_opt.collision.spheres import SPHERE_FILE, stale_covers
+
     directory = Path(directory)
     stale = []
     for rel, fresh in _stl_files(model).items():
         path = directory / rel
         if not path.is_file() or path.read_bytes() != fresh:
             stale.append(rel)
+    if stale_covers(directory, _robot_files(model)):
+        stale.append(SPHERE_FILE)
     return stale

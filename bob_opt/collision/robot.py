@@ -27,13 +27,15 @@ ROBOT_LINKS = ("base", "link1", "link2", "link3", "link4")
 
 
 class Robot(NamedTuple):
-    """The bodies, the always-allowed pairs, and the buzzer loop's body index and the
-    tip in link 4's frame (None when the tool has no loop)."""
+    """The bodies, the always-allowed pairs, the buzzer loop's body index and the tip in
+    link 4's frame (None when the tool has no loop), and per body the mesh file it came
+    from (its path under meshes/, None for a held object)."""
 
     bodies: list[Body]
     allowed: frozenset
     loop_index: int | None
     loop_tip: np.ndarray | None
+    sources: list[str | None]
 
 
 def build_robot(model: ArmModel, tool: Tool, opening: float | None, buzzer_angle: float,
@@ -47,10 +49,13 @@ def build_robot(model: ArmModel, tool: Tool, opening: float | None, buzzer_angle
     loop_tip = None
     meshes = _robot_meshes(model, tool, mesh_dir)
     bodies: list[Body] = []
+    sources: list[str | None] = []
     for k, name in enumerate(ROBOT_LINKS):
         bodies.append(Body(name, k, np.eye(4), meshes[f"robot/{name}.stl"]))
+        sources.append(f"robot/{name}.stl")
     link4 = ROBOT_LINKS.index("link4")
     bodies.append(Body("tool", link4, np.eye(4), meshes[f"tools/{tool.name}.stl"]))
+    sources.append(f"tools/{tool.name}.stl")
     allowed_pairs = {pair_key(a, b) for a, b in zip(ROBOT_LINKS[:-1], ROBOT_LINKS[1:])}
     allowed_pairs |= {pair_key("link4", "tool"), pair_key("link3", "tool")}
     tool_parts = ["tool"]
@@ -66,6 +71,7 @@ def build_robot(model: ArmModel, tool: Tool, opening: float | None, buzzer_angle
             offset = np.eye(4)
             offset[:3, 3] = sign * half * side
             bodies.append(Body(label, link4, offset, meshes[finger_key]))
+            sources.append(finger_key)
             tool_parts.append(label)
     loop_key = f"tools/{tool.name}_loop.stl"
     loop_index = None
@@ -74,6 +80,7 @@ def build_robot(model: ArmModel, tool: Tool, opening: float | None, buzzer_angle
         turn = loop_offset(np.asarray(buzzer_angle, dtype=float), loop_tip)
         loop_index = len(bodies)
         bodies.append(Body("buzzer_loop", link4, turn, meshes[loop_key]))
+        sources.append(loop_key)
         tool_parts.append("buzzer_loop")
     for a, b in combinations(tool_parts + ["link4"], 2):
         allowed_pairs.add(pair_key(a, b))
@@ -83,9 +90,10 @@ def build_robot(model: ArmModel, tool: Tool, opening: float | None, buzzer_angle
         tip = len(frame_names) - 1
         offset = finite_array(attached.tip_to_object, "attached.tip_to_object")
         bodies.append(Body(attached.name, tip, offset, attached.mesh))
+        sources.append(None)
         for part in tool_parts:
             allowed_pairs.add(pair_key(part, attached.name))
-    return Robot(bodies, frozenset(allowed_pairs), loop_index, loop_tip)
+    return Robot(bodies, frozenset(allowed_pairs), loop_index, loop_tip, sources)
 
 
 def _robot_meshes(model, tool, mesh_dir) -> dict[str, trimesh.Trimesh]:

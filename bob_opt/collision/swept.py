@@ -15,6 +15,28 @@ at most ``resolution`` of motion apart. Any check closer than ``resolution`` (de
 
 A trajectory is checked as the polyline of its positions sampled every ``dt`` (1 ms
 default), which deviates from the true motion by far less than the resolution.
+
+**With the sphere covers** (a world built with ``spheres=True``, the default) the
+clearance at a check point is first bounded from below by :mod:`.bounds`, for all the
+points of a pass in one compiled call, and FCL is asked only where the bound cannot
+decide:
+
+1. Points every :data:`COARSE_STRIDE` resolutions of motion are bounded. Between two of
+   them ``m`` apart, no point is closer than ``(L_a + L_b - m) / 2``, so an interval
+   with ``L_a + L_b - m >= 2 * resolution`` holds at least ``resolution`` throughout.
+2. Every grid point (one ``resolution`` of motion apart) of the other intervals is
+   bounded: where the bound is at least ``resolution`` there is no contact, and the
+   grid is as dense as the advancement above is near obstacles.
+3. FCL gives the exact clearance where the bound is below ``resolution`` (a contact
+   when FCL agrees), and then at the point of smallest value until that value is
+   exact: the figure. Clearance changes no faster than the motion, so each exact value
+   also bounds the points around it, which then need no query.
+
+The outcome -- contact or not, and where -- is the same as FCL's at every grid point.
+``min_clearance`` is FCL's exact minimum over the checked points (the first pass's
+where an interval was cleared, every grid point elsewhere) when it is below
+``exact_below``; above that the spheres' bound may stand in, never above the truth. The
+planner asks for exactness below its margin only.
 """
 
 from __future__ import annotations
@@ -29,6 +51,8 @@ from bob_opt.errors import InputError
 
 DEFAULT_RESOLUTION = 1e-3  # [m]
 DEFAULT_CUTOFF = 0.05  # [m] distances beyond this are not refined
+#: Grid points between the points of the first pass of the sphere-bound check.
+COARSE_STRIDE = 8
 
 
 @dataclass(frozen=True)
@@ -43,8 +67,9 @@ class SweptResult:
             contact, or None.
         contact_pair: The pair in contact, or None.
         contact_q: The configuration in contact [rad], or None.
-        checks: Number of clearance queries made.
+        checks: Number of FCL clearance queries made.
         resolution: The contact distance and step bound [m].
+        bounded: Number of sphere-bound evaluations made (0 without spheres).
     """
 
     ok: bool
@@ -55,6 +80,7 @@ class SweptResult:
     contact_q: np.ndarray | None
     checks: int
     resolution: float
+    bounded: int = 0
 
 
 def motion_radii(world: CollisionWorld) -> np.ndarray:
@@ -63,8 +89,14 @@ def motion_radii(world: CollisionWorld) -> np.ndarray:
 
 
 def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTION,
-               cutoff: float = DEFAULT_CUTOFF) -> SweptResult:
-    """Swept check of the piecewise-linear joint path through ``path`` (m, 4) [rad]."""
+               cutoff: float = DEFAULT_CUTOFF, exact_below: float | None = None,
+               first_contact: bool = True) -> SweptResult:
+    """Swept check of the piecewise-linear joint path through ``path`` (m, 4) [rad].
+
+    ``exact_below`` [m] (default: the cutoff): ``min_clearance`` is FCL's exact value
+    where it is below this; above it the sphere bound may stand in. With
+    ``first_contact=False`` a failing check reports *a* contact (the likeliest first,
+    which is cheaper), not necessarily the first along the path."""
     qs = finite_array(path, "path")
     if qs.ndim != 2 or len(qs) < 1 or qs.shape[1] not in (world.model.n_joints, world.n_dof):
         raise InputError("path", f"expected shape (m, {world.model.n_joints}), got {qs.shape}")
@@ -86,6 +118,10 @@ def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTI
         u = np.where(seg[k] > 0, (pos_grid - ell[k]) / seg[k], 1.0)
     u = np.clip(u, 0.0, 1.0)
     q_grid = qs[k] + u[:, None] * (qs[k + 1] - qs[k])
+    if world.bounds is not None:
+        exact_below = cutoff if exact_below is None else min(float(exact_below), cutoff)
+        return _check_bounded(world, q_grid, pos_grid, k + u, resolution, cutoff, exact_below,
+                              first_contact)
     T_all = world.body_transforms(q_grid)
     idx, checks = 0, 0
     min_c, min_pair = np.inf, ("", "")
@@ -103,6 +139,84 @@ def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTI
         step = max(c.distance - resolution, resolution)
         idx = min(n, max(idx + 1, int(np.searchsorted(pos_grid, pos_grid[idx] + step, side="right") - 1)))
     return SweptResult(True, float(min_c), min_pair, None, None, None, checks, resolution)
+
+
+def _check_bounded(world: CollisionWorld, q_grid: np.ndarray, pos: np.ndarray,
+                   where: np.ndarray, resolution: float, cutoff: float,
+                   exact_below: float, first_contact: bool = True) -> SweptResult:
+    """The sphere-bound check of the grid ``q_grid`` at motion ``pos`` (see the module
+    docstring); ``where`` is each grid point's fractional path index."""
+    n = len(q_grid) - 1
+    # Bounds are tight below ``refine``: enough to clear a first-pass interval (both ends
+    # at least half its length plus the resolution) and for the exact figure.
+    refine = max(exact_below, (COARSE_STRIDE / 2 + 1.5) * resolution)
+    D = np.full((n + 1, len(world.checked_pairs)), np.nan)
+    coarse = np.unique(np.r_[np.arange(0, n + 1, COARSE_STRIDE), n])
+    Tc = world.body_transforms(q_grid[coarse])
+    D[coarse] = world.clearance_bounds(Tc, refine)
+    L = D.min(axis=1) if D.shape[1] else np.full(n + 1, np.inf)
+    if not first_contact and L[coarse].min() <= 0.0:
+        # Any contact will do: try the deepest point of the first pass before the second.
+        j = int(np.argmin(L[coarse]))
+        i = int(coarse[j])
+        c = world.clearance_of(Tc[j], resolution, world.split_pairs(D[i]))
+        if c.distance < resolution:
+            return SweptResult(False, float(c.distance), c.pair, float(where[i]), c.pair,
+                               q_grid[i], 1, resolution, len(coarse))
+    open_iv = L[coarse[:-1]] + L[coarse[1:]] - np.diff(pos[coarse]) < 2 * resolution
+    inner = [np.arange(a + 1, b) for a, b in zip(coarse[:-1][open_iv], coarse[1:][open_iv])]
+    fine = np.concatenate(inner) if inner else np.zeros(0, dtype=int)
+    Tf = world.body_transforms(q_grid[fine]) if len(fine) else Tc[:0]
+    if len(fine):
+        D[fine] = world.clearance_bounds(Tf, refine)
+        L[fine] = D[fine].min(axis=1) if D.shape[1] else np.inf
+    seen = np.union1d(coarse, fine)
+    T_seen = np.empty((len(seen),) + Tc.shape[1:])
+    T_seen[np.searchsorted(seen, coarse)] = Tc
+    T_seen[np.searchsorted(seen, fine)] = Tf
+    values = L[seen].copy()
+    at = pos[seen]
+    # FCL gives exact values up to ``limit``: the contact test needs ``resolution``, the
+    # figure ``exact_below``; the pairs' sphere bounds prune its pairs. Clearance changes
+    # by at most the motion, so an exact value c at one point bounds every other point
+    # by c - |motion between them|.
+    limit = min(max(resolution, exact_below), cutoff)
+    exact: dict[int, object] = {}
+
+    def query(j: int):
+        i = int(seen[j])
+        exact[i] = c = world.clearance_of(T_seen[j], limit, world.split_pairs(D[i]))
+        np.maximum(values, c.distance - np.abs(at - at[j]), out=values)
+        values[j] = c.distance
+        return c
+
+    candidates = np.flatnonzero(values < resolution)  # possible contacts, in path order
+    if not first_contact:
+        candidates = candidates[np.argsort(values[candidates], kind="stable")]
+    for j in candidates:
+        if values[j] >= resolution:
+            continue
+        c = query(int(j))
+        if c.distance < resolution:
+            i = int(seen[j])
+            return SweptResult(False, float(values[: j + 1].min() if first_contact else c.distance),
+                               c.pair, float(where[i]),
+                               c.pair, q_grid[i], len(exact), resolution, len(seen))
+    # The figure: make the smallest value exact (an exact value is at least the bound, so
+    # it is then the minimum), while it is below exact_below.
+    while True:
+        j = int(np.argmin(values))
+        if int(seen[j]) in exact or values[j] >= exact_below:
+            break
+        query(j)
+    j = int(np.argmin(values))
+    i = int(seen[j])
+    min_c = float(min(values[j], cutoff))
+    if i in exact and exact[i].pair != ("", ""):
+        pair = exact[i].pair
+    else:
+        pair = world.checked_pairs[int(np.argmin(D[i]))] if D.shape[1] else ("", "")
+    return SweptResult(True, min_c, pair, None, None, None, len(exact), resolution, len(seen))
 
 
 def check_trajectory(world: CollisionWorld, traj, resolution: float = DEFAULT_RESOLUTION,

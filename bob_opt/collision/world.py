@@ -6,6 +6,13 @@ picks the few pairs that can touch, and only those go to FCL's narrow phase
 (``fcl.collide`` / ``fcl.distance``). That keeps both the Python overhead and the FCL
 calls per query small, and gives full control over which pairs are checked.
 
+With ``spheres=True`` (the default) every robot body also has a sphere cover
+(:mod:`.spheres`) and every obstacle a box, and :mod:`.bounds` gives vectorised lower
+bounds on each pair's distance for thousands of configurations at once.
+:meth:`CollisionWorld.in_collision` then sends to FCL only the pairs those bounds cannot
+clear, so a configuration is free only when the spheres clear it or FCL says so: the
+answer is FCL's. :func:`bob_opt.collision.swept.check_path` advances on the same bounds.
+
 Checked pairs: every robot body (links, tool, fingers, held object) against every
 obstacle, and robot bodies against each other, minus the allowed contacts: adjacent
 links, the tool's parts among themselves and with joint 4, the base on the table, the
@@ -25,13 +32,19 @@ import numpy as np
 from bob_opt._validate import finite_array
 from bob_opt.collision.bodies import (Attachment, Clearance, CollisionResult, Obstacle,
                                       box_corners, bvh, pair_key)
+from bob_opt.collision.bounds import SphereBounds
 from bob_opt.collision.robot import ROBOT_LINKS, build_robot, loop_offset
 from bob_opt.collision.meshes import MESH_DIR
+from bob_opt.collision.spheres import file_digest, mesh_digest, spheres_for
 from bob_opt.errors import InputError
 from bob_opt.kinematics.forward import FrameEvaluator
 from bob_opt.model.arm_model import ArmModel, Tool, default_model
 
 log = logging.getLogger(__name__)
+
+#: Up to this cutoff [m] a single clearance query prunes its pairs with the sphere bounds
+#: (cheap when refined only that far); beyond it with the bodies' bounding boxes.
+_SPHERE_CUTOFF = 0.02
 
 
 
@@ -49,6 +62,8 @@ class CollisionWorld:
         mesh_dir: Where the robot and tool STL files are (``meshes/``); when the folder
             does not exist (an installed package without the source tree) the meshes are
             generated in memory.
+        spheres: Use the sphere covers for the vectorised bounds (False: FCL with
+            bounding boxes only, the earlier path, kept for comparison).
     """
 
     def __init__(
@@ -61,6 +76,7 @@ class CollisionWorld:
         buzzer_angle: float = 0.0,
         attached: Attachment | None = None,
         mesh_dir: str | Path | None = MESH_DIR,
+        spheres: bool = True,
     ) -> None:
         import fcl
 
@@ -112,6 +128,9 @@ class CollisionWorld:
         self._corners = np.stack([b.corners for b in bodies])  # (nr, 8, 4), local
         self._frame_of = np.array([b.frame for b in bodies])
         self._offsets = np.stack([b.offset for b in bodies])
+        self._placed = self._frames.placed(self._frame_of, self._offsets)
+        self._tip = self._frames.placed([len(self._frame_names) - 1], np.eye(4)[None])
+        self._radii: np.ndarray | None = None
         if self._obstacles:
             self._obs_lo = np.stack([o[2] for o in self._obstacles])
             self._obs_hi = np.stack([o[3] for o in self._obstacles])
@@ -119,6 +138,31 @@ class CollisionWorld:
             self._obs_lo = self._obs_hi = np.zeros((0, 3))
         self._creq = fcl.CollisionRequest()
         self._dreq = fcl.DistanceRequest(enable_nearest_points=True)
+        self._pair_names: list[tuple[str, str]] | None = None
+        self.bounds: SphereBounds | None = None
+        if spheres:
+            have_dir = mesh_dir is not None and Path(mesh_dir).is_dir()
+            covers = []
+            for body, rel in zip(bodies, robot.sources):
+                if rel is None:
+                    covers.append(spheres_for(body.mesh))
+                    continue
+                digest = file_digest(Path(mesh_dir) / rel) if have_dir else mesh_digest(body.mesh)
+                covers.append(spheres_for(body.mesh, digest, mesh_dir if have_dir else None, rel))
+            boxes = []
+            for obs in self.obstacles:
+                lo, hi = obs.mesh.bounds
+                centre = np.eye(4)
+                centre[:3, 3] = (lo + hi) / 2
+                boxes.append((np.asarray(obs.pose, float) @ centre, (hi - lo) / 2))
+            fixed = {}
+            for i, body in enumerate(bodies):
+                if body.frame == 0:  # the base: its box, in the world
+                    lo, hi = body.mesh.bounds
+                    centre = body.offset.copy()
+                    centre[:3, 3] = body.offset[:3, :3] @ ((lo + hi) / 2) + body.offset[:3, 3]
+                    fixed[i] = (centre, (hi - lo) / 2)
+            self.bounds = SphereBounds(covers, boxes, self._rs_pairs, self._rr_pairs, fixed)
 
     # ------------------------------------------------------------------ set-up helpers
 
@@ -132,6 +176,38 @@ class CollisionWorld:
         """The robot's bodies: links, tool parts, the held object."""
         return list(self._robot_names)
 
+    @property
+    def checked_pairs(self) -> list[tuple[str, str]]:
+        """The pairs every query checks: (robot body, obstacle) pairs, then (robot body,
+        robot body) pairs, by name."""
+        if self._pair_names is None:
+            names, obstacles = self._robot_names, [o[0] for o in self._obstacles]
+            self._pair_names = ([(names[i], obstacles[j]) for i, j in self._rs_pairs]
+                                + [(names[i], names[j]) for i, j in self._rr_pairs])
+        return self._pair_names
+
+    def tip_positions(self, q) -> np.ndarray:
+        """Tool tip positions [m], shape (..., 3), for joint configurations (..., 4): the
+        tool's forward kinematics, compiled."""
+        q = np.asarray(q, dtype=float)
+        return self._tip(q[..., : self.model.n_joints])[..., 0, :3, 3]
+
+    def clearance_bounds(self, T: np.ndarray, refine_below: float = np.inf) -> np.ndarray:
+        """Lower bounds [m] on each checked pair's distance (columns in the order of
+        :attr:`checked_pairs`) for body transforms ``T`` (n, n_bodies, 4, 4), from the
+        sphere covers (:mod:`.bounds`); tight (within the covers' slack) below
+        ``refine_below``. Needs ``spheres=True``."""
+        if self.bounds is None:
+            raise InputError("spheres", "this collision world was built without sphere covers")
+        d_rs, d_rr = self.bounds.pair_bounds(T, refine_below)
+        return np.concatenate([d_rs, d_rr], axis=1)
+
+    def split_pairs(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-pair values in :attr:`checked_pairs` order as (robot-obstacle,
+        robot-robot): the ``gaps`` :meth:`clearance_of` takes."""
+        n_rs = len(self._rs_pairs)
+        return values[..., :n_rs], values[..., n_rs:]
+
     def robot_meshes(self) -> list:
         """Each robot body's mesh, in its own frame (posed by :meth:`body_transforms`),
         in the order of :attr:`robot_names`."""
@@ -142,6 +218,11 @@ class CollisionWorld:
         point that joint i moves, over all configurations (and, for a buzzer tool, from
         the tool axis to the loop). When joint i turns by dq_i no robot point moves more
         than R_i |dq_i|."""
+        if self._radii is None:
+            self._radii = self._motion_radii()
+        return self._radii.copy()
+
+    def _motion_radii(self) -> np.ndarray:
         F = self._frames(np.zeros(self.model.n_joints))  # frames: base, link1..4, tip
         origins = F[:, :3, 3]
         hops = np.linalg.norm(np.diff(origins, axis=0), axis=1)  # frame k to k+1
@@ -180,6 +261,8 @@ class CollisionWorld:
         coordinate; without it the loop keeps the world's ``buzzer_angle``."""
         q = np.asarray(q, dtype=float)
         n = self.model.n_joints
+        if q.shape[-1] == n or self._loop_index is None:
+            return self._placed(q[..., :n])
         F = self._frames(q[..., :n])
         offsets = self._offsets
         if q.shape[-1] > n and self._loop_index is not None:
@@ -221,11 +304,20 @@ class CollisionWorld:
         q = self._config(q, "q")
         if q.ndim != 1:
             raise InputError("q", f"expected shape (4,), use in_collision_batch for {q.shape}")
-        return self._collide(self.body_transforms(q))
+        return self.in_collision_batch(q[None])[0]
 
-    def _collide(self, T: np.ndarray) -> CollisionResult:
+    def _candidates(self, T: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """For body transforms T (n, nr, 4, 4): (configuration index, robot-obstacle
+        pairs, robot-robot pairs) for each configuration with pairs that the sphere
+        bounds cannot clear."""
+        d_rs, d_rr = self.bounds.pair_bounds(T, refine_below=1e-9)
+        near_rs, near_rr = d_rs <= 0.0, d_rr <= 0.0
+        return [(int(k), self._rs_pairs[near_rs[k]], self._rr_pairs[near_rr[k]])
+                for k in np.flatnonzero(near_rs.any(axis=1) | near_rr.any(axis=1))]
+
+    def _collide(self, T: np.ndarray, pairs=None) -> CollisionResult:
         fcl = self._fcl
-        rs, rr = self._overlapping(T)
+        rs, rr = pairs if pairs is not None else self._overlapping(T)
         if len(rs) == 0 and len(rr) == 0:
             return CollisionResult(False, ())
         self._place(T, set(rs[:, 0].tolist()) | set(rr.ravel().tolist()))
@@ -243,7 +335,33 @@ class CollisionWorld:
         qs = self._config(qs, "qs")
         qs = qs.reshape(-1, qs.shape[-1])
         T = self.body_transforms(qs)
-        return [self._collide(T[k]) for k in range(len(qs))]
+        if self.bounds is None:
+            return [self._collide(T[k]) for k in range(len(qs))]
+        free = CollisionResult(False, ())
+        out = [free] * len(qs)
+        for k, rs, rr in self._candidates(T):
+            out[k] = self._collide(T[k], (rs, rr))
+        return out
+
+    def collision_free_batch(self, qs) -> np.ndarray:
+        """Whether each row of ``qs`` (m, 4) is free, (m,) bool: FCL's answer, as
+        :meth:`in_collision_batch`, but without naming pairs, so each configuration stops
+        at its first colliding pair. What a sampling planner's validity check needs."""
+        qs = self._config(qs, "qs")
+        qs = qs.reshape(-1, qs.shape[-1])
+        T = self.body_transforms(qs)
+        if self.bounds is None:
+            return np.array([not self._collide(T[k]).colliding for k in range(len(qs))], dtype=bool)
+        free = np.ones(len(qs), dtype=bool)
+        fcl = self._fcl
+        for k, rs, rr in self._candidates(T):
+            self._place(T[k], set(rs[:, 0].tolist()) | set(rr.ravel().tolist()))
+            hit = any(fcl.collide(self._robot[i].obj, self._obstacles[j][1], self._creq,
+                                  fcl.CollisionResult()) for i, j in rs)
+            hit = hit or any(fcl.collide(self._robot[i].obj, self._robot[j].obj, self._creq,
+                                         fcl.CollisionResult()) for i, j in rr)
+            free[k] = not hit
+        return free
 
     def clearance(self, q, cutoff: float = np.inf) -> Clearance:
         """Minimum distance [m] between any checked pair at ``q`` (4,), with the pair
@@ -253,11 +371,16 @@ class CollisionWorld:
         q = self._config(q, "q")
         if q.ndim != 1:
             raise InputError("q", f"expected shape (4,), use clearance_batch for {q.shape}")
-        return self.clearance_of(self.body_transforms(q), cutoff)
+        T = self.body_transforms(q)
+        gaps = None
+        if self.bounds is not None and cutoff <= _SPHERE_CUTOFF:
+            gaps = self.split_pairs(self.clearance_bounds(T[None], cutoff)[0])
+        return self.clearance_of(T, cutoff, gaps)
 
     def clearance_of(self, T: np.ndarray, cutoff: float = np.inf, gaps=None) -> Clearance:
         """Clearance for body transforms ``T`` (nr, 4, 4) from :meth:`body_transforms`;
-        ``gaps`` are the pairs' box gaps when the caller computed them in a batch."""
+        ``gaps`` are lower bounds on the pairs' distances (box gaps, sphere bounds) when the
+        caller has them, as (robot-obstacle, robot-robot) arrays."""
         fcl = self._fcl
         d_rs, d_rr = gaps if gaps is not None else self._box_gaps(T)
         bounds = np.concatenate([d_rs, d_rr])

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from bob_opt._validate import finite_array
 from bob_opt.model.arm_model import ArmModel, DHRow, Tool, default_model
@@ -180,3 +181,66 @@ class FrameEvaluator:
         for k, (stage, offset) in enumerate(self._tail):
             out[..., k, :, :] = stages[stage] @ offset
         return out
+
+    def placed(self, frames, offsets: np.ndarray) -> "PlacedFrames":
+        """A compiled evaluator of ``frame(frames[k]) @ offsets[k]`` for each k: the
+        collision world's bodies, each carried by a frame at a fixed offset."""
+        return PlacedFrames(self, frames, offsets)
+
+
+class PlacedFrames:
+    """Bodies carried by frames of a :class:`FrameEvaluator` at fixed offsets,
+    evaluated by a compiled loop (numba): microseconds for one configuration, where
+    numpy's per-call overhead would cost tens."""
+
+    def __init__(self, evaluator: FrameEvaluator, frames, offsets: np.ndarray) -> None:
+        steps = evaluator._steps
+        self._consts = np.ascontiguousarray(np.array([c for c, _ in steps]).reshape(-1, 4, 4))
+        self._joints = np.array([j for _, j in steps], dtype=np.int64)
+        stage_of, tail = [], []
+        for f, off in zip(frames, offsets):
+            stage, offset = evaluator._tail[int(f)]
+            stage_of.append(stage)
+            tail.append(offset @ off)
+        self._stage = np.array(stage_of, dtype=np.int64)
+        self._tail = np.ascontiguousarray(np.array(tail, dtype=float).reshape(-1, 4, 4))
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """Transforms (..., n_bodies, 4, 4) for q (..., n_joints)."""
+        q = np.asarray(q, dtype=float)
+        flat = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
+        out = np.empty((len(flat), len(self._stage), 4, 4))
+        _placed(flat, self._consts, self._joints, self._stage, self._tail, out)
+        return out.reshape(q.shape[:-1] + out.shape[1:])
+
+
+@njit(cache=True)
+def _placed(q, consts, joints, stage_of, tail, out):
+    n_steps = consts.shape[0]
+    stages = np.zeros((n_steps + 1, 4, 4))
+    tmp = np.empty((4, 4))
+    for i in range(q.shape[0]):
+        stages[0] = np.eye(4)
+        for s in range(n_steps):
+            # stages[s + 1] = stages[s] @ consts[s] @ Rz(q[joint])
+            for r in range(4):
+                for c in range(4):
+                    acc = 0.0
+                    for k in range(4):
+                        acc += stages[s, r, k] * consts[s, k, c]
+                    tmp[r, c] = acc
+            th = q[i, joints[s]]
+            ct, st = np.cos(th), np.sin(th)
+            for r in range(4):
+                stages[s + 1, r, 0] = tmp[r, 0] * ct + tmp[r, 1] * st
+                stages[s + 1, r, 1] = -tmp[r, 0] * st + tmp[r, 1] * ct
+                stages[s + 1, r, 2] = tmp[r, 2]
+                stages[s + 1, r, 3] = tmp[r, 3]
+        for b in range(stage_of.shape[0]):
+            S = stages[stage_of[b]]
+            for r in range(4):
+                for c in range(4):
+                    acc = 0.0
+                    for k in range(4):
+                        acc += S[r, k] * tail[b, k, c]
+                    out[i, b, r, c] = acc

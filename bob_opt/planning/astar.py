@@ -7,6 +7,12 @@ time the goal is popped its path is optimal on the grid.
 
 Start and goal snap to the nearest free cell (in the same metric) when theirs is
 occupied; the snap distances are reported.
+
+The search runs compiled (numba, ``cache=True``): the same expansions, heap order
+(f, then deeper g, then cell index) and costs as the pure-Python loop kept beside it
+(``compiled=False``, for ``bob bench plan``'s comparison), at a fraction of the cost per
+expansion. Its work arrays (cost-so-far, parent, a search stamp per cell) are kept per
+grid size and reused: a new search only bumps the stamp.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from bob_opt.errors import PlanningError
 from bob_opt.planning.grid import OccupancyGrid
@@ -54,15 +61,127 @@ def snap_to_free(grid: OccupancyGrid, cell: tuple[int, int, int], max_radius: in
     return tuple(int(v) for v in free[best] + lo), float(d[best])
 
 
+def _h_py(dx: float, dy: float, dz: float) -> float:
+    """The heuristic: Euclidean length, the same arithmetic compiled and in Python."""
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+_h = njit(cache=True, inline="always")(_h_py)
+
+
+@njit(cache=True, inline="always")
+def _before(f, g, c, i, j):
+    """Heap order: smaller f, then larger g (deeper), then smaller cell."""
+    if f[i] != f[j]:
+        return f[i] < f[j]
+    if g[i] != g[j]:
+        return g[i] > g[j]
+    return c[i] < c[j]
+
+
+@njit(cache=True)
+def _search(blocked, start_f, goal_f, offsets, costs, s1, s2, sx, sy, sz, g, parent, stamp, sid):
+    """Compiled A*: returns (found, expansions). ``g`` and ``parent`` hold for a cell
+    whose ``stamp`` is ``sid`` (open) or ``-sid`` (closed); other stamps are stale."""
+    cap = 1 << 14
+    hf = np.empty(cap)
+    hg = np.empty(cap)
+    hc = np.empty(cap, dtype=np.int64)
+    gi, rem = goal_f // s1, goal_f % s1
+    gx, gy, gz = gi * sx, (rem // s2) * sy, (rem % s2) * sz
+    i0, rem = start_f // s1, start_f % s1
+    j0, k0 = rem // s2, rem % s2
+    stamp[start_f] = sid
+    g[start_f] = 0.0
+    parent[start_f] = -1
+    hf[0] = _h(i0 * sx - gx, j0 * sy - gy, k0 * sz - gz)
+    hg[0] = 0.0
+    hc[0] = start_f
+    size = 1
+    expansions = 0
+    closed_mark = -sid
+    while size > 0:
+        # pop the root
+        cur, g_cur = hc[0], hg[0]
+        size -= 1
+        if size > 0:
+            hf[0], hg[0], hc[0] = hf[size], hg[size], hc[size]
+            k = 0
+            while True:
+                l, r, m = 2 * k + 1, 2 * k + 2, k
+                if l < size and _before(hf, hg, hc, l, m):
+                    m = l
+                if r < size and _before(hf, hg, hc, r, m):
+                    m = r
+                if m == k:
+                    break
+                hf[k], hf[m] = hf[m], hf[k]
+                hg[k], hg[m] = hg[m], hg[k]
+                hc[k], hc[m] = hc[m], hc[k]
+                k = m
+        if stamp[cur] == closed_mark:
+            continue
+        if cur == goal_f:
+            return True, expansions
+        stamp[cur] = closed_mark
+        expansions += 1
+        for q in range(offsets.shape[0]):
+            nb = cur + offsets[q]
+            if blocked[nb] or stamp[nb] == closed_mark:
+                continue
+            ng = g_cur + costs[q]
+            if stamp[nb] == sid and ng >= g[nb]:
+                continue
+            stamp[nb] = sid
+            g[nb] = ng
+            parent[nb] = cur
+            i, rem = nb // s1, nb % s1
+            j, kk = rem // s2, rem % s2
+            f = ng + _h(i * sx - gx, j * sy - gy, kk * sz - gz)
+            if size == cap:
+                cap *= 2
+                hf2, hg2, hc2 = np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64)
+                hf2[:size], hg2[:size], hc2[:size] = hf[:size], hg[:size], hc[:size]
+                hf, hg, hc = hf2, hg2, hc2
+            hf[size], hg[size], hc[size] = f, ng, nb
+            k = size
+            size += 1
+            while k > 0:
+                up = (k - 1) // 2
+                if not _before(hf, hg, hc, k, up):
+                    break
+                hf[k], hf[up] = hf[up], hf[k]
+                hg[k], hg[up] = hg[up], hg[k]
+                hc[k], hc[up] = hc[up], hc[k]
+                k = up
+    return False, expansions
+
+
+class _Work:
+    """Per-cell arrays of the compiled search, kept for one grid size."""
+
+    def __init__(self, n: int) -> None:
+        self.g = np.empty(n)
+        self.parent = np.empty(n, dtype=np.int64)
+        self.stamp = np.zeros(n, dtype=np.int64)
+        self.sid = 0
+
+
+_WORK: dict[int, _Work] = {}
+
+
 def astar(grid: OccupancyGrid, start: tuple[int, int, int], goal: tuple[int, int, int],
-          start_label: str = "start", goal_label: str = "goal") -> GridPath:
-    """Shortest 26-connected path between two cells.
+          start_label: str = "start", goal_label: str = "goal", compiled: bool = True) -> GridPath:
+    """Shortest 26-connected path between two cells (``compiled=False``: the same
+    search in pure Python).
 
     Raises:
         PlanningError: naming the start and goal when they are not connected.
     """
     start, start_snap = snap_to_free(grid, start, label=start_label)
     goal, goal_snap = snap_to_free(grid, goal, label=goal_label)
+    if compiled:
+        return _astar_compiled(grid, start, goal, start_snap, goal_snap, start_label, goal_label)
     n0, n1, n2 = grid.occupied.shape
     s1, s2 = (n1 + 2) * (n2 + 2), n2 + 2
     blocked = grid.padded.tobytes()  # one byte per cell; indexing bytes is fast
@@ -77,7 +196,7 @@ def astar(grid: OccupancyGrid, start: tuple[int, int, int], goal: tuple[int, int
         return (c[0] + 1) * s1 + (c[1] + 1) * s2 + (c[2] + 1)
 
     gx, gy, gz = (goal[0] + 1) * sx, (goal[1] + 1) * sy, (goal[2] + 1) * sz
-    hypot = math.hypot
+    hypot = _h_py
 
     goal_f, start_f = flat(goal), flat(start)
     g = {start_f: 0.0}
@@ -124,3 +243,36 @@ def astar(grid: OccupancyGrid, start: tuple[int, int, int], goal: tuple[int, int
         chain.append(int(parent[chain[-1]]))
     cells = coords(np.array(chain[::-1]))
     return GridPath(cells, float(g[goal_f]), expansions, start_snap, goal_snap)
+
+
+def _astar_compiled(grid, start, goal, start_snap, goal_snap, start_label, goal_label) -> GridPath:
+    n0, n1, n2 = grid.occupied.shape
+    s1, s2 = (n1 + 2) * (n2 + 2), n2 + 2
+    blocked = np.ascontiguousarray(grid.padded).reshape(-1).view(np.uint8)
+    work = _WORK.get(blocked.size)
+    if work is None:
+        work = _WORK[blocked.size] = _Work(blocked.size)
+    work.sid += 1
+    offsets = (_OFFSETS @ np.array([s1, s2, 1])).astype(np.int64)
+    scale = grid.spec.scale
+    costs = np.linalg.norm(_OFFSETS * scale, axis=1)
+
+    def flat(c) -> int:
+        return (c[0] + 1) * s1 + (c[1] + 1) * s2 + (c[2] + 1)
+
+    start_f, goal_f = flat(start), flat(goal)
+    found, expansions = _search(blocked, start_f, goal_f, offsets, costs, s1, s2,
+                                float(scale[0]), float(scale[1]), float(scale[2]),
+                                work.g, work.parent, work.stamp, work.sid)
+    if not found:
+        raise PlanningError(f"no path in the occupancy grid from the {start_label} to the "
+                            f"{goal_label} ({expansions} cells explored)")
+    chain = [goal_f]
+    parent = work.parent
+    while chain[-1] != start_f:
+        chain.append(int(parent[chain[-1]]))
+    f = np.array(chain[::-1])
+    i, rem = np.divmod(f, s1)
+    j, k = np.divmod(rem, s2)
+    cells = np.stack([i - 1, j - 1, k - 1], axis=-1)
+    return GridPath(cells, float(work.g[goal_f]), int(expansions), start_snap, goal_snap)

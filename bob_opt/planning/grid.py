@@ -193,11 +193,9 @@ def build_grid(
     owner: dict = {}
 
     # Reachability in the (r, h) plane, for every pitch the move passes through.
-    rr, hh = np.meshgrid(spec.r(np.arange(nr)), spec.h(np.arange(nh)), indexing="ij")
     reach = np.ones((nr, nh), dtype=bool)
     for phi in pitches:
-        tip = np.stack([rr, np.zeros_like(rr), hh + zs], axis=-1)
-        reach &= solve_closed_form(tip, phi, tool=tool, model=model).ok
+        reach &= reachable_plane(spec, model, tool, float(phi))
     occ |= ~reach[:, :, None]
 
     # The table: the tip stays ``inflation`` above it.
@@ -224,6 +222,29 @@ def build_grid(
             filled.append((slice(i0, i1), slice(j0, j1), slice(a, b)))
         owner[obs.name] = filled
     return OccupancyGrid(spec, padded, owner)
+
+
+_REACH: dict = {}
+_REACH_KEEP = 64
+
+
+def reachable_plane(spec: GridSpec, model: ArmModel, tool: Tool, pitch: float) -> np.ndarray:
+    """Where the closed-form IK (elbow up) reaches the (r, h) plane of the grid at tool
+    ``pitch`` [rad], (nr, nh) bool. Kept for the last few (arm, tool, grid, pitch): the
+    moves of a task mostly share their pitches. Treat the result as read-only."""
+    key = (id(model), tool.name, spec, pitch)
+    hit = _REACH.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    nr, nh, _ = spec.shape
+    rr, hh = np.meshgrid(spec.r(np.arange(nr)), spec.h(np.arange(nh)), indexing="ij")
+    tip = np.stack([rr, np.zeros_like(rr), hh + planar_arm(model).shoulder_height], axis=-1)
+    ok = solve_closed_form(tip, pitch, tool=tool, model=model).ok
+    ok.setflags(write=False)
+    if len(_REACH) >= _REACH_KEEP:
+        _REACH.pop(next(iter(_REACH)))
+    _REACH[key] = (model, ok)
+    return ok
 
 
 def _span(lo: float, hi: float, origin: float, step: float, n: int) -> tuple[int, int]:

@@ -25,7 +25,7 @@ from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import GoalInCollision, PlanningError, StartInCollision, UnreachableError
 from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
-from bob_opt.kinematics.forward import forward_kinematics, tool_pitch
+from bob_opt.kinematics.forward import tool_pitch
 from bob_opt.kinematics.planar import planar_arm
 from bob_opt.planning.astar import astar
 from bob_opt.planning.grid import GridSpec, build_grid, grid_to_tip, tip_to_grid
@@ -47,6 +47,7 @@ class PlannerConfig:
         max_replans: Grid re-inflations before giving up.
         replan_inflation: Extra inflation per replan for the obstacle in contact.
         elbow: IK branch.
+        compiled_search: Run A* compiled (False: the same search in pure Python).
     """
 
     grid: GridSpec | None = None
@@ -59,6 +60,7 @@ class PlannerConfig:
     max_replans: int = 3
     replan_inflation: float = 0.02
     elbow: str = "up"
+    compiled_search: bool = True
 
 
 @dataclass(frozen=True)
@@ -71,7 +73,9 @@ class PlannedPath:
         stage_times: Wall time [s] per stage: grid, search, ik+refine, total.
         joint_length: Sum of ||dq|| over the vias [rad].
         tip_length: Length of the tip's path [m] (FK of the joint-linear motion).
-        min_clearance: Smallest clearance along the path [m], and its pair.
+        min_clearance: Smallest clearance along the path [m], and its pair: exact (FCL)
+            below the clearance margin, above it a lower bound from the sphere covers
+            (``bob bench plan`` measures the exact value).
         start_snap, goal_snap: How far [m] the start and goal moved to free cells.
         expansions: A* cells expanded (over all replans).
         replans: Grid re-inflations needed.
@@ -98,7 +102,7 @@ def path_lengths(world: CollisionWorld, q: np.ndarray, samples: int = 20) -> tup
     s = np.linspace(0.0, 1.0, samples, endpoint=False)
     dense = (q[:-1, None, :] + s[None, :, None] * np.diff(q, axis=0)[:, None, :]).reshape(-1, 4)
     dense = np.vstack([dense, q[-1:]])
-    tip = forward_kinematics(dense, world.tool, world.model)[:, :3, 3]
+    tip = world.tip_positions(dense)
     return joint, float(np.linalg.norm(np.diff(tip, axis=0), axis=1).sum())
 
 
@@ -144,7 +148,7 @@ class Planner:
         if hit.colliding:
             raise GoalInCollision(f"the {goal_label} configuration is in collision: "
                                   + _pairs_text(hit.pairs), hit.pairs)
-        start_tip = forward_kinematics(start_q, world.tool, world.model)[:3, 3]
+        start_tip = world.tip_positions(start_q)
         start_pitch = float(tool_pitch(start_q))
         zs = self.arm.shoulder_height
         start_g, goal_g = tip_to_grid(start_tip, zs), tip_to_grid(goal_position, zs)
@@ -177,7 +181,7 @@ class Planner:
             grid = build_grid(spec, world.model, world.tool, list(world.obstacles), pitches,
                               self.inflation, extra)
             t1 = time.perf_counter()
-            found = astar(grid, cells[0], cells[1], start_label, goal_label)
+            found = astar(grid, cells[0], cells[1], start_label, goal_label, compiled=cfg.compiled_search)
             t2 = time.perf_counter()
             times["grid"] += t1 - t0
             times["search"] += t2 - t1
@@ -202,7 +206,7 @@ class Planner:
         times["total"] = time.perf_counter() - t_total
         return PlannedPath(
             q=q,
-            tip=forward_kinematics(q, world.tool, world.model)[:, :3, 3],
+            tip=world.tip_positions(q),
             stage_times=times,
             joint_length=joint_length,
             tip_length=tip_length,
@@ -259,7 +263,9 @@ class Planner:
         name of the obstacle that blocks the grid path itself (None for self-contact).
         With ``direct_only`` just the first-to-last segment is tried (False if it fails)."""
         cfg, world = self.config, self.world
-        ends = (world.clearance(start_q).distance, world.clearance(goal_q).distance)
+        # the margin is relaxed to the ends' own clearance where they are closer than it
+        ends = (world.clearance(start_q, cfg.clearance_margin).distance,
+                world.clearance(goal_q, cfg.clearance_margin).distance)
         m = len(nodes)
         i = 0
         pieces: list[np.ndarray] = []
@@ -272,7 +278,8 @@ class Planner:
                     seg[0] = pieces[-1][-1] if pieces else start_q
                     if j == m - 1:
                         seg[-1] = goal_q
-                    res = check_path(world, seg, cfg.resolution)
+                    res = check_path(world, seg, cfg.resolution, exact_below=cfg.clearance_margin,
+                                     first_contact=False)
                     margin = min(cfg.clearance_margin, ends[0] if i == 0 else np.inf,
                                  ends[1] if j == m - 1 else np.inf)
                     margin_ok = res.ok and res.min_clearance >= margin
@@ -309,17 +316,17 @@ class Planner:
         out = [pieces[0][:1]]
         min_c, min_pair = np.inf, ("", "")
         for piece in pieces:
-            tip = forward_kinematics(piece, self.world.tool, self.world.model)[:, :3, 3]
+            tip = self.world.tip_positions(piece)
             along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(tip, axis=0), axis=1))])
             pitch = tool_pitch(piece)
             n_pitch = math.ceil(cfg.waypoints_per_90deg * abs(pitch[-1] - pitch[0]) / (math.pi / 2))
             n = max(int(math.ceil(along[-1] / cfg.via_spacing)), n_pitch + 1, 1)
             idx = np.unique(np.round(np.linspace(0, len(piece) - 1, n + 1)).astype(int))
             kept = piece[idx]
-            res = check_path(self.world, kept, cfg.resolution)
+            res = check_path(self.world, kept, cfg.resolution, exact_below=cfg.clearance_margin)
             if not res.ok:
                 kept = piece
-                res = check_path(self.world, kept, cfg.resolution)
+                res = check_path(self.world, kept, cfg.resolution, exact_below=cfg.clearance_margin)
                 if not res.ok:  # pragma: no cover - the piece passed this check before
                     raise PlanningError(f"refined path fails the swept check at {res.contact_pair}")
             if res.min_clearance < min_c:

@@ -1,0 +1,241 @@
+"""Vectorised lower bounds on the distance of every checked pair, from sphere covers.
+
+Each robot body's cover (:mod:`.spheres`) is arranged as a binary tree of spheres: the
+leaves are the cover's spheres, every node is the smallest sphere round its two
+children, the root encloses the body. Scene obstacles are boxes: a box obstacle
+exactly, anything else by the box of its mesh in its own frame, which contains it.
+
+A query takes the bodies' world transforms for ``n`` configurations at once and, per
+checked pair, walks the tree (two trees for a robot-robot pair) branch-and-bound: a node
+is opened only when it is closer than both ``refine_below`` and the best value found so
+far for the pair. Every value is the distance between sets that contain the two solids,
+so each is a lower bound on the true distance; a value below ``refine_below`` is the
+distance between the covers themselves, at most the covers' slack (3 mm per body)
+below the truth, for a box obstacle or between two robot bodies. A robot body that never
+moves (the base) is bounded by its box, like an obstacle.
+
+The loops are compiled with numba (``cache=True``): numpy's per-element cost on short
+axes made the same query several times slower than the whole budget of a planning
+query (``bob bench collision`` prints both).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from bob_opt.collision.spheres import SphereSet
+
+
+def _tree(s: SphereSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A binary tree over the spheres by recursive median splits along the longest
+    extent: node centres (m, 3), radii (m,), children (m, 2) (-1 for a leaf); node 0
+    is the root. Every node contains its children."""
+    centres, radii, kids = [], [], []
+
+    def build(idx: np.ndarray) -> int:
+        k = len(radii)
+        centres.append(None)
+        radii.append(0.0)
+        kids.append((-1, -1))
+        if len(idx) == 1:
+            centres[k], radii[k] = s.centres[idx[0]].copy(), float(s.radii[idx[0]])
+            return k
+        c = s.centres[idx]
+        axis = int(np.argmax(c.max(0) - c.min(0)))
+        order = idx[np.argsort(c[:, axis], kind="stable")]
+        left, right = build(order[: len(order) // 2]), build(order[len(order) // 2:])
+        centres[k], radii[k] = _enclose(centres[left], radii[left], centres[right], radii[right])
+        kids[k] = (left, right)
+        return k
+
+    build(np.arange(len(s)))
+    return np.array(centres), np.array(radii), np.array(kids, dtype=np.int64)
+
+
+def _enclose(c1, r1, c2, r2) -> tuple[np.ndarray, float]:
+    """The smallest sphere containing two spheres."""
+    d = float(np.linalg.norm(c2 - c1))
+    if d + r2 <= r1:
+        return c1.copy(), r1
+    if d + r1 <= r2:
+        return c2.copy(), r2
+    r = (d + r1 + r2) / 2
+    c = c1 + (c2 - c1) * ((r - r1) / d)
+    return c, r * (1 + 1e-12) + 1e-12
+
+
+@njit(cache=True, inline="always")
+def _moved(T, c):
+    return (T[0, 0] * c[0] + T[0, 1] * c[1] + T[0, 2] * c[2] + T[0, 3],
+            T[1, 0] * c[0] + T[1, 1] * c[1] + T[1, 2] * c[2] + T[1, 3],
+            T[2, 0] * c[0] + T[2, 1] * c[1] + T[2, 2] * c[2] + T[2, 3])
+
+
+@njit(cache=True, inline="always")
+def _box(x, y, z, R, t, h):
+    """Signed distance of point (x, y, z) to the box (axes = columns of R, centre t,
+    half extents h)."""
+    dx, dy, dz = x - t[0], y - t[1], z - t[2]
+    qx = abs(dx * R[0, 0] + dy * R[1, 0] + dz * R[2, 0]) - h[0]
+    qy = abs(dx * R[0, 1] + dy * R[1, 1] + dz * R[2, 1]) - h[1]
+    qz = abs(dx * R[0, 2] + dy * R[1, 2] + dz * R[2, 2]) - h[2]
+    ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+    return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
+
+
+@njit(cache=True, inline="always")
+def _node_box(Tb, node_c, node_r, node, R, t, h):
+    x, y, z = _moved(Tb, node_c[node])
+    return _box(x, y, z, R, t, h) - node_r[node]
+
+
+@njit(cache=True, inline="always")
+def _node_node(Ta, Tb, node_c, node_r, na, nb):
+    xa, ya, za = _moved(Ta, node_c[na])
+    xb, yb, zb = _moved(Tb, node_c[nb])
+    return math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[na] - node_r[nb]
+
+
+@njit(cache=True)
+def _pair_bounds(T, root, node_c, node_r, node_kids, box_R, box_t, box_h, rs, rr,
+                 refine, out_rs, out_rr):
+    """Branch and bound per pair: the stack holds nodes with their distance, nearer
+    child on top; a node is opened only below both ``refine`` and the best so far."""
+    n = T.shape[0]
+    stack = np.empty(4096, dtype=np.int64)
+    stack_b = np.empty(4096, dtype=np.int64)
+    dist = np.empty(4096)
+    for i in range(n):
+        for k in range(rs.shape[0]):
+            b, o = rs[k, 0], rs[k, 1]
+            Tb, R, t, h = T[i, b], box_R[o], box_t[o], box_h[o]
+            best = np.inf
+            top = 0
+            stack[0] = root[b]
+            dist[0] = _node_box(Tb, node_c, node_r, root[b], R, t, h)
+            while top >= 0:
+                node, d = stack[top], dist[top]
+                top -= 1
+                if d >= best:
+                    continue
+                if d >= refine or node_kids[node, 0] < 0:
+                    best = d
+                    continue
+                c0, c1 = node_kids[node, 0], node_kids[node, 1]
+                d0 = _node_box(Tb, node_c, node_r, c0, R, t, h)
+                d1 = _node_box(Tb, node_c, node_r, c1, R, t, h)
+                if d0 > d1:
+                    c0, c1, d0, d1 = c1, c0, d1, d0
+                if d1 < best:
+                    top += 1
+                    stack[top], dist[top] = c1, d1
+                if d0 < best:
+                    top += 1
+                    stack[top], dist[top] = c0, d0
+            out_rs[i, k] = best
+        for k in range(rr.shape[0]):
+            a, b = rr[k, 0], rr[k, 1]
+            Ta, Tb = T[i, a], T[i, b]
+            best = np.inf
+            top = 0
+            stack[0], stack_b[0] = root[a], root[b]
+            dist[0] = _node_node(Ta, Tb, node_c, node_r, root[a], root[b])
+            while top >= 0:
+                na, nb_, d = stack[top], stack_b[top], dist[top]
+                top -= 1
+                if d >= best:
+                    continue
+                leaf_a, leaf_b = node_kids[na, 0] < 0, node_kids[nb_, 0] < 0
+                if d >= refine or (leaf_a and leaf_b):
+                    best = d
+                    continue
+                if leaf_b or (not leaf_a and node_r[na] >= node_r[nb_]):
+                    a0, a1, b0, b1 = node_kids[na, 0], node_kids[na, 1], nb_, nb_
+                else:
+                    a0, a1, b0, b1 = na, na, node_kids[nb_, 0], node_kids[nb_, 1]
+                d0 = _node_node(Ta, Tb, node_c, node_r, a0, b0)
+                d1 = _node_node(Ta, Tb, node_c, node_r, a1, b1)
+                if d0 > d1:
+                    a0, a1, b0, b1, d0, d1 = a1, a0, b1, b0, d1, d0
+                if d1 < best:
+                    top += 1
+                    stack[top], stack_b[top], dist[top] = a1, b1, d1
+                if d0 < best:
+                    top += 1
+                    stack[top], stack_b[top], dist[top] = a0, b0, d0
+            out_rr[i, k] = best
+
+
+class SphereBounds:
+    """Lower bounds on the distance of a world's checked pairs.
+
+    Args:
+        covers: One :class:`SphereSet` per robot body, in the body's own frame.
+        boxes: One (pose 4x4 of the box centre, half extents (3,)) per obstacle.
+        rs_pairs: (robot body, obstacle) index pairs to bound, (n_rs, 2).
+        rr_pairs: (robot body, robot body) index pairs, (n_rr, 2).
+        fixed: Robot bodies that never move (the base), each with its box (pose 4x4 of
+            the box centre, half extents) in the world: their pairs are bounded like an
+            obstacle's, one tree against a box instead of two trees.
+    """
+
+    def __init__(self, covers: list[SphereSet], boxes: list[tuple[np.ndarray, np.ndarray]],
+                 rs_pairs: np.ndarray, rr_pairs: np.ndarray,
+                 fixed: dict[int, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+        fixed = fixed or {}
+        self.slack = max((c.slack for c in covers), default=0.0)
+        roots, cs, rs_, ks = [], [], [], []
+        offset = 0
+        for cov in covers:
+            c, r, kids = _tree(cov)
+            roots.append(offset)
+            cs.append(c)
+            rs_.append(r)
+            ks.append(np.where(kids >= 0, kids + offset, -1))
+            offset += len(r)
+        self.root = np.array(roots, dtype=np.int64)
+        self.node_c = np.concatenate(cs) if cs else np.zeros((0, 3))
+        self.node_r = np.concatenate(rs_) if rs_ else np.zeros(0)
+        self.node_kids = np.concatenate(ks) if ks else np.zeros((0, 2), dtype=np.int64)
+        boxes = list(boxes)
+        box_of = {}
+        for body, box in fixed.items():
+            box_of[body] = len(boxes)
+            boxes.append(box)
+        self.box_R = np.array([T[:3, :3] for T, _ in boxes], dtype=float).reshape(-1, 3, 3)
+        self.box_t = np.array([T[:3, 3] for T, _ in boxes], dtype=float).reshape(-1, 3)
+        self.box_h = np.array([h for _, h in boxes], dtype=float).reshape(-1, 3)
+        rs_pairs = np.asarray(rs_pairs, dtype=np.int64).reshape(-1, 2)
+        rr_pairs = np.asarray(rr_pairs, dtype=np.int64).reshape(-1, 2)
+        self._n_rs, self._n_rr = len(rs_pairs), len(rr_pairs)
+        as_box = [(int(b), box_of[int(a)]) if int(a) in box_of else (int(a), box_of[int(b)])
+                  for a, b in rr_pairs if int(a) in box_of or int(b) in box_of]
+        self._rr_boxed = np.array([k for k, (a, b) in enumerate(rr_pairs)
+                                   if int(a) in box_of or int(b) in box_of], dtype=np.int64)
+        self._rr_trees = np.setdiff1d(np.arange(len(rr_pairs)), self._rr_boxed)
+        self.rs = np.ascontiguousarray(np.vstack([rs_pairs, np.array(as_box, dtype=np.int64).reshape(-1, 2)]))
+        self.rr = np.ascontiguousarray(rr_pairs[self._rr_trees])
+        self.n_spheres = int(sum(len(c) for c in covers))
+
+    def pair_bounds(self, T: np.ndarray, refine_below: float) -> tuple[np.ndarray, np.ndarray]:
+        """Lower bounds [m] for body transforms ``T`` (n, n_bodies, 4, 4): robot-obstacle
+        (n, n_rs) and robot-robot (n, n_rr); exact distances between the covers where
+        they are below ``refine_below``."""
+        T = np.ascontiguousarray(T, dtype=float).reshape(-1, *T.shape[-3:])
+        out_rs = np.empty((len(T), len(self.rs)))
+        out_rr = np.empty((len(T), len(self.rr)))
+        _pair_bounds(T, self.root, self.node_c, self.node_r, self.node_kids, self.box_R,
+                     self.box_t, self.box_h, self.rs, self.rr, float(refine_below), out_rs, out_rr)
+        d_rr = np.empty((len(T), self._n_rr))
+        d_rr[:, self._rr_boxed] = out_rs[:, self._n_rs:]
+        d_rr[:, self._rr_trees] = out_rr
+        return out_rs[:, :self._n_rs], d_rr
+
+    def lower_bound(self, T: np.ndarray, refine_below: float) -> np.ndarray:
+        """Lower bound [m] on the clearance (the minimum over every checked pair), (n,)."""
+        d_rs, d_rr = self.pair_bounds(T, refine_below)
+        both = np.concatenate([d_rs, d_rr], axis=1)
+        return both.min(axis=1) if both.shape[1] else np.full(len(d_rs), np.inf)
