@@ -150,31 +150,30 @@ def _check_bounded(world: CollisionWorld, q_grid: np.ndarray, pos: np.ndarray,
     # Bounds are tight below ``refine``: enough to clear a first-pass interval (both ends
     # at least half its length plus the resolution) and for the exact figure.
     refine = max(exact_below, (COARSE_STRIDE / 2 + 1.5) * resolution)
-    D = np.full((n + 1, len(world.checked_pairs)), np.nan)
     coarse = np.unique(np.r_[np.arange(0, n + 1, COARSE_STRIDE), n])
     Tc = world.body_transforms(q_grid[coarse])
-    D[coarse] = world.clearance_bounds(Tc, refine)
-    L = D.min(axis=1) if D.shape[1] else np.full(n + 1, np.inf)
-    if not first_contact and L[coarse].min() <= 0.0:
+    Dc = world.clearance_bounds(Tc, refine)
+    Lc = Dc.min(axis=1) if Dc.shape[1] else np.full(len(coarse), np.inf)
+    if not first_contact and Lc.min() <= 0.0:
         # Any contact will do: try the deepest point of the first pass before the second.
-        j = int(np.argmin(L[coarse]))
+        j = int(np.argmin(Lc))
         i = int(coarse[j])
-        c = world.clearance_of(Tc[j], resolution, world.split_pairs(D[i]))
+        c = world.clearance_of(Tc[j], resolution, world.split_pairs(Dc[j]))
         if c.distance < resolution:
             return SweptResult(False, float(c.distance), c.pair, float(where[i]), c.pair,
                                q_grid[i], 1, resolution, len(coarse))
-    open_iv = L[coarse[:-1]] + L[coarse[1:]] - np.diff(pos[coarse]) < 2 * resolution
+    open_iv = Lc[:-1] + Lc[1:] - np.diff(pos[coarse]) < 2 * resolution
     inner = [np.arange(a + 1, b) for a, b in zip(coarse[:-1][open_iv], coarse[1:][open_iv])]
-    fine = np.concatenate(inner) if inner else np.zeros(0, dtype=int)
-    Tf = world.body_transforms(q_grid[fine]) if len(fine) else Tc[:0]
-    if len(fine):
-        D[fine] = world.clearance_bounds(Tf, refine)
-        L[fine] = D[fine].min(axis=1) if D.shape[1] else np.inf
-    seen = np.union1d(coarse, fine)
-    T_seen = np.empty((len(seen),) + Tc.shape[1:])
-    T_seen[np.searchsorted(seen, coarse)] = Tc
-    T_seen[np.searchsorted(seen, fine)] = Tf
-    values = L[seen].copy()
+    if inner:
+        fine = np.concatenate(inner)
+        Tf = world.body_transforms(q_grid[fine])
+        Df = world.clearance_bounds(Tf, refine)
+        order = np.argsort(np.r_[coarse, fine], kind="stable")
+        seen = np.r_[coarse, fine][order]
+        T_seen, D = np.concatenate([Tc, Tf])[order], np.concatenate([Dc, Df])[order]
+        values = np.r_[Lc, Df.min(axis=1) if Df.shape[1] else np.full(len(fine), np.inf)][order]
+    else:
+        seen, T_seen, D, values = coarse, Tc, Dc, Lc.copy()
     at = pos[seen]
     # FCL gives exact values up to ``limit``: the contact test needs ``resolution``, the
     # figure ``exact_below``; the pairs' sphere bounds prune its pairs. Clearance changes
@@ -185,7 +184,7 @@ def _check_bounded(world: CollisionWorld, q_grid: np.ndarray, pos: np.ndarray,
 
     def query(j: int):
         i = int(seen[j])
-        exact[i] = c = world.clearance_of(T_seen[j], limit, world.split_pairs(D[i]))
+        exact[i] = c = world.clearance_of(T_seen[j], limit, world.split_pairs(D[j]))
         np.maximum(values, c.distance - np.abs(at - at[j]), out=values)
         values[j] = c.distance
         return c
@@ -215,7 +214,7 @@ def _check_bounded(world: CollisionWorld, q_grid: np.ndarray, pos: np.ndarray,
     if i in exact and exact[i].pair != ("", ""):
         pair = exact[i].pair
     else:
-        pair = world.checked_pairs[int(np.argmin(D[i]))] if D.shape[1] else ("", "")
+        pair = world.checked_pairs[int(np.argmin(D[j]))] if D.shape[1] else ("", "")
     return SweptResult(True, min_c, pair, None, None, None, len(exact), resolution, len(seen))
 
 
