@@ -25,8 +25,8 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="plan, verify, execute and report a task file (tasks/*.toml)")
     run.add_argument("task", type=Path)
     run.add_argument("--timing", default=None, help="quintic-linear | quintic-velocity | "
-                     "quintic-acceleration | toppra | toppra-torque | ruckig (default: the "
-                     "file's, else toppra)")
+                     "quintic-acceleration | toppra | toppra-torque | toppra-jerk | ruckig "
+                     "(default: the file's, else toppra)")
     run.add_argument("--port", default=None, help="serial device of the real arm "
                      "(default: the emulated arm)")
     run.add_argument("--baud", type=int, default=1_000_000)

@@ -15,7 +15,9 @@ from utils import assert_within_limits, one_sided
 
 LIMITS = JointLimits.from_model()
 QUINTIC = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "quintic-scaled")
-LIMITED = ("quintic-scaled", "toppra", "ruckig")
+LIMITED = ("quintic-scaled", "toppra", "toppra-jerk", "ruckig")
+#: Methods that pass near interior vias, not through them (an average over a window).
+NEAR_VIAS = ("toppra-jerk",)
 
 
 def via_arrays(max_vias: int = 10):
@@ -59,7 +61,8 @@ def test_limited_methods_hold_limits_at_1ms(vias):
         traj = time_path(vias, method)
         assert_within_limits(traj, LIMITS, dt=1e-3, jerk=(method != "toppra"))
         # the retimers merge vias within SAME_VIA (1e-6 rad) of the one before
-        np.testing.assert_allclose(traj.position(traj.via_times), vias, atol=2e-6)
+        np.testing.assert_allclose(traj.position(traj.via_times), vias,
+                                   atol=0.02 if method in NEAR_VIAS else 2e-6)
         s = traj.sample([0.0, traj.duration])
         assert np.abs(s.velocity).max() < 1e-6
         np.testing.assert_allclose(s.position, vias[[0, -1]], atol=2e-6)
@@ -71,7 +74,8 @@ def test_named_via_sets(name, method):
     vias = via_set(name)
     traj = time_path(vias, method)
     m = motion_metrics(traj, LIMITS)
-    assert m.max_via_deviation < 1e-9
+    assert m.max_via_deviation < (0.02 if method in NEAR_VIAS else 1e-9)
+    np.testing.assert_allclose(traj.position(traj.via_times[[0, -1]]), vias[[0, -1]], atol=1e-9)
     assert m.duration > 0 and np.isfinite(m.integrated_squared_jerk)
     if method in LIMITED:
         assert m.within_limits(tol=1e-6, jerk=(method != "toppra"))
@@ -198,3 +202,27 @@ def test_bad_limits(field, value):
 def test_unknown_method():
     with pytest.raises(InputError, match="quintic-linear"):
         time_path(via_set("reach_2"), "bang-bang")
+
+
+def test_toppra_jerk_is_jerk_limited_and_shorter_than_ruckig_on_dense_paths():
+    from bob_opt.timing.jerk_filter import box_filtered
+
+    for name in ("transfer_20", "drawing_200", "grid_path_40"):
+        vias = via_set(name)
+        optimal, jerk_limited = time_path(vias, "toppra"), time_path(vias, "toppra-jerk")
+        tau = jerk_limited.info["window"]
+        assert jerk_limited.duration == pytest.approx(optimal.duration + tau, abs=1e-9)
+        t = np.arange(0.0, jerk_limited.duration, 2e-5)  # far finer than the 1 ms check
+        for order, limit in ((1, LIMITS.velocity), (2, LIMITS.acceleration), (3, LIMITS.jerk)):
+            assert np.all(np.abs(jerk_limited.pp.derivative(order)(t)) <= limit * (1 + 1e-9))
+        # TOPP-RA's acceleration steps (unbounded jerk) are gone
+        assert motion_metrics(optimal, LIMITS).max_acceleration_step > 0.5
+        assert motion_metrics(jerk_limited, LIMITS).max_acceleration_step < 1e-6
+        assert jerk_limited.duration < time_path(vias, "ruckig").duration
+    # the average of a straight joint-space line stays on it, exactly
+    line = np.linspace([0.0, -0.5, 0.3, 0.2], [1.0, 0.2, -0.4, 0.9], 6)
+    pp = box_filtered(time_path(line, "toppra").pp, 0.15)
+    q = pp(np.linspace(0.0, pp.x[-1], 400))
+    direction = (line[-1] - line[0]) / np.linalg.norm(line[-1] - line[0])
+    off = (q - line[0]) - np.outer((q - line[0]) @ direction, direction)
+    assert np.abs(off).max() < 1e-9

@@ -22,6 +22,7 @@ METHODS = (
     "quintic-scaled",
     "toppra",
     "toppra-torque",
+    "toppra-jerk",
     "ruckig",
 )
 
@@ -33,7 +34,9 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -
     ``quintic-scaled`` is the acceleration heuristic scaled to just meet the velocity,
     acceleration and jerk limits; ``toppra`` is time-optimal under velocity and
     acceleration limits; ``toppra-torque`` is time-optimal under the servos' speed-torque
-    line (:mod:`~bob_opt.timing.torque_retime`); ``ruckig`` adds the jerk limit.
+    line (:mod:`~bob_opt.timing.torque_retime`); ``toppra-jerk`` is TOPP-RA averaged over the
+    shortest window that meets the jerk limit (:mod:`~bob_opt.timing.jerk_filter`);
+    ``ruckig`` adds the jerk limit segment by segment.
     """
     limits = limits or JointLimits.from_model()
     if method == "toppra":
@@ -46,6 +49,10 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -
         from bob_opt.timing.torque_retime import toppra_torque_retime
 
         return toppra_torque_retime(vias, ArmDynamics(default_model()))
+    if method == "toppra-jerk":
+        from bob_opt.timing.jerk_filter import toppra_jerk_retime
+
+        return toppra_jerk_retime(vias, limits)
     if method == "ruckig":
         from bob_opt.timing.ruckig_retime import ruckig_retime
 

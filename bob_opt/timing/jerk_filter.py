@@ -1,0 +1,138 @@
+"""``toppra-jerk``: a jerk-limited pass over the time-optimal profile.
+
+TOPP-RA's trajectory meets the velocity and acceleration limits in the least time, but
+its acceleration changes in steps. This method averages the whole trajectory over a
+sliding window of ``tau`` seconds (a box filter, with the ends held at rest before and
+after):
+
+    q_f(t) = (1 / tau) * integral of q over [t - tau, t]
+
+* Averaging never raises a peak: |q_f'| <= max |q'| and |q_f''| <= max |q''|, so the
+  velocity and acceleration limits still hold.
+* The jerk of q_f is (q''(t) - q''(t - tau)) / tau: the smallest ``tau`` for which that
+  stays within the jerk limit is found by bisection on the sampled acceleration, then
+  checked on the result at 0.1 ms (and widened by 2 % until it holds).
+* The trajectory starts and ends at rest at the same configurations, ``tau`` later.
+* Where the path is a straight line in joint space the average stays on it; at a bend
+  the averaged motion cuts inside by the path's curvature over what it travels in
+  ``tau``, so interior vias are passed near, not through (``bob bench timing`` and the
+  tests give the deviation). TOPP-RA is slow exactly at sharp bends, so the cut is
+  small; verification sweeps the result against the scene like any other method's.
+
+For a single joint this is the classic construction of the time-optimal jerk-limited
+S-curve from the acceleration-limited trapezoid (a window of a_max / j_max). Where
+TOPP-RA switches straight from full acceleration to full deceleration the window has
+to be twice that; ``bob bench timing`` reports what it costs.
+
+The result is exact: the filtered position is again a piecewise polynomial (one degree
+higher), from differences of the antiderivative of TOPP-RA's, piece by piece.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.interpolate import PPoly
+
+from bob_opt.timing.limits import JointLimits
+from bob_opt.timing.trajectory import Trajectory
+
+_SAMPLE = 2.5e-4  # [s] acceleration samples for the window search
+_CHECK = 1e-4  # [s] jerk samples of the result
+
+
+def _padded(pp: PPoly, tau: float) -> PPoly:
+    """``pp`` held at its end values for ``tau`` before its start and after its end."""
+    c = pp.c
+    k, m, n = c.shape
+    out = np.zeros((k, m + 2, n))
+    out[:, 1:-1] = c
+    out[-1, 0] = pp(pp.x[0])
+    out[-1, -1] = pp(pp.x[-1])
+    x = np.concatenate([[pp.x[0] - tau], pp.x, [pp.x[-1] + tau]])
+    return PPoly(out, x, extrapolate=False)
+
+
+def box_filtered(pp: PPoly, tau: float) -> PPoly:
+    """The moving average of ``pp`` over ``tau`` [s], as a piecewise polynomial on
+    [0, duration + tau]."""
+    x0, T = float(pp.x[0]), float(pp.x[-1] - pp.x[0])
+    Q = _padded(pp, tau).antiderivative()
+    b = np.unique(np.concatenate([pp.x - x0, pp.x - x0 + tau, [0.0, T + tau]]))
+    b = b[(b >= 0.0) & (b <= T + tau)]
+    b = b[np.concatenate([[True], np.diff(b) > 1e-12])]
+    b[-1] = T + tau
+    deg = Q.c.shape[0] - 1
+    # Each piece of the average is one polynomial: its Taylor coefficients at the piece's
+    # middle are differences of Q's derivatives there (no fitting: exact on pieces of
+    # any length), re-expanded about the piece's start.
+    mid, h = 0.5 * (b[:-1] + b[1:]), np.diff(b)
+    fact = np.cumprod(np.r_[1.0, np.arange(1, deg + 1)])
+    a_k = np.stack([(Q(x0 + mid, nu=k) - Q(x0 + mid - tau, nu=k)) / (tau * fact[k])
+                    for k in range(deg + 1)])  # (deg + 1, pieces, n), about the middle
+    coef = np.zeros_like(a_k)  # about the start: P(s) = sum_k a_k (s - h/2)^k
+    for k in range(deg + 1):
+        for i in range(k + 1):
+            coef[i] += a_k[k] * (math.comb(k, i) * (-0.5 * h) ** (k - i))[:, None]
+    return PPoly(coef[::-1], b, extrapolate=False)
+
+
+def _window_jerk(acc: PPoly, x0: float, T: float, tau: float, n: int) -> np.ndarray:
+    """Largest |a(t) - a(t - tau)| / tau per joint over t in [0, T + tau], sampled."""
+    t = np.arange(0.0, T + tau + _SAMPLE, _SAMPLE)
+
+    def a(s):
+        out = np.zeros((len(s), n))
+        inside = (s >= 0.0) & (s <= T)
+        out[inside] = acc(x0 + s[inside])
+        return out
+
+    return np.abs(a(t) - a(t - tau)).max(axis=0) / tau
+
+
+def jerk_filter(traj: Trajectory, limits: JointLimits, method: str = "toppra-jerk") -> Trajectory:
+    """``traj`` averaged over the shortest window that keeps its jerk within
+    ``limits.jerk``, at rest at both ends (see the module docstring)."""
+    t_start = time.perf_counter()
+    pp, n = traj.pp, traj.n_joints
+    x0, T = float(pp.x[0]), traj.duration
+    acc = pp.derivative(2)
+    jerk = np.asarray(limits.jerk, dtype=float)
+
+    def too_much(tau: float) -> bool:
+        return bool(np.any(_window_jerk(acc, x0, T, tau, n) > jerk))
+
+    hi = max(2.0 * float(np.max(np.abs(acc(np.linspace(x0, x0 + T, 64))) / jerk)), 1e-3)
+    while too_much(hi):
+        hi *= 1.5
+    lo = 0.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if mid <= 0.0 or too_much(mid):
+            lo = mid
+        else:
+            hi = mid
+    tau = hi * 1.02
+    for _ in range(20):
+        out = box_filtered(pp, tau)
+        t = np.arange(0.0, float(out.x[-1]), _CHECK)
+        if np.all(np.abs(out.derivative(3)(t)).max(axis=0) <= jerk):
+            break
+        tau *= 1.02
+    info = dict(traj.info)
+    info.update({"window": tau, "from": traj.method, "compute_time": traj.info.get(
+        "compute_time", 0.0) + time.perf_counter() - t_start})
+    # the ends are held exactly; an interior via is where the average is centred on it
+    via_times = traj.via_times + 0.5 * tau
+    via_times[0], via_times[-1] = 0.0, float(out.x[-1])
+    return Trajectory(out, via_times, traj.vias.copy(), method, info)
+
+
+def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
+    """TOPP-RA under the velocity and acceleration limits, then the jerk-limited pass."""
+    from bob_opt.timing.toppra_retime import toppra_retime
+
+    limits = limits or JointLimits.from_model()
+    return jerk_filter(toppra_retime(vias, limits), limits)
