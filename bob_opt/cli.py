@@ -101,6 +101,8 @@ def _parser() -> argparse.ArgumentParser:
     dyn = bench_sub.add_parser("dynamics", help="toppra-torque against the capped timings; "
                                "velocity PID against computed torque on the emulated arm")
     dyn.add_argument("--no-tasks", action="store_true", help="skip tracking the shipped tasks' phases")
+    dyn.add_argument("--random", type=int, default=100, help="random pick-and-place layouts timed")
+    dyn.add_argument("--seed", type=int, default=0)
     sim = bench_sub.add_parser("sim", help="the emulated arm's MuJoCo step and each shipped "
                                "task's real-time factor")
     sim.add_argument("--steps", type=int, default=5000, help="MuJoCo steps per step-time figure")
@@ -388,7 +390,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     elif args.what == "dynamics":
         from bob_opt.bench import dynamics_bench
 
-        dynamics_bench.run(tasks=not args.no_tasks)
+        if args.random < 0:
+            raise InputError("--random", f"must be >= 0, got {args.random}")
+        dynamics_bench.run(tasks=not args.no_tasks, n_random=args.random, seed=args.seed)
     elif args.what == "sim":
         from bob_opt.bench import sim_bench
 

@@ -56,3 +56,18 @@ def test_bench_bus():
     assert "of the wire-limited 781 Hz" in out and "faster" in out
     assert "with Fast Sync Read" in out and "its own wire limit, 926 Hz" in out
     assert "feedforward PID" in out and "position mode" in out
+
+
+def test_bench_dynamics_times_a_random_layout_with_every_method():
+    from bob_opt.bench.dynamics_bench import TIMINGS, timing_row
+    from bob_opt.bench.task_timing import plan_scene
+    from bob_opt.model.arm_model import default_model
+
+    name, phases, why = plan_scene(("random", 0, 0))
+    assert phases is not None, why
+    row = timing_row(phases, default_model(), "standard")
+    assert set(row) == set(TIMINGS)
+    d = {m: row[m]["duration_s"] for m in TIMINGS}
+    # torque-limited beats the caps; the jerk-limited methods pay for the jerk limit
+    assert d["toppra-torque"] < 0.6 * d["toppra"] < d["toppra"] < d["toppra-jerk"] < d["ruckig"]
+    assert 0.0 < row["toppra-torque"]["peak_stall"] <= 0.7 + 1e-6  # the default margin

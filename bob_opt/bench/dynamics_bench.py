@@ -1,8 +1,10 @@
 """``bob bench dynamics``: torque-limited timing and the computed-torque controller.
 
-* Motion time of the shipped tasks' moving phases (gripper holds left out) timed by
-  ``toppra`` (the hand-set caps), ``toppra-torque`` and ``ruckig``, and each one's peak
-  torque as a fraction of stall (the inverse dynamics of the phase, held object included).
+* Motion time of the moving phases (gripper holds left out) of the shipped tasks and of
+  seeded random pick-and-place layouts (``bob bench timing``'s), timed by ``toppra``
+  (the hand-set caps), ``toppra-torque``, ``toppra-jerk`` and ``ruckig``, and each one's
+  peak torque as a fraction of stall (the inverse dynamics of the phase, held object
+  included).
 * Tracking on the emulated arm (**simulated time**: exact, the same on every run),
   velocity PID against computed torque, on the BOB report's two hard cases -- a slow
   move (0.05 rad/s, where dry friction dominates) and a move at full reach (where gravity
@@ -13,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
+from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR, plan_scene
 from bob_opt.control import ExecutorConfig, execute
 from bob_opt.control.computed_torque import ComputedTorque
 from bob_opt.control.run import CONTROLLERS, joint_mode
@@ -26,7 +28,10 @@ from bob_opt.model.arm_model import default_model
 from bob_opt.model.dynamics import ArmDynamics, for_phase
 from bob_opt.tasks.task import load_task
 from bob_opt.timing import time_path
-from bob_opt.timing.plan import moves
+from bob_opt.timing.limits import JointLimits
+from bob_opt.timing.plan import moves, time_phase
+
+TIMINGS = ("toppra", "toppra-torque", "toppra-jerk", "ruckig")
 
 
 
@@ -68,36 +73,70 @@ def _fmt(f: dict) -> str:
     return f"RMS {f['rms_deg']:.3f} deg, max {f['max_deg']:.3f} deg"
 
 
-def run(tasks: bool = True) -> dict:
+def timing_row(phases, model, tool: str) -> dict:
+    """{method: {duration_s, peak_stall}} over the moving phases of one scene."""
+    row = {}
+    for method in TIMINGS:
+        limits = JointLimits.servo(model) if method == "toppra-torque" else JointLimits.from_model(model)
+        duration = stall = 0.0
+        for ph in phases:
+            if not moves(ph):
+                continue
+            tr = time_phase(ph, method, limits, model=model, tool=tool)
+            duration += tr.duration
+            dyn = for_phase(model, tool, ph)
+            t = np.append(np.arange(0.0, tr.duration, 1e-3), tr.duration)
+            smp = tr.sample(t)
+            stall = max(stall, float(dyn.stall_ratio(smp.position, smp.velocity, smp.acceleration).max()))
+        row[method] = {"duration_s": duration, "peak_stall": stall}
+    return row
+
+
+def _ratios(totals: dict) -> str:
+    return (f"toppra-torque {totals['toppra-torque'] / totals['toppra']:.2f}x, toppra-jerk "
+            f"{totals['toppra-jerk'] / totals['toppra']:.2f}x, ruckig "
+            f"{totals['ruckig'] / totals['toppra']:.2f}x toppra ({totals['toppra']:.1f} s)")
+
+
+def run(tasks: bool = True, n_random: int = 100, seed: int = 0) -> dict:
     model = default_model()
-    figures: dict = {"timing": {}, "hard": {}, "tasks": {}}
+    figures: dict = {"timing": {}, "random": {}, "hard": {}, "tasks": {}}
     print("motion time of the moving phases [s] and peak torque / stall:")
-    totals = {m: 0.0 for m in ("toppra", "toppra-torque", "ruckig")}
+    totals = {m: 0.0 for m in TIMINGS}
     plans = {}
     for name in SHIPPED:
         plan = load_task(TASKS_DIR / f"{name}.toml", model).plan()
         plans[name] = plan
-        row = {}
-        for method in totals:
-            timed = plan.time(method)
-            moving = [(ph, tr) for ph, tr in zip(plan.phases, timed.trajectories) if moves(ph)]
-            duration = sum(tr.duration for _, tr in moving)
-            stall = 0.0
-            for ph, tr in moving:
-                dyn = for_phase(model, plan.tool, ph)
-                t = np.append(np.arange(0.0, tr.duration, 1e-3), tr.duration)
-                s = tr.sample(t)
-                stall = max(stall, float(dyn.stall_ratio(s.position, s.velocity, s.acceleration).max()))
-            row[method] = {"duration_s": duration, "peak_stall": stall}
-            totals[method] += duration
+        row = timing_row(plan.phases, model, plan.tool)
+        for method in TIMINGS:
+            totals[method] += row[method]["duration_s"]
         figures["timing"][name] = row
-        print(f"  {name:15s} " + "  ".join(f"{m} {r['duration_s']:6.2f} s ({r['peak_stall']:.0%} of stall)"
+        print(f"  {name:15s} " + "  ".join(f"{m} {r['duration_s']:6.2f} s ({r['peak_stall']:.0%})"
                                           for m, r in row.items()))
-    print(f"  all shipped: toppra-torque {totals['toppra-torque']:.2f} s = "
-          f"{totals['toppra-torque'] / totals['toppra']:.2f}x toppra ({totals['toppra']:.2f} s), "
-          f"{totals['toppra-torque'] / totals['ruckig']:.2f}x ruckig ({totals['ruckig']:.2f} s) "
-          f"(target <= 0.6x toppra)")
+    print(f"  all shipped: {_ratios(totals)} (target: toppra-torque <= 0.6x; a jerk-limited "
+          f"method within 1.2x of the time-optimal)")
     figures["totals"] = totals
+    if n_random:
+        rtot = {m: 0.0 for m in TIMINGS}
+        per_scene, stalls, skipped, index = [], [], 0, 0
+        while len(per_scene) < n_random and index < int(n_random * 1.3) + 4:
+            name, phases, _ = plan_scene(("random", index, seed))
+            index += 1
+            if phases is None:
+                skipped += 1
+                continue
+            row = timing_row(phases, model, "standard")
+            figures["random"][name] = row
+            per_scene.append({m: row[m]["duration_s"] / row["toppra"]["duration_s"] for m in TIMINGS})
+            stalls.append(row["toppra-torque"]["peak_stall"])
+            for m in TIMINGS:
+                rtot[m] += row[m]["duration_s"]
+        med = {m: float(np.median([r[m] for r in per_scene])) for m in TIMINGS}
+        figures["random_totals"] = rtot
+        print(f"  {len(per_scene)} random layouts (seed {seed}; {skipped} drawn layouts did not "
+              f"plan): total {_ratios(rtot)}; median per layout: "
+              + ", ".join(f"{m} {med[m]:.2f}x" for m in TIMINGS[1:])
+              + f"; toppra-torque peak torque {min(stalls):.0%}-{max(stalls):.0%} of stall")
     print("tracking on the emulated arm (simulated time), velocity PID vs computed torque:")
     for case, traj in hard_cases(model).items():
         figures["hard"][case] = {c: track(traj, c) for c in CONTROLLERS}
