@@ -205,13 +205,17 @@ def test_unknown_method():
 
 
 def test_toppra_jerk_is_jerk_limited_and_shorter_than_ruckig_on_dense_paths():
-    from bob_opt.timing.jerk_filter import box_filtered
+    from bob_opt.timing.jerk_filter import box_filtered, jerk_filter
 
     for name in ("transfer_20", "drawing_200", "grid_path_40"):
         vias = via_set(name)
         optimal, jerk_limited = time_path(vias, "toppra"), time_path(vias, "toppra-jerk")
         tau = jerk_limited.info["window"]
-        assert jerk_limited.duration == pytest.approx(optimal.duration + tau, abs=1e-9)
+        # the speed-cap search never loses against the plain pass, which is TOPP-RA + tau
+        plain = jerk_filter(optimal, LIMITS)
+        assert plain.duration == pytest.approx(optimal.duration + plain.info["window"], abs=1e-9)
+        assert jerk_limited.duration <= plain.duration + 1e-9
+        assert tau > 0.0
         t = np.arange(0.0, jerk_limited.duration, 2e-5)  # far finer than the 1 ms check
         for order, limit in ((1, LIMITS.velocity), (2, LIMITS.acceleration), (3, LIMITS.jerk)):
             assert np.all(np.abs(jerk_limited.pp.derivative(order)(t)) <= limit * (1 + 1e-9))

@@ -21,8 +21,11 @@ after):
 
 For a single joint this is the classic construction of the time-optimal jerk-limited
 S-curve from the acceleration-limited trapezoid (a window of a_max / j_max). Where
-TOPP-RA switches straight from full acceleration to full deceleration the window has
-to be twice that; ``bob bench timing`` reports what it costs.
+TOPP-RA switches straight from full acceleration to full deceleration -- on the short
+moves of a task it mostly does -- the window has to be twice that. So the method also
+times the path with the speed capped below TOPP-RA's own peak (:data:`SPEED_CAPS`),
+which puts a short cruise between the two and halves the window, and keeps the
+shortest result.
 
 The result is exact: the filtered position is again a piecewise polynomial (one degree
 higher), from differences of the antiderivative of TOPP-RA's, piece by piece.
@@ -30,6 +33,7 @@ higher), from differences of the antiderivative of TOPP-RA's, piece by piece.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -41,6 +45,8 @@ from bob_opt.timing.trajectory import Trajectory
 
 _SAMPLE = 2.5e-4  # [s] acceleration samples for the window search
 _CHECK = 1e-4  # [s] jerk samples of the result
+#: Speed caps tried, as fractions of TOPP-RA's peak joint speed (1: TOPP-RA as it is).
+SPEED_CAPS = (1.0, 0.8, 0.75, 0.7, 0.65)
 
 
 def _padded(pp: PPoly, tau: float) -> PPoly:
@@ -79,17 +85,28 @@ def box_filtered(pp: PPoly, tau: float) -> PPoly:
     return PPoly(coef[::-1], b, extrapolate=False)
 
 
-def _window_jerk(acc: PPoly, x0: float, T: float, tau: float, n: int) -> np.ndarray:
-    """Largest |a(t) - a(t - tau)| / tau per joint over t in [0, T + tau], sampled."""
-    t = np.arange(0.0, T + tau + _SAMPLE, _SAMPLE)
+def _window(acc: PPoly, x0: float, T: float, jerk: np.ndarray, n: int) -> float:
+    """The shortest window [s] over which the sampled acceleration, zero outside
+    [0, T], changes by at most ``jerk`` times the window, per joint."""
+    pad = int(np.ceil(2.0 * float(np.max(np.abs(acc(np.linspace(x0, x0 + T, 64))))) /
+                      float(jerk.min()) / _SAMPLE)) + 2
+    t = np.arange(0.0, T + _SAMPLE, _SAMPLE)
+    a = np.zeros((len(t) + 2 * pad, n))
+    a[pad:pad + len(t)] = acc(x0 + np.minimum(t, T))
 
-    def a(s):
-        out = np.zeros((len(s), n))
-        inside = (s >= 0.0) & (s <= T)
-        out[inside] = acc(x0 + s[inside])
-        return out
+    def ok(k: int) -> bool:
+        return bool(np.all(np.abs(a[k:] - a[:-k]).max(axis=0) <= jerk * k * _SAMPLE))
 
-    return np.abs(a(t) - a(t - tau)).max(axis=0) / tau
+    hi = max(1, pad // 2)
+    while not ok(hi):
+        hi = min(2 * hi, len(a) - 1)
+        if hi == len(a) - 1:
+            break
+    lo = 0
+    while hi - lo > 1:  # the smallest k that holds, if holding is monotone
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return hi * _SAMPLE
 
 
 def jerk_filter(traj: Trajectory, limits: JointLimits, method: str = "toppra-jerk") -> Trajectory:
@@ -101,21 +118,8 @@ def jerk_filter(traj: Trajectory, limits: JointLimits, method: str = "toppra-jer
     acc = pp.derivative(2)
     jerk = np.asarray(limits.jerk, dtype=float)
 
-    def too_much(tau: float) -> bool:
-        return bool(np.any(_window_jerk(acc, x0, T, tau, n) > jerk))
-
-    hi = max(2.0 * float(np.max(np.abs(acc(np.linspace(x0, x0 + T, 64))) / jerk)), 1e-3)
-    while too_much(hi):
-        hi *= 1.5
-    lo = 0.0
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        if mid <= 0.0 or too_much(mid):
-            lo = mid
-        else:
-            hi = mid
-    tau = hi * 1.02
-    for _ in range(20):
+    tau = _window(acc, x0, T, jerk, n) * 1.02
+    for _ in range(40):
         out = box_filtered(pp, tau)
         t = np.arange(0.0, float(out.x[-1]), _CHECK)
         if np.all(np.abs(out.derivative(3)(t)).max(axis=0) <= jerk):
@@ -131,8 +135,26 @@ def jerk_filter(traj: Trajectory, limits: JointLimits, method: str = "toppra-jer
 
 
 def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
-    """TOPP-RA under the velocity and acceleration limits, then the jerk-limited pass."""
+    """TOPP-RA under the velocity and acceleration limits, then the jerk-limited pass;
+    the shortest over :data:`SPEED_CAPS`."""
     from bob_opt.timing.toppra_retime import toppra_retime
 
+    t_start = time.perf_counter()
     limits = limits or JointLimits.from_model()
-    return jerk_filter(toppra_retime(vias, limits), limits)
+    optimal = toppra_retime(vias, limits)
+    t = np.linspace(0.0, optimal.duration, 400)
+    peak = float(np.abs(optimal.velocity(t)).max())
+    best = None
+    for cap in SPEED_CAPS:
+        if cap == 1.0:
+            timed = optimal
+        else:
+            capped = dataclasses.replace(limits, velocity=np.minimum(limits.velocity, cap * peak))
+            timed = toppra_retime(vias, capped)
+        out = jerk_filter(timed, limits)
+        if best is None or out.duration < best.duration:
+            best = out
+            best.info["speed_cap"] = cap
+    best.info["compute_time"] = time.perf_counter() - t_start
+    best.info["toppra_duration"] = optimal.duration
+    return best
