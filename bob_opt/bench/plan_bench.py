@@ -132,9 +132,12 @@ def run(n_layouts: int = 50, seed: int = 0, ompl_time: float = 2.0, echo=print) 
                     res = planner.plan(qa, tip_b, PITCH)
                     dt = time.perf_counter() - t0
                     check = check_path(world, res.q)
+                    # the margin the planner keeps: 3 mm, or the ends' own clearance if less
+                    ends = min(world.clearance(qa).distance, world.clearance(res.q[-1]).distance)
                     row = {"ok": check.ok, "time": dt, "joint_length": res.joint_length,
                            "tip_length": res.tip_length, "min_clearance": check.min_clearance,
-                           "grid": res.used_grid}
+                           "grid": res.used_grid,
+                           "keeps_margin": check.min_clearance >= min(0.003, ends) - 1e-9}
                 except BobError:
                     row = {"ok": False, "time": time.perf_counter() - t0}
                 rows[name].append(row)
@@ -161,6 +164,9 @@ def run(n_layouts: int = 50, seed: int = 0, ompl_time: float = 2.0, echo=print) 
     echo(f"bob_opt against its earlier path: median {old['median_ms'] / new['median_ms']:.1f}x, "
          f"p95 {old['p95_ms'] / new['p95_ms']:.1f}x faster; {len(grid)} of "
          f"{len(rows['bob_opt'])} moves needed the grid search")
+    kept = sum(bool(r.get("keeps_margin")) for r in rows["bob_opt"])
+    echo(f"bob_opt keeps min(3 mm, the ends' own clearance) on {kept} of "
+         f"{len(rows['bob_opt'])} moves")
     echo("(wall-clock, this run; lengths and clearance: medians over successful moves; a path "
          "counts as a success only if it passes the 1 mm swept check)")
     return figures
