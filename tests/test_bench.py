@@ -39,8 +39,11 @@ def test_bench_timing_writes_tables_and_plots(tmp_path):
     assert "| toppra |" in out and "TOPP-RA, 20-via move" in out
     for name in ("results.csv", "summary.md", "jerk_vs_duration.png", "profiles_pick_and_place.png"):
         assert (tmp_path / name).stat().st_size > 0
+    from bob_opt.bench.task_timing import METHODS
+
     rows = (tmp_path / "results.csv").read_text().splitlines()
-    assert len(rows) == 1 + 6 * 7  # header, (4 shipped + 2 random) scenes x 7 methods
+    assert len(METHODS) == 8 and "toppra-jerk" in METHODS
+    assert len(rows) == 1 + 6 * len(METHODS)  # header, (4 shipped + 2 random) scenes x methods
     assert "bob bench timing [" in err  # the progress bar
 
 
