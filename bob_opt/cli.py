@@ -328,6 +328,13 @@ def _cmd_view(args: argparse.Namespace) -> int:
         raise InputError(str(what), "no such run directory or task file")
     print(f"bob: showing {what} at http://127.0.0.1:{args.port} (Ctrl-C to stop)", file=sys.stderr,
           flush=True)
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C stops the viewer even when bob was started with SIGINT ignored (a
+        # background job of a non-interactive shell), where Python sets no handler.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         replay.serve(timed.plan, frames, port=args.port)
     except OSError as exc:
