@@ -140,22 +140,22 @@ def cover(mesh: trimesh.Trimesh, slack: float = SLACK, leaf: float = LEAF) -> Sp
     todo = np.arange(len(c))  # cells not covered yet
     pool = np.flatnonzero(radius > e)  # every kept cell can centre a candidate
     while len(todo):
-        # Candidates: a sample of the pool first, then the cells still uncovered, which
-        # always cover themselves (radius >= e), so this ends.
+        # Candidates: the whole pool first, then the cells near the ones still uncovered,
+        # which always cover themselves (radius >= e), so this ends.
+        tree = cKDTree(c[todo])
         if not chosen:
             cand = pool
         else:
-            near = cKDTree(c[todo]).query_ball_point(c[todo], slack)
+            near = tree.query_ball_point(c[todo], slack)
             cand = np.unique(todo[np.concatenate([np.asarray(n, int) for n in near])])
             cand = cand[radius[cand] > e[cand]]
-        tree = cKDTree(c[todo])
         lists = []
         for k, members in zip(cand, tree.query_ball_point(c[cand], radius[cand] - leaf * 0.5)):
             members = todo[np.asarray(members, dtype=int)]
             ok = np.linalg.norm(c[members] - c[k], axis=1) + e[members] <= radius[k] + 1e-12
             lists.append(members[ok])
-        covered = np.zeros(len(c), bool)
-        covered[np.setdiff1d(np.arange(len(c)), todo)] = True
+        covered = np.ones(len(c), bool)
+        covered[todo] = False
         heap = [(-len(m), i) for i, m in enumerate(lists) if len(m)]
         heapq.heapify(heap)
         while heap:  # lazy greedy set cover
@@ -186,22 +186,28 @@ def mesh_digest(mesh: trimesh.Trimesh) -> str:
     return hashlib.sha256(trimesh.exchange.stl.export_stl(mesh)).hexdigest()
 
 
+def _read_bodies(path: Path) -> dict:
+    """The ``bodies`` of a sphere file ({} when it is missing or unreadable)."""
+    try:
+        return json.loads(path.read_text()).get("bodies", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+
+
+def _fresh(entry: dict | None, rel: str, digest: str) -> bool:
+    """Whether a file's ``entry`` covers the bytes with SHA-256 ``digest``, made with
+    the settings its kind has now."""
+    return (entry is not None and entry.get("sha256") == digest
+            and (entry.get("slack"), entry.get("leaf")) == settings_for(rel))
+
+
 def stale_covers(mesh_dir: str | Path, rels: list[str]) -> list[str]:
     """The files among ``rels`` whose cover in ``mesh_dir/spheres.json`` is missing or
     was made from other bytes (or with other settings)."""
     mesh_dir = Path(mesh_dir)
-    try:
-        doc = json.loads((mesh_dir / SPHERE_FILE).read_text())
-    except (OSError, ValueError):
-        return list(rels)
-    bodies = doc.get("bodies", {})
-
-    def fresh(rel: str) -> bool:
-        entry = bodies.get(rel, {})
-        return ((mesh_dir / rel).is_file() and entry.get("sha256") == file_digest(mesh_dir / rel)
-                and (entry.get("slack"), entry.get("leaf")) == settings_for(rel))
-
-    return [rel for rel in rels if not fresh(rel)]
+    bodies = _read_bodies(mesh_dir / SPHERE_FILE)
+    return [rel for rel in rels if not (mesh_dir / rel).is_file()
+            or not _fresh(bodies.get(rel), rel, file_digest(mesh_dir / rel))]
 
 
 def write_sphere_file(mesh_dir: str | Path, rels: list[str]) -> Path:
@@ -211,10 +217,7 @@ def write_sphere_file(mesh_dir: str | Path, rels: list[str]) -> Path:
 
     mesh_dir = Path(mesh_dir)
     stale = set(stale_covers(mesh_dir, rels))
-    try:
-        old = json.loads((mesh_dir / SPHERE_FILE).read_text()).get("bodies", {})
-    except (OSError, ValueError):
-        old = {}
+    old = _read_bodies(mesh_dir / SPHERE_FILE)
     bodies = {}
     for rel in rels:
         path = mesh_dir / rel
@@ -243,12 +246,10 @@ _MEMO: dict[tuple, SphereSet] = {}
 
 
 def _sphere_file(mesh_dir: Path) -> dict:
+    """:func:`_read_bodies`, read once per process."""
     path = (mesh_dir / SPHERE_FILE).resolve()
     if path not in _FILES:
-        try:
-            _FILES[path] = json.loads(path.read_text())["bodies"]
-        except (OSError, ValueError, KeyError):
-            _FILES[path] = {}
+        _FILES[path] = _read_bodies(path)
     return _FILES[path]
 
 
@@ -256,14 +257,12 @@ def spheres_for(mesh: trimesh.Trimesh, digest: str | None = None,
                 mesh_dir: str | Path | None = None, rel: str | None = None) -> SphereSet:
     """The cover of ``mesh``: from ``mesh_dir/spheres.json`` when its entry for ``rel``
     has the same ``digest`` (the mesh file's SHA-256), else generated once per process."""
+    slack, leaf = settings_for(rel)
     if mesh_dir is not None and rel is not None and digest is not None:
         entry = _sphere_file(Path(mesh_dir)).get(rel)
-        slack, leaf = settings_for(rel)
-        if (entry is not None and entry.get("sha256") == digest
-                and (entry.get("slack"), entry.get("leaf")) == (slack, leaf)):
+        if _fresh(entry, rel, digest):
             return SphereSet.from_list(entry["spheres"], slack)
         log.info("no sphere cover of %s in %s: generating it", rel, mesh_dir)
-    slack, leaf = settings_for(rel)
     key = (digest or hashlib.sha256(np.asarray(mesh.vertices, float).tobytes()
                                     + np.asarray(mesh.faces, np.int64).tobytes()).hexdigest(),
            slack, leaf)

@@ -48,6 +48,15 @@ _SPHERE_CUTOFF = 0.02
 
 
 
+def _mesh_box(mesh, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The box of ``mesh`` in its own frame, placed at ``pose``: (pose of its centre 4x4,
+    half extents (3,))."""
+    lo, hi = mesh.bounds
+    centre = np.eye(4)
+    centre[:3, 3] = (lo + hi) / 2
+    return pose @ centre, (hi - lo) / 2
+
+
 class CollisionWorld:
     """Robot + tool (+ held object) against a scene, with named results.
 
@@ -149,19 +158,9 @@ class CollisionWorld:
                     continue
                 digest = file_digest(Path(mesh_dir) / rel) if have_dir else mesh_digest(body.mesh)
                 covers.append(spheres_for(body.mesh, digest, mesh_dir if have_dir else None, rel))
-            boxes = []
-            for obs in self.obstacles:
-                lo, hi = obs.mesh.bounds
-                centre = np.eye(4)
-                centre[:3, 3] = (lo + hi) / 2
-                boxes.append((np.asarray(obs.pose, float) @ centre, (hi - lo) / 2))
-            fixed = {}
-            for i, body in enumerate(bodies):
-                if body.frame == 0:  # the base: its box, in the world
-                    lo, hi = body.mesh.bounds
-                    centre = body.offset.copy()
-                    centre[:3, 3] = body.offset[:3, :3] @ ((lo + hi) / 2) + body.offset[:3, 3]
-                    fixed[i] = (centre, (hi - lo) / 2)
+            boxes = [_mesh_box(obs.mesh, np.asarray(obs.pose, float)) for obs in self.obstacles]
+            # the base never moves: its box, in the world
+            fixed = {i: _mesh_box(b.mesh, b.offset) for i, b in enumerate(bodies) if b.frame == 0}
             self.bounds = SphereBounds(covers, boxes, self._rs_pairs, self._rr_pairs, fixed)
 
     # ------------------------------------------------------------------ set-up helpers
@@ -315,19 +314,23 @@ class CollisionWorld:
         return [(int(k), self._rs_pairs[near_rs[k]], self._rr_pairs[near_rr[k]])
                 for k in np.flatnonzero(near_rs.any(axis=1) | near_rr.any(axis=1))]
 
-    def _collide(self, T: np.ndarray, pairs=None) -> CollisionResult:
+    def _collide(self, T: np.ndarray, pairs=None, first: bool = False) -> CollisionResult:
+        """FCL on ``pairs`` ((robot, obstacle), (robot, robot) index arrays; default: the
+        pairs whose boxes overlap) at body transforms ``T``; with ``first`` it stops at
+        the first colliding pair."""
         fcl = self._fcl
         rs, rr = pairs if pairs is not None else self._overlapping(T)
         if len(rs) == 0 and len(rr) == 0:
             return CollisionResult(False, ())
         self._place(T, set(rs[:, 0].tolist()) | set(rr.ravel().tolist()))
+        others = ([(i, self._obstacles[j][1], self._obstacles[j][0]) for i, j in rs]
+                  + [(i, self._robot[j].obj, self._robot_names[j]) for i, j in rr])
         pairs = []
-        for i, j in rs:
-            if fcl.collide(self._robot[i].obj, self._obstacles[j][1], self._creq, fcl.CollisionResult()):
-                pairs.append((self._robot_names[i], self._obstacles[j][0]))
-        for i, j in rr:
-            if fcl.collide(self._robot[i].obj, self._robot[j].obj, self._creq, fcl.CollisionResult()):
-                pairs.append((self._robot_names[i], self._robot_names[j]))
+        for i, other, other_name in others:
+            if fcl.collide(self._robot[i].obj, other, self._creq, fcl.CollisionResult()):
+                pairs.append((self._robot_names[i], other_name))
+                if first:
+                    break
         return CollisionResult(bool(pairs), tuple(pairs))
 
     def in_collision_batch(self, qs) -> list[CollisionResult]:
@@ -351,16 +354,11 @@ class CollisionWorld:
         qs = qs.reshape(-1, qs.shape[-1])
         T = self.body_transforms(qs)
         if self.bounds is None:
-            return np.array([not self._collide(T[k]).colliding for k in range(len(qs))], dtype=bool)
+            return np.array([not self._collide(T[k], first=True).colliding
+                             for k in range(len(qs))], dtype=bool)
         free = np.ones(len(qs), dtype=bool)
-        fcl = self._fcl
         for k, rs, rr in self._candidates(T):
-            self._place(T[k], set(rs[:, 0].tolist()) | set(rr.ravel().tolist()))
-            hit = any(fcl.collide(self._robot[i].obj, self._obstacles[j][1], self._creq,
-                                  fcl.CollisionResult()) for i, j in rs)
-            hit = hit or any(fcl.collide(self._robot[i].obj, self._robot[j].obj, self._creq,
-                                         fcl.CollisionResult()) for i, j in rr)
-            free[k] = not hit
+            free[k] = not self._collide(T[k], (rs, rr), first=True).colliding
         return free
 
     def clearance(self, q, cutoff: float = np.inf) -> Clearance:

@@ -21,6 +21,7 @@ import heapq
 import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -182,23 +183,16 @@ def astar(grid: OccupancyGrid, start: tuple[int, int, int], goal: tuple[int, int
     goal, goal_snap = snap_to_free(grid, goal, label=goal_label)
     if compiled:
         return _astar_compiled(grid, start, goal, start_snap, goal_snap, start_label, goal_label)
-    n0, n1, n2 = grid.occupied.shape
-    s1, s2 = (n1 + 2) * (n2 + 2), n2 + 2
+    lay = _layout(grid)
+    s1, s2 = lay.s1, lay.s2
     blocked = grid.padded.tobytes()  # one byte per cell; indexing bytes is fast
     closed = bytearray(len(blocked))
-    offsets = (_OFFSETS @ np.array([s1, s2, 1])).tolist()
-    scale = grid.spec.scale
-    step_cost = np.linalg.norm(_OFFSETS * scale, axis=1).tolist()
-    neighbours = list(zip(offsets, step_cost))
-    sx, sy, sz = (float(v) for v in scale)
-
-    def flat(c) -> int:
-        return (c[0] + 1) * s1 + (c[1] + 1) * s2 + (c[2] + 1)
-
+    neighbours = list(zip(lay.offsets.tolist(), lay.costs.tolist()))
+    sx, sy, sz = lay.scale
     gx, gy, gz = (goal[0] + 1) * sx, (goal[1] + 1) * sy, (goal[2] + 1) * sz
     hypot = _h_py
 
-    goal_f, start_f = flat(goal), flat(start)
+    goal_f, start_f = lay.flat(goal), lay.flat(start)
     g = {start_f: 0.0}
     parent = {start_f: -1}
     i0, rem = divmod(start_f, s1)
@@ -232,47 +226,54 @@ def astar(grid: OccupancyGrid, start: tuple[int, int, int], goal: tuple[int, int
     else:
         raise PlanningError(f"no path in the occupancy grid from the {start_label} to the "
                             f"{goal_label} ({expansions} cells explored)")
-
-    def coords(f: np.ndarray) -> np.ndarray:
-        i, rem = np.divmod(f, s1)
-        j, k = np.divmod(rem, s2)
-        return np.stack([i - 1, j - 1, k - 1], axis=-1)
-
-    chain = [goal_f]
-    while chain[-1] != start_f:
-        chain.append(int(parent[chain[-1]]))
-    cells = coords(np.array(chain[::-1]))
-    return GridPath(cells, float(g[goal_f]), expansions, start_snap, goal_snap)
+    return GridPath(lay.path(parent, start_f, goal_f), float(g[goal_f]), expansions,
+                    start_snap, goal_snap)
 
 
 def _astar_compiled(grid, start, goal, start_snap, goal_snap, start_label, goal_label) -> GridPath:
-    n0, n1, n2 = grid.occupied.shape
-    s1, s2 = (n1 + 2) * (n2 + 2), n2 + 2
+    lay = _layout(grid)
     blocked = np.ascontiguousarray(grid.padded).reshape(-1).view(np.uint8)
     work = _WORK.get(blocked.size)
     if work is None:
         work = _WORK[blocked.size] = _Work(blocked.size)
     work.sid += 1
-    offsets = (_OFFSETS @ np.array([s1, s2, 1])).astype(np.int64)
-    scale = grid.spec.scale
-    costs = np.linalg.norm(_OFFSETS * scale, axis=1)
-
-    def flat(c) -> int:
-        return (c[0] + 1) * s1 + (c[1] + 1) * s2 + (c[2] + 1)
-
-    start_f, goal_f = flat(start), flat(goal)
-    found, expansions = _search(blocked, start_f, goal_f, offsets, costs, s1, s2,
-                                float(scale[0]), float(scale[1]), float(scale[2]),
-                                work.g, work.parent, work.stamp, work.sid)
+    start_f, goal_f = lay.flat(start), lay.flat(goal)
+    found, expansions = _search(blocked, start_f, goal_f, lay.offsets, lay.costs, lay.s1, lay.s2,
+                                *lay.scale, work.g, work.parent, work.stamp, work.sid)
     if not found:
         raise PlanningError(f"no path in the occupancy grid from the {start_label} to the "
                             f"{goal_label} ({expansions} cells explored)")
-    chain = [goal_f]
-    parent = work.parent
-    while chain[-1] != start_f:
-        chain.append(int(parent[chain[-1]]))
-    f = np.array(chain[::-1])
-    i, rem = np.divmod(f, s1)
-    j, k = np.divmod(rem, s2)
-    cells = np.stack([i - 1, j - 1, k - 1], axis=-1)
-    return GridPath(cells, float(work.g[goal_f]), int(expansions), start_snap, goal_snap)
+    return GridPath(lay.path(work.parent, start_f, goal_f), float(work.g[goal_f]),
+                    int(expansions), start_snap, goal_snap)
+
+
+class _Layout(NamedTuple):
+    """How a padded grid is walked as a flat array: strides, the 26 neighbour offsets and
+    their costs [m], the metric scale per axis."""
+
+    s1: int
+    s2: int
+    offsets: np.ndarray
+    costs: np.ndarray
+    scale: tuple[float, float, float]
+
+    def flat(self, cell) -> int:
+        """Flat index of an interior cell (i, j, k)."""
+        return (cell[0] + 1) * self.s1 + (cell[1] + 1) * self.s2 + (cell[2] + 1)
+
+    def path(self, parent, start_f: int, goal_f: int) -> np.ndarray:
+        """The cells (m, 3) from start to goal, following ``parent`` back from the goal."""
+        chain = [goal_f]
+        while chain[-1] != start_f:
+            chain.append(int(parent[chain[-1]]))
+        i, rem = np.divmod(np.array(chain[::-1]), self.s1)
+        j, k = np.divmod(rem, self.s2)
+        return np.stack([i - 1, j - 1, k - 1], axis=-1)
+
+
+def _layout(grid: OccupancyGrid) -> _Layout:
+    _, n1, n2 = grid.occupied.shape
+    s1, s2 = (n1 + 2) * (n2 + 2), n2 + 2
+    scale = grid.spec.scale
+    return _Layout(s1, s2, (_OFFSETS @ np.array([s1, s2, 1])).astype(np.int64),
+                   np.linalg.norm(_OFFSETS * scale, axis=1), tuple(float(v) for v in scale))
