@@ -40,6 +40,7 @@ import time
 import numpy as np
 from scipy.interpolate import PPoly
 
+from bob_opt.errors import TimingError
 from bob_opt.timing.limits import JointLimits
 from bob_opt.timing.trajectory import Trajectory
 
@@ -125,6 +126,9 @@ def jerk_filter(traj: Trajectory, limits: JointLimits, method: str = "toppra-jer
         if np.all(np.abs(out.derivative(3)(t)).max(axis=0) <= jerk):
             break
         tau *= 1.02
+    else:
+        raise TimingError(f"no averaging window up to {tau:.3f} s brings the jerk within "
+                          f"{jerk.max():g} rad/s^3")
     info = dict(traj.info)
     info.update({"window": tau, "from": traj.method, "compute_time": traj.info.get(
         "compute_time", 0.0) + time.perf_counter() - t_start})
@@ -144,17 +148,22 @@ def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
     optimal = toppra_retime(vias, limits)
     t = np.linspace(0.0, optimal.duration, 400)
     peak = float(np.abs(optimal.velocity(t)).max())
-    best = None
+    # Rank the caps by TOPP-RA's duration plus the window their jerk needs; only the
+    # shortest is averaged and checked.
+    jerk = np.asarray(limits.jerk, dtype=float)
+    ranked = []
     for cap in SPEED_CAPS:
         if cap == 1.0:
             timed = optimal
         else:
             capped = dataclasses.replace(limits, velocity=np.minimum(limits.velocity, cap * peak))
             timed = toppra_retime(vias, capped)
-        out = jerk_filter(timed, limits)
-        if best is None or out.duration < best.duration:
-            best = out
-            best.info["speed_cap"] = cap
+        window = _window(timed.pp.derivative(2), float(timed.pp.x[0]), timed.duration, jerk,
+                         timed.n_joints)
+        ranked.append((timed.duration + window, cap, timed))
+    _, cap, timed = min(ranked, key=lambda r: r[0])
+    best = jerk_filter(timed, limits)
+    best.info["speed_cap"] = cap
     best.info["compute_time"] = time.perf_counter() - t_start
     best.info["toppra_duration"] = optimal.duration
     return best
