@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from scipy.interpolate import CubicSpline, PPoly
@@ -63,12 +65,55 @@ def gridpoints_for(s_via: np.ndarray, spacing: float = GRID_SPACING) -> np.ndarr
 def toppra_retime(vias, limits: JointLimits | None = None,
                   spacing: float = GRID_SPACING) -> Trajectory:
     """Time-optimal rest-to-rest trajectory through ``vias`` [rad], shape (k, n)."""
+    t_start = time.perf_counter()
+    limits = limits or JointLimits.from_model()
+    prof = toppra_profile(vias, limits, spacing)
+    pp, t_grid = _compose(prof.spline, prof.gridpoints, prof.sd)
+    via_idx = np.searchsorted(prof.gridpoints, prof.s_vias - 1e-12).clip(0, len(prof.gridpoints) - 1)
+    traj = Trajectory(pp, t_grid[via_idx], prof.vias.copy(), "toppra",
+                      {"gridpoints": int(len(prof.gridpoints)), "path_length": prof.length})
+    # Interpolation holds the limits at the gridpoints; between them q(s(t)) can exceed
+    # them very slightly. Slow down just enough, if so.
+    k = limit_scale_factor(traj, limits, jerk=False, margin=_MARGIN)
+    if k > 1.0:
+        traj = traj.time_scaled(k, scale_factor=k)
+    else:
+        traj.info["scale_factor"] = 1.0
+    traj.info["compute_time"] = time.perf_counter() - t_start
+    return traj
+
+
+@dataclass(frozen=True)
+class PathProfile:
+    """TOPP-RA's answer on a path: the path, its grid and the path speed there.
+
+    Attributes:
+        vias: The checked vias [rad], (k, n).
+        s_vias: Each via's path parameter s [rad], (k,) (a repeated via shares its s).
+        spline: The path q(s), a not-a-knot cubic spline through the distinct vias.
+        gridpoints: The grid in s [rad], every via's s among them.
+        sd: The time-optimal path speed ds/dt [rad/s] at each gridpoint, 0 at both ends.
+    """
+
+    vias: np.ndarray
+    s_vias: np.ndarray
+    spline: CubicSpline
+    gridpoints: np.ndarray
+    sd: np.ndarray
+
+    @property
+    def length(self) -> float:
+        return float(self.gridpoints[-1])
+
+
+def toppra_profile(vias, limits: JointLimits, spacing: float = GRID_SPACING,
+                   refine: Callable[[np.ndarray], np.ndarray] | None = None) -> PathProfile:
+    """Solve TOPP-RA on ``vias`` under ``limits``' velocity and acceleration, on
+    :func:`gridpoints_for` (passed through ``refine``, if given)."""
     import toppra as ta
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
-    t_start = time.perf_counter()
-    limits = limits or JointLimits.from_model()
     v = check_vias(vias)
     if v.shape[1] != limits.n:
         raise InputError("vias", f"expected {limits.n} joints per via, got {v.shape[1]}")
@@ -82,6 +127,8 @@ def toppra_retime(vias, limits: JointLimits | None = None,
     path = ta.SplineInterpolator(s_via, q_via)
     spline = CubicSpline(s_via, q_via)  # the same spline toppra builds (not-a-knot)
     grid = gridpoints_for(s_via, spacing)
+    if refine is not None:
+        grid = refine(grid)
     vlim = np.stack([-limits.velocity, limits.velocity], axis=1)
     alim = np.stack([-limits.acceleration, limits.acceleration], axis=1)
     interp = constraint.DiscretizationType.Interpolation
@@ -101,19 +148,7 @@ def toppra_retime(vias, limits: JointLimits | None = None,
     gridpoints, sd = np.asarray(data.gridpoints), np.asarray(data.sd_vec)
     if not np.all(np.isfinite(sd)) or np.any(sd[1:] + sd[:-1] <= 0):
         raise TimingError("TOPP-RA returned a stalled parametrisation (zero path velocity)")
-    pp, t_grid = _compose(spline, gridpoints, sd)
-    via_idx = np.searchsorted(gridpoints, s_all - 1e-12).clip(0, len(gridpoints) - 1)
-    traj = Trajectory(pp, t_grid[via_idx], v.copy(), "toppra",
-                      {"gridpoints": int(len(gridpoints)), "path_length": length})
-    # Interpolation holds the limits at the gridpoints; between them q(s(t)) can exceed
-    # them very slightly. Slow down just enough, if so.
-    k = limit_scale_factor(traj, limits, jerk=False, margin=_MARGIN)
-    if k > 1.0:
-        traj = traj.time_scaled(k, scale_factor=k)
-    else:
-        traj.info["scale_factor"] = 1.0
-    traj.info["compute_time"] = time.perf_counter() - t_start
-    return traj
+    return PathProfile(v, s_all, spline, gridpoints, sd)
 
 
 def _polymul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -131,17 +166,25 @@ def _compose(spline: CubicSpline, grid: np.ndarray, sd: np.ndarray) -> tuple[PPo
     dt = 2.0 * ds / (sd[1:] + sd[:-1])
     sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
     t_grid = np.concatenate([[0.0], np.cumsum(dt)])
+    return compose_path(spline, grid, np.stack([sd[:-1], 0.5 * sdd], axis=1), t_grid), t_grid
+
+
+def compose_path(spline: CubicSpline, grid: np.ndarray, s_poly: np.ndarray,
+                 t_grid: np.ndarray) -> PPoly:
+    """q(s(t)) exactly, as a PPoly in t with breakpoints ``t_grid``: on grid interval i,
+    s(t) = grid[i] + sum_k s_poly[i, k] (t - t_grid[i])^(k + 1) (ascending coefficients,
+    no constant term). Each interval must lie within one piece of ``spline``."""
     knots = spline.x
     piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
-    u = np.stack([grid[:-1] - knots[piece], sd[:-1], 0.5 * sdd], axis=1)  # u(tau), ascending
+    u = np.column_stack([grid[:-1] - knots[piece], s_poly])  # u(tau) = s - knot, ascending
     u2 = _polymul(u, u)
     u3 = _polymul(u2, u)
     c = spline.c[:, piece, :]  # (4, m, n) descending in u
-    m, n = len(ds), c.shape[2]
-    asc = np.zeros((m, 7, n))
+    m, n, d = len(grid) - 1, c.shape[2], u3.shape[1]
+    asc = np.zeros((m, d, n))
     asc[:, 0, :] += c[3]
-    asc[:, :3, :] += u[:, :, None] * c[2][:, None, :]
-    asc[:, :5, :] += u2[:, :, None] * c[1][:, None, :]
-    asc[:, :7, :] += u3[:, :, None] * c[0][:, None, :]
-    coeffs = np.transpose(asc[:, ::-1, :], (1, 0, 2))  # (7, m, n) descending in tau
-    return PPoly(np.ascontiguousarray(coeffs), t_grid, extrapolate=False), t_grid
+    asc[:, :u.shape[1], :] += u[:, :, None] * c[2][:, None, :]
+    asc[:, :u2.shape[1], :] += u2[:, :, None] * c[1][:, None, :]
+    asc[:, :d, :] += u3[:, :, None] * c[0][:, None, :]
+    coeffs = np.transpose(asc[:, ::-1, :], (1, 0, 2))  # (d, m, n) descending in tau
+    return PPoly(np.ascontiguousarray(coeffs), t_grid, extrapolate=False)
