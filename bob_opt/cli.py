@@ -25,7 +25,7 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="plan, verify, execute and report a task file (tasks/*.toml)")
     run.add_argument("task", type=Path)
     run.add_argument("--timing", default=None, help="quintic-linear | quintic-velocity | "
-                     "quintic-acceleration | toppra | toppra-torque | toppra-jerk | ruckig "
+                     "quintic-acceleration | toppra | toppra-torque | toppra-jerk | topp3 | ruckig "
                      "(default: the file's, else toppra)")
     run.add_argument("--port", default=None, help="serial device of the real arm "
                      "(default: the emulated arm)")

@@ -42,7 +42,7 @@ def test_bench_timing_writes_tables_and_plots(tmp_path):
     from bob_opt.bench.task_timing import METHODS
 
     rows = (tmp_path / "results.csv").read_text().splitlines()
-    assert len(METHODS) == 8 and "toppra-jerk" in METHODS
+    assert len(METHODS) == 9 and "toppra-jerk" in METHODS and "topp3" in METHODS
     assert len(rows) == 1 + 6 * len(METHODS)  # header, (4 shipped + 2 random) scenes x methods
     assert "bob bench timing [" in err  # the progress bar
 
@@ -71,6 +71,8 @@ def test_bench_dynamics_times_a_random_layout_with_every_method():
     row = timing_row(phases, default_model(), "standard")
     assert set(row) == set(TIMINGS)
     d = {m: row[m]["duration_s"] for m in TIMINGS}
-    # torque-limited beats the caps; the jerk-limited methods pay for the jerk limit
+    # torque-limited beats the caps; the jerk-limited methods pay for the jerk limit, and
+    # toppra-jerk, the shorter of topp3 and the average move by move, is never the longer
     assert d["toppra-torque"] < 0.6 * d["toppra"] < d["toppra"] < d["toppra-jerk"] < d["ruckig"]
+    assert d["toppra"] < d["topp3"] < d["ruckig"] and d["toppra-jerk"] <= d["topp3"]
     assert 0.0 < row["toppra-torque"]["peak_stall"] <= 0.7 + 1e-6  # the default margin

@@ -15,7 +15,7 @@ from utils import assert_within_limits, one_sided
 
 LIMITS = JointLimits.from_model()
 QUINTIC = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "quintic-scaled")
-LIMITED = ("quintic-scaled", "toppra", "toppra-jerk", "ruckig")
+LIMITED = ("quintic-scaled", "toppra", "toppra-jerk", "topp3", "ruckig")
 #: Methods that pass near interior vias, not through them (an average over a window).
 NEAR_VIAS = ("toppra-jerk",)
 
@@ -205,23 +205,30 @@ def test_unknown_method():
 
 
 def test_toppra_jerk_is_jerk_limited_and_shorter_than_ruckig_on_dense_paths():
-    from bob_opt.timing.jerk_filter import box_filtered, jerk_filter
+    from bob_opt.timing.jerk_filter import averaged, box_filtered, jerk_filter
 
     for name in ("transfer_20", "drawing_200", "grid_path_40"):
         vias = via_set(name)
         optimal, jerk_limited = time_path(vias, "toppra"), time_path(vias, "toppra-jerk")
-        tau = jerk_limited.info["window"]
+        # the shorter of the third-order TOPP and the average
+        exact, average = time_path(vias, "topp3"), averaged(vias, LIMITS)
+        assert jerk_limited.duration == min(exact.duration, average.duration)
+        assert jerk_limited.info["from"] == ("topp3" if exact.duration < average.duration
+                                             else "toppra")
         # the speed-cap search never loses against the plain pass, which is TOPP-RA + tau
         plain = jerk_filter(optimal, LIMITS)
         assert plain.duration == pytest.approx(optimal.duration + plain.info["window"], abs=1e-9)
-        assert jerk_limited.duration <= plain.duration + 1e-9
-        assert tau > 0.0
-        t = np.arange(0.0, jerk_limited.duration, 2e-5)  # far finer than the 1 ms check
-        for order, limit in ((1, LIMITS.velocity), (2, LIMITS.acceleration), (3, LIMITS.jerk)):
-            assert np.all(np.abs(jerk_limited.pp.derivative(order)(t)) <= limit * (1 + 1e-9))
-        # TOPP-RA's acceleration steps (unbounded jerk) are gone
+        assert average.duration <= plain.duration + 1e-9
+        assert average.info["window"] > 0.0
+        for traj in (exact, average):
+            t = np.arange(0.0, traj.duration, 2e-5)  # far finer than the 1 ms check
+            for order, limit in ((1, LIMITS.velocity), (2, LIMITS.acceleration), (3, LIMITS.jerk)):
+                assert np.all(np.abs(traj.pp.derivative(order)(t)) <= limit * (1 + 1e-9))
+            # TOPP-RA's acceleration steps (unbounded jerk) are gone
+            assert motion_metrics(traj, LIMITS).max_acceleration_step < 1e-6
+            # and the jerk limit costs time: neither beats TOPP-RA on its own path
+            assert traj.duration > optimal.duration
         assert motion_metrics(optimal, LIMITS).max_acceleration_step > 0.5
-        assert motion_metrics(jerk_limited, LIMITS).max_acceleration_step < 1e-6
         assert jerk_limited.duration < time_path(vias, "ruckig").duration
     # the average of a straight joint-space line stays on it, exactly
     line = np.linspace([0.0, -0.5, 0.3, 0.2], [1.0, 0.2, -0.4, 0.9], 6)
@@ -230,3 +237,74 @@ def test_toppra_jerk_is_jerk_limited_and_shorter_than_ruckig_on_dense_paths():
     direction = (line[-1] - line[0]) / np.linalg.norm(line[-1] - line[0])
     off = (q - line[0]) - np.outer((q - line[0]) @ direction, direction)
     assert np.abs(off).max() < 1e-9
+
+
+@pytest.mark.parametrize("joint", [0, 3])
+def test_topp3_meets_the_one_joint_time_optimum(joint):
+    """One joint moving alone is a 1-DOF problem whose jerk-limited time optimum Ruckig
+    computes exactly (offline, no waypoints): the third-order TOPP is within 0.3 % of it
+    (the 0.1 % margin and the grid), and never below it."""
+    import ruckig
+
+    for distance in (0.02, 0.1, 0.3, 0.8, 1.5, 3.0):  # from no cruise to a long one
+        start = np.array([0.0, -0.3, 0.2, 0.4])
+        end = start.copy()
+        end[joint] += distance
+        traj = time_path(np.stack([start, end]), "topp3")
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [distance]
+        inp.max_velocity = [LIMITS.velocity[joint]]
+        inp.max_acceleration = [LIMITS.acceleration[joint]]
+        inp.max_jerk = [LIMITS.jerk[joint]]
+        out = ruckig.Trajectory(1)
+        assert ruckig.Ruckig(1).calculate(inp, out) == ruckig.Result.Working
+        assert out.duration * (1 - 1e-9) <= traj.duration <= out.duration * 1.003, distance
+        # the other joints stay exactly where they are
+        q = traj.position(np.linspace(0.0, traj.duration, 200))
+        others = [k for k in range(4) if k != joint]
+        assert np.abs(q[:, others] - start[others]).max() < 1e-12
+
+
+def test_topp3_falls_back_to_a_minimum_jerk_time_law_when_it_finds_no_optimum(monkeypatch):
+    """IPOPT stopped after one iteration from every start: the minimum-jerk time law along
+    the path, exact and within the limits but slower; toppra-jerk keeps the average."""
+    from bob_opt.timing import topp3
+
+    monkeypatch.setattr(topp3, "_IPOPT", {**topp3._IPOPT, "ipopt.max_iter": 1})
+    topp3._solver.cache_clear()
+    try:
+        vias = via_set("transfer_20")
+        traj = time_path(vias, "topp3")
+        assert "Maximum_Iterations_Exceeded" in traj.info["fallback"]
+        t = np.arange(0.0, traj.duration, 2e-5)
+        for order, limit in ((1, LIMITS.velocity), (2, LIMITS.acceleration), (3, LIMITS.jerk)):
+            assert np.all(np.abs(traj.pp.derivative(order)(t)) <= limit * (1 + 1e-9))
+        np.testing.assert_allclose(traj.position(traj.via_times), vias, atol=1e-9)
+        assert np.abs(traj.velocity([0.0, traj.duration])).max() < 1e-9
+        assert motion_metrics(traj, LIMITS).max_acceleration_step < 1e-6
+        jerk_limited = time_path(vias, "toppra-jerk")
+        assert jerk_limited.info["from"] == "toppra"
+        assert jerk_limited.duration < traj.duration
+    finally:
+        monkeypatch.undo()
+        topp3._solver.cache_clear()
+    # a path that turns back on itself through vias 1e-6 rad apart, where IPOPT finds no
+    # optimum from any start: timed all the same, exactly through the vias
+    out_and_back = np.cumsum([[-0.5, 1e-6, 1e-6, 1e-6]] + [[1e-6] * 4] * 5
+                             + [[0.5, 1e-6, 1e-6, 1e-6]], axis=0)
+    traj = time_path(out_and_back, "topp3")
+    assert_within_limits(traj, LIMITS, dt=1e-3, jerk=True)
+    np.testing.assert_allclose(traj.position(traj.via_times), out_and_back, atol=2e-6)
+
+
+def test_close_vias_merge_into_the_last_kept_one_however_many_follow():
+    """Vias 1e-6 rad apart, one after another, count as one; none ends up more than 1e-6
+    from its twin (merging each into its predecessor let the error grow along the chain)."""
+    from bob_opt.timing.quintic import SAME_VIA, distinct_vias
+
+    chain = np.cumsum([[-1e-6] * 4] * 6 + [[-0.5, -1e-6, -1e-6, -1e-6], [-1e-6] * 4], axis=0)
+    kept, twin = distinct_vias(chain)
+    assert np.abs(kept[twin] - chain).max() <= SAME_VIA + 1e-15
+    for method in ("toppra", "ruckig", "topp3"):
+        traj = time_path(chain, method)
+        assert np.abs(traj.position(traj.via_times) - chain).max() <= SAME_VIA + 1e-12, method

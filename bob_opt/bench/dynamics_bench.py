@@ -2,7 +2,7 @@
 
 * Motion time of the moving phases (gripper holds left out) of the shipped tasks and of
   seeded random pick-and-place layouts (``bob bench timing``'s), timed by ``toppra``
-  (the hand-set caps), ``toppra-torque``, ``toppra-jerk`` and ``ruckig``, and each one's
+  (the hand-set caps), ``toppra-torque``, ``toppra-jerk``, ``topp3`` and ``ruckig``, and each one's
   peak torque as a fraction of stall (the inverse dynamics of the phase, held object
   included).
 * Tracking on the emulated arm (**simulated time**: exact, the same on every run),
@@ -31,7 +31,7 @@ from bob_opt.timing import time_path
 from bob_opt.timing.limits import JointLimits
 from bob_opt.timing.plan import moves, time_phase
 
-TIMINGS = ("toppra", "toppra-torque", "toppra-jerk", "ruckig")
+TIMINGS = ("toppra", "toppra-torque", "toppra-jerk", "topp3", "ruckig")
 
 
 
@@ -93,9 +93,8 @@ def timing_row(phases, model, tool: str) -> dict:
 
 
 def _ratios(totals: dict) -> str:
-    return (f"toppra-torque {totals['toppra-torque'] / totals['toppra']:.2f}x, toppra-jerk "
-            f"{totals['toppra-jerk'] / totals['toppra']:.2f}x, ruckig "
-            f"{totals['ruckig'] / totals['toppra']:.2f}x toppra ({totals['toppra']:.1f} s)")
+    return (", ".join(f"{m} {totals[m] / totals['toppra']:.3f}x" for m in TIMINGS[1:])
+            + f" toppra ({totals['toppra']:.2f} s)")
 
 
 def run(tasks: bool = True, n_random: int = 100, seed: int = 0) -> dict:

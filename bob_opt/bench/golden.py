@@ -73,7 +73,7 @@ def regressions(current: dict, baseline: dict, tol: float = TOLERANCE) -> list[s
     return found
 
 
-LIMIT_AWARE = ("quintic-scaled", "toppra", "ruckig")
+LIMIT_AWARE = ("quintic-scaled", "toppra", "toppra-jerk", "topp3", "ruckig")
 
 
 def compute_task_golden() -> dict:

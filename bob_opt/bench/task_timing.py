@@ -37,7 +37,7 @@ from bob_opt.timing.trajectory import hold
 TASKS_DIR = Path(__file__).resolve().parents[2] / "tasks"
 SHIPPED = ("pick_and_place", "drawing", "buzz_wire", "square")
 METHODS = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "quintic-scaled",
-           "toppra", "toppra-torque", "toppra-jerk", "ruckig")
+           "toppra", "toppra-torque", "toppra-jerk", "topp3", "ruckig")
 RAW = ("quintic-linear", "quintic-velocity", "quintic-acceleration")
 
 

@@ -19,7 +19,7 @@ from bob_opt.tasks.schema import load_toml
 KINDS = ("square", "pick_and_place", "drawing", "buzz_wire")
 #: Timing methods a task may name; the quintic heuristics are scaled to the limits.
 RUN_TIMINGS = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "toppra", "toppra-torque",
-               "toppra-jerk", "ruckig")
+               "toppra-jerk", "topp3", "ruckig")
 
 
 @dataclass(frozen=True)

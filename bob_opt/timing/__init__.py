@@ -23,6 +23,7 @@ METHODS = (
     "toppra",
     "toppra-torque",
     "toppra-jerk",
+    "topp3",
     "ruckig",
 )
 
@@ -34,9 +35,11 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -
     ``quintic-scaled`` is the acceleration heuristic scaled to just meet the velocity,
     acceleration and jerk limits; ``toppra`` is time-optimal under velocity and
     acceleration limits; ``toppra-torque`` is time-optimal under the servos' speed-torque
-    line (:mod:`~bob_opt.timing.torque_retime`); ``toppra-jerk`` is TOPP-RA averaged over the
-    shortest window that meets the jerk limit (:mod:`~bob_opt.timing.jerk_filter`);
-    ``ruckig`` adds the jerk limit segment by segment.
+    line (:mod:`~bob_opt.timing.torque_retime`); ``topp3`` is time-optimal under the jerk
+    limit too, exactly on the path (:mod:`~bob_opt.timing.topp3`); ``toppra-jerk`` is
+    the shorter of ``topp3`` and TOPP-RA averaged over the shortest window that meets the
+    jerk limit (:mod:`~bob_opt.timing.jerk_filter`); ``ruckig`` adds the jerk limit
+    segment by segment.
     """
     limits = limits or JointLimits.from_model()
     if method == "toppra":
@@ -53,6 +56,10 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -
         from bob_opt.timing.jerk_filter import toppra_jerk_retime
 
         return toppra_jerk_retime(vias, limits)
+    if method == "topp3":
+        from bob_opt.timing.topp3 import topp3_retime
+
+        return topp3_retime(vias, limits)
     if method == "ruckig":
         from bob_opt.timing.ruckig_retime import ruckig_retime
 

@@ -1,6 +1,14 @@
-"""``toppra-jerk``: a jerk-limited pass over the time-optimal profile.
+"""``toppra-jerk``: jerk-limited and near time-optimal, the shorter of two timings of
+TOPP-RA's path (:func:`toppra_jerk_retime`):
 
-TOPP-RA's trajectory meets the velocity and acceleration limits in the least time, but
+* the third-order TOPP (:mod:`~bob_opt.timing.topp3`), jerk-limited time-optimal on the
+  path itself: the shorter on pick-and-place moves and short lines, where TOPP-RA's
+  profile is mostly ramps;
+* a jerk-limited pass over the time-optimal profile (:func:`averaged`, below): the
+  shorter on long paths through many close vias, whose spline bends to and fro, because
+  averaging cuts those bends a little where the exact path makes the jerk bind.
+
+The pass: TOPP-RA's trajectory meets the velocity and acceleration limits in the least time, but
 its acceleration changes in steps. This method averages the whole trajectory over a
 sliding window of ``tau`` seconds (a box filter, with the ends held at rest before and
 after):
@@ -139,6 +147,28 @@ def jerk_filter(traj: Trajectory, limits: JointLimits, method: str = "toppra-jer
 
 
 def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
+    """The shorter of two jerk-limited timings of TOPP-RA's path: the third-order TOPP
+    (:mod:`~bob_opt.timing.topp3`, exact on the path) and TOPP-RA averaged (:func:`averaged`).
+    ``info["from"]`` says which ("topp3" or "toppra")."""
+    from bob_opt.timing.topp3 import topp3_retime
+
+    t_start = time.perf_counter()
+    limits = limits or JointLimits.from_model()
+    best = averaged(vias, limits)
+    try:
+        exact = topp3_retime(vias, limits)
+    except TimingError as exc:  # IPOPT found no optimum: the average stands
+        best.info["topp3"] = str(exc)
+    else:
+        if exact.duration < best.duration:
+            best = Trajectory(exact.pp, exact.via_times, exact.vias, "toppra-jerk",
+                              {**exact.info, "from": "topp3",
+                               "toppra_duration": best.info["toppra_duration"]})
+    best.info["compute_time"] = time.perf_counter() - t_start
+    return best
+
+
+def averaged(vias, limits: JointLimits | None = None) -> Trajectory:
     """TOPP-RA under the velocity and acceleration limits, then the jerk-limited pass;
     the shortest over :data:`SPEED_CAPS`."""
     from bob_opt.timing.toppra_retime import toppra_retime

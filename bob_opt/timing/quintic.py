@@ -40,10 +40,14 @@ SAME_VIA = 1e-6
 
 
 def distinct_vias(vias: np.ndarray, tol: float = SAME_VIA) -> tuple[np.ndarray, np.ndarray]:
-    """Drop vias within ``tol`` [rad] of their predecessor. Returns the distinct vias and,
-    for every original via, the index of its distinct twin."""
-    step = np.abs(np.diff(vias, axis=0)).max(axis=1)
-    keep = np.concatenate([[True], step > tol])
+    """Drop vias within ``tol`` [rad] (every joint) of the last via kept before them, so that
+    no via is more than ``tol`` from its twin, however many close vias follow each other.
+    Returns the distinct vias and, for every original via, the index of its distinct twin."""
+    keep = np.zeros(len(vias), dtype=bool)
+    last = None
+    for i, q in enumerate(vias):
+        if last is None or np.abs(q - last).max() > tol:
+            keep[i], last = True, q
     return vias[keep], np.cumsum(keep) - 1
 
 
