@@ -157,7 +157,7 @@ def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
     best = averaged(vias, limits)
     try:
         exact = topp3_retime(vias, limits)
-    except TimingError as exc:  # IPOPT found no optimum: the average stands
+    except TimingError as exc:  # TOPP-RA failed on topp3's finer grid: the average stands
         best.info["topp3"] = str(exc)
     else:
         if exact.duration < best.duration:
