@@ -48,7 +48,7 @@ import numpy as np
 
 from bob_opt.timing.limits import JointLimits
 from bob_opt.timing.metrics import limit_scale_factor
-from bob_opt.timing.toppra_retime import compose_path, toppra_profile
+from bob_opt.timing.toppra_retime import compose_path, profile_trajectory, toppra_profile
 from bob_opt.timing.trajectory import Trajectory
 
 #: Starting points: TOPP-RA's profile this much slower, each tried if the one before fails.
@@ -160,17 +160,8 @@ def topp3_retime(vias, limits: JointLimits | None = None) -> Trajectory:
         return _minimum_jerk(prof, limits, status, t_start)
     t_grid = np.concatenate([[0.0], np.cumsum(h)])
     pp = compose_path(sp, grid, np.column_stack([sd[:-1], sdd[:-1] / 2, jj / 6]), t_grid)
-    via_idx = np.searchsorted(grid, prof.s_vias - 1e-12).clip(0, m)
-    traj = Trajectory(pp, t_grid[via_idx], prof.vias.copy(), "topp3",
-                      {"gridpoints": int(m + 1), "path_length": L,
-                       "iterations": int(solver.stats()["iter_count"]), "starts": attempt + 1})
-    k = limit_scale_factor(traj, limits, jerk=True, margin=_MARGIN)
-    if k > 1.0:
-        traj = traj.time_scaled(k, scale_factor=k)
-    else:
-        traj.info["scale_factor"] = 1.0
-    traj.info["compute_time"] = time.perf_counter() - t_start
-    return traj
+    return profile_trajectory(prof, pp, t_grid, "topp3", limits, True, t_start,
+                              iterations=int(solver.stats()["iter_count"]), starts=attempt + 1)
 
 
 def _minimum_jerk(prof, limits: JointLimits, status: str, t_start: float) -> Trajectory:

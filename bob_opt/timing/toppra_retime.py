@@ -69,12 +69,20 @@ def toppra_retime(vias, limits: JointLimits | None = None,
     limits = limits or JointLimits.from_model()
     prof = toppra_profile(vias, limits, spacing)
     pp, t_grid = _compose(prof.spline, prof.gridpoints, prof.sd)
-    via_idx = np.searchsorted(prof.gridpoints, prof.s_vias - 1e-12).clip(0, len(prof.gridpoints) - 1)
-    traj = Trajectory(pp, t_grid[via_idx], prof.vias.copy(), "toppra",
-                      {"gridpoints": int(len(prof.gridpoints)), "path_length": prof.length})
-    # Interpolation holds the limits at the gridpoints; between them q(s(t)) can exceed
-    # them very slightly. Slow down just enough, if so.
-    k = limit_scale_factor(traj, limits, jerk=False, margin=_MARGIN)
+    return profile_trajectory(prof, pp, t_grid, "toppra", limits, False, t_start)
+
+
+def profile_trajectory(prof: "PathProfile", pp: PPoly, t_grid: np.ndarray, method: str,
+                       limits: JointLimits, jerk: bool, t_start: float, **info) -> Trajectory:
+    """The :class:`Trajectory` of ``pp`` = q(s(t)) on ``prof``'s path, ``t_grid`` the
+    gridpoints' times. The limits hold at the gridpoints; between them q(s(t)) can exceed
+    them very slightly, so it is slowed down just enough, if so (the jerk limit too if
+    ``jerk``)."""
+    grid = prof.gridpoints
+    via_idx = np.searchsorted(grid, prof.s_vias - 1e-12).clip(0, len(grid) - 1)
+    traj = Trajectory(pp, t_grid[via_idx], prof.vias.copy(), method,
+                      {"gridpoints": int(len(grid)), "path_length": prof.length, **info})
+    k = limit_scale_factor(traj, limits, jerk=jerk, margin=_MARGIN)
     if k > 1.0:
         traj = traj.time_scaled(k, scale_factor=k)
     else:
