@@ -6,7 +6,8 @@ import trimesh
 
 from bob_opt import forward_kinematics
 from bob_opt.collision import geometry
-from bob_opt.collision.meshes import MESH_DIR, generate, load_mesh, stale_files
+from bob_opt.collision.meshes import (GEOMETRY_TOLERANCE, MESH_DIR, generate, geometry_difference,
+                                     load_mesh, stale_files, write_meshes)
 from bob_opt.collision.world import Attachment, CollisionWorld
 from bob_opt.errors import InputError
 
@@ -15,6 +16,55 @@ GENERATED = generate()
 
 def test_committed_meshes_match_fresh_generation():
     assert stale_files(MESH_DIR) == []
+
+
+def test_another_triangulation_of_the_same_solid_is_fresh():
+    """What a newer manifold3d or trimesh does: the same surface, other triangles."""
+    mesh = GENERATED["robot/link2.stl"]
+    finer = mesh.subdivide()  # every face split in four, the surface unchanged
+    assert len(finer.faces) == 4 * len(mesh.faces)
+    assert geometry_difference(mesh, finer) < GEOMETRY_TOLERANCE / 10
+
+
+@pytest.mark.parametrize("change", ["moved", "scaled", "face"])
+def test_a_changed_design_is_stale(change, tmp_path):
+    """A real change of the generator -- 20 um of offset, 0.01 % of scale, one bulging
+    face -- is caught, as bytes or as geometry, in the file and by ``stale_files``."""
+    import shutil
+
+    shutil.copytree(MESH_DIR, tmp_path / "meshes")
+    rel = "tools/standard.stl"
+    mesh = GENERATED[rel].copy()
+    if change == "moved":
+        mesh.apply_translation([2e-5, 0, 0])
+    elif change == "scaled":
+        mesh.apply_scale(1.0001)
+    else:
+        v = mesh.vertices.copy()
+        v[mesh.faces[0]] += 3 * GEOMETRY_TOLERANCE * mesh.face_normals[0]
+        mesh = trimesh.Trimesh(v, mesh.faces, process=False)
+    assert geometry_difference(GENERATED[rel], mesh) > GEOMETRY_TOLERANCE
+    (tmp_path / "meshes" / rel).write_bytes(trimesh.exchange.stl.export_stl(mesh))
+    assert rel in stale_files(tmp_path / "meshes")
+
+
+def test_write_meshes_keeps_a_file_of_the_same_solid(tmp_path):
+    """``bob meshes`` on a machine whose generator triangulates differently leaves the
+    committed files (and so their sphere covers) alone, and restores a changed one
+    (and its cover)."""
+    import shutil
+
+    shutil.copytree(MESH_DIR, tmp_path / "meshes")
+    before = {p: p.read_bytes() for p in (tmp_path / "meshes").rglob("*.stl")}
+    broken = tmp_path / "meshes" / "robot" / "link1.stl"
+    broken.write_bytes(trimesh.exchange.stl.export_stl(GENERATED["robot/link1.stl"].copy()
+                                                       .apply_scale(1.01)))
+    written = write_meshes(tmp_path / "meshes")
+    assert written == [broken, tmp_path / "meshes" / "spheres.json"]  # its cover renewed
+    assert stale_files(tmp_path / "meshes") == []
+    for path, data in before.items():
+        if path != broken:
+            assert path.read_bytes() == data, path
 
 
 def test_no_extra_files():

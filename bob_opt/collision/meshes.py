@@ -2,6 +2,9 @@
 
 ``bob meshes`` (or :func:`write_meshes`) regenerates every file from dimensions; the
 test suite checks the committed files against a fresh generation so they cannot drift.
+The check compares geometry, not bytes (:func:`geometry_difference`, within
+:data:`GEOMETRY_TOLERANCE`): another version of manifold3d or trimesh triangulates the
+same solid differently, which changes no surface, while a changed dimension is caught.
 Files are binary STL in metres:
 
 * ``robot/<link>.stl`` -- base, link1..link4, each in its link's frame;
@@ -25,6 +28,10 @@ from bob_opt.model.arm_model import ArmModel, default_model
 
 #: meshes/ at the top of the source tree.
 MESH_DIR = Path(__file__).resolve().parents[2] / "meshes"
+#: [m] How far a committed file's surface may lie from a fresh generation's (either way)
+#: and still be the same solid: 1 um, some 30 times the float32 rounding of an STL
+#: coordinate at the arm's reach, and far below any dimension of the design.
+GEOMETRY_TOLERANCE = 1e-6
 
 
 def generate(model: ArmModel | None = None) -> dict[str, trimesh.Trimesh]:
@@ -49,13 +56,17 @@ def _stl_files(model: ArmModel | None = None) -> dict[str, bytes]:
 
 
 def write_meshes(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[Path]:
-    """Write every STL file, then the sphere covers of the robot and tool files whose
-    cover is missing or stale."""
+    """Write every STL file whose geometry differs from a fresh generation (or is
+    missing), then the sphere covers of the robot and tool files whose cover is missing
+    or stale. A file that holds the same solid is left as it is, so its cover stays."""
     from bob_opt.collision.spheres import stale_covers, write_sphere_file
 
     directory = Path(directory)
     written = []
+    stale = set(_stale_stl(directory, model))
     for rel, data in _stl_files(model).items():
+        if rel not in stale:
+            continue
         path = directory / rel
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(data)
@@ -88,16 +99,54 @@ def load_mesh(path: str | Path) -> trimesh.Trimesh:
     return mesh
 
 
+def geometry_difference(a: trimesh.Trimesh, b: trimesh.Trimesh, samples: int = 500,
+                        seed: int = 0) -> float:
+    """How far [m] the surface of one mesh lies from the other's, at most, either way:
+    every vertex and ``samples`` seeded surface points of each, to the other's closest
+    surface point (a symmetric Hausdorff distance over those points). Two
+    triangulations of one solid give float rounding; a moved face gives its offset."""
+    if len(a.faces) == 0 or len(b.faces) == 0:
+        return float("inf") if len(a.faces) != len(b.faces) else 0.0
+    worst = float(np.abs(a.bounds - b.bounds).max())
+    for src, dst in ((a, b), (b, a)):
+        pts, _ = trimesh.sample.sample_surface(src, samples, seed=seed)
+        pts = np.vstack([src.vertices, pts])
+        _, dist, _ = trimesh.proximity.closest_point(dst, pts)
+        worst = max(worst, float(dist.max()))
+    return worst
+
+
+def _stale_stl(directory: Path, model: ArmModel | None = None) -> list[str]:
+    fresh = generate(model)
+    stale = []
+    for rel, mesh in fresh.items():
+        path = directory / rel
+        if not path.is_file():
+            stale.append(rel)
+            continue
+        if path.read_bytes() == trimesh.exchange.stl.export_stl(mesh):
+            continue  # the same bytes: no need to measure
+        try:
+            committed = load_mesh(path)
+        except InputError:
+            stale.append(rel)
+            continue
+        # as loaded from STL (float32, merged), like the committed file
+        regenerated = trimesh.load_mesh(trimesh.util.wrap_as_stream(
+            trimesh.exchange.stl.export_stl(mesh)), file_type="stl", process=True)
+        if geometry_difference(committed, regenerated) > GEOMETRY_TOLERANCE:
+            stale.append(rel)
+    return stale
+
+
 def stale_files(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[str]:
-    """Files in ``directory`` that differ from a fresh generation (or are missing)."""
+    """Files in ``directory`` whose solid differs from a fresh generation's by more
+    than :data:`GEOMETRY_TOLERANCE` (or that are missing), and the sphere file if a
+    cover is missing or stale."""
     from bob_opt.collision.spheres import SPHERE_FILE, stale_covers
 
     directory = Path(directory)
-    stale = []
-    for rel, fresh in _stl_files(model).items():
-        path = directory / rel
-        if not path.is_file() or path.read_bytes() != fresh:
-            stale.append(rel)
+    stale = _stale_stl(directory, model)
     if stale_covers(directory, _robot_files(model)):
         stale.append(SPHERE_FILE)
     return stale
