@@ -61,3 +61,52 @@ def test_steps_that_do_not_fit_the_scene_say_why():
         bob_opt.plan(scene, ["go left"])
     with pytest.raises(bob_opt.BobError, match="already in the scene"):
         scene.add_holder("A", x=0.1, y=0.1)
+
+
+@pytest.mark.parametrize("steps, field, text", [
+    ([bob_opt.Gripper(float("nan"))], "steps[0].opening", "must be finite"),
+    ([], "steps", "no steps to plan"),
+    ([bob_opt.Move("home")], "steps[0].position", "expected 3 numbers [m], got 'home'"),
+    ([bob_opt.Gripper.open(), bob_opt.Move([1e300, 0.0, 0.1])], "steps[1].position",
+     "beyond any sensible value"),
+    ([bob_opt.Move([0.2, 0.0, 0.1], pitch=float("inf"))], "steps[0].pitch", "must be finite"),
+    ([bob_opt.Line([0.2, 0.0, float("nan")])], "steps[0].position", "must be finite"),
+    ([bob_opt.Path([[0.2, 0.0, 0.1]])], "steps[0].points", "at least 2 points"),
+    ([bob_opt.Arc((0.2, 0.0), (0.25, 0.0, 0.1), sweep=float("nan"))], "steps[0].sweep", "finite"),
+    ([bob_opt.Pick(3)], "steps[0].object", "expected a name"),
+    ([bob_opt.Gripper(opening=-0.01)], "steps[0].opening", "must be >= 0"),
+])
+def test_bad_step_values_are_input_errors_naming_the_step(steps, field, text, recwarn):
+    """NaN, inf, absurd sizes, wrong types, no steps at all: a short InputError naming
+    the step and its argument, before anything is planned (and no numpy warning)."""
+    scene = bob_opt.Scene()
+    scene.add_holder("A", x=0.17, y=0.08, cube="cube_A")
+    with pytest.raises(bob_opt.errors.InputError) as exc:
+        bob_opt.plan(scene, steps)
+    assert exc.value.field == field and text in str(exc.value), str(exc.value)
+    assert len(str(exc.value)) < 120
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
+@pytest.mark.parametrize("add, field", [
+    (lambda s: s.add_holder("B", x=float("nan"), y=0.1), "holder 'B'.x"),
+    (lambda s: s.add_holder("B", x=1e300, y=0.1), "holder 'B'.x"),
+    (lambda s: s.add_holder("B", x=0.1, y=0.1, height=0.0), "holder 'B'.height"),
+    (lambda s: s.add_cube("c", on="A", edge=float("inf")), "cube 'c'.edge"),
+    (lambda s: s.add_box("b", (0.02, 0.02, 0.02), (0.3, float("nan"), 0.01)), "box 'b'.center[1]"),
+    (lambda s: s.add_whiteboard("w", x=0.2, y=0.0, width=-0.1, depth=0.1), "whiteboard 'w'.width"),
+])
+def test_bad_scene_values_are_input_errors_naming_the_object(add, field):
+    scene = bob_opt.Scene()
+    scene.add_holder("A", x=0.17, y=0.08)
+    with pytest.raises(bob_opt.errors.InputError) as exc:
+        add(scene)
+    assert exc.value.field == field, str(exc.value)
+
+
+def test_an_unopenable_port_raises_a_bus_error_and_nothing_moves():
+    scene = bob_opt.Scene()
+    scene.add_holder("A", x=0.17, y=0.08)
+    verified = bob_opt.plan(scene, [bob_opt.Move([0.2, 0.0, 0.15], pitch=0.5)]).time().verify()
+    with pytest.raises(bob_opt.errors.BusError, match="cannot open /dev/nope"):
+        verified.execute(port="/dev/nope")

@@ -80,6 +80,13 @@ def plan(scene: Scene, steps, start=None, config: PlannerConfig | None = None, s
     if np.any(over > 1e-9):
         j = int(np.argmax(over))
         raise InputError("start", f"joint {j + 1} starts outside its limits by {over[j]:.3f} rad")
+    if isinstance(steps, (str, bytes)) or not hasattr(steps, "__iter__"):
+        raise InputError("steps", f"expected a list of steps, got {st._short(steps)}")
+    steps = list(steps)
+    if not steps:
+        raise InputError("steps", "no steps to plan: give at least one (Move, Pick, ...)")
+    for k, step in enumerate(steps, start=1):
+        st.check_step(step, k)  # every step checked before any is planned
     t0 = time.perf_counter()
     builder = _Builder(scene, start, config)
     for k, step in enumerate(steps, start=1):

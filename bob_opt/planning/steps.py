@@ -136,3 +136,96 @@ def arc_points(centre, start, sweep: float, samples: int) -> np.ndarray:
     theta0 = math.atan2(start[1] - cy, start[0] - cx)
     theta = theta0 + np.linspace(0.0, sweep, samples)
     return np.column_stack([r * np.cos(theta) + cx, r * np.sin(theta) + cy])
+
+
+#: [m] No coordinate of a step may lie farther out than this: the arm reaches 0.4 m.
+MAX_COORDINATE = 10.0
+#: [rad] No angle of a step may be larger than this (several turns).
+MAX_ANGLE = 100.0
+
+
+def _short(value) -> str:
+    """``value`` for a message: numbers to 4 significant digits, at most 60 characters."""
+    try:
+        arr = np.asarray(value, dtype=float)
+        text = np.array2string(arr, precision=4, max_line_width=10**6, threshold=8) \
+            if arr.ndim else f"{float(arr):.4g}"
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _numbers(key: str, value, shape: tuple, limit: float, unit: str, low: float | None = None):
+    """``value`` as a float array of ``shape`` (-1: any length >= 2), finite, within
+    +-``limit`` (and >= ``low``), else an InputError on ``key``."""
+    from bob_opt.errors import InputError
+
+    what = (f"{shape[-1]} numbers" if shape and shape[-1] > 0 else "numbers") if shape else "a number"
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(key, f"expected {what} [{unit}], got {_short(value)}") from None
+    if len(arr.shape) != len(shape) or any(s > 0 and a != s for a, s in zip(arr.shape, shape)):
+        raise InputError(key, f"expected {what} [{unit}], got {_short(value)}")
+    if shape and shape[0] == -1 and arr.shape[0] < 2:
+        raise InputError(key, f"expected at least 2 points, got {arr.shape[0]}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(key, f"must be finite, got {_short(value)}")
+    if np.any(np.abs(arr) > limit):
+        raise InputError(key, f"{_short(value)} {unit} is beyond any sensible value "
+                              f"(|x| <= {limit:g} {unit})")
+    if low is not None and np.any(arr < low):
+        raise InputError(key, f"must be >= {low:g} {unit}, got {_short(value)}")
+    return arr
+
+
+def check_step(step, k: int) -> None:
+    """Every number of ``step`` (the ``k``-th, 1-based) finite, of the right shape and of
+    a sensible size; every name a string. Raises InputError naming ``steps[k-1].field``."""
+    from bob_opt.errors import InputError
+
+    key = f"steps[{k - 1}]"
+    if not isinstance(step, STEPS):
+        raise InputError(key, f"not a step: {_short(step)}; steps are "
+                         f"{', '.join(s.__name__ for s in STEPS)}")
+    if step.name is not None and not isinstance(step.name, str):
+        raise InputError(f"{key}.name", f"expected a string, got {_short(step.name)}")
+    m, rad = MAX_COORDINATE, MAX_ANGLE
+    pitch = getattr(step, "pitch", None)
+    if isinstance(step, (Move, Line)):
+        _numbers(f"{key}.position", step.position, (3,), m, "m")
+    if isinstance(step, Path):
+        points = _numbers(f"{key}.points", step.points, (-1, 3), m, "m")
+        for name in ("loop", "servo"):
+            if getattr(step, name) is not None:
+                _numbers(f"{key}.{name}", getattr(step, name), (len(points),), rad, "rad")
+        if pitch is not None and np.ndim(pitch) > 0:
+            _numbers(f"{key}.pitch", pitch, (len(points),), rad, "rad")
+            pitch = None
+        _numbers(f"{key}.step", step.step, (), m, "m", low=1e-4)
+    if isinstance(step, Arc):
+        if np.ndim(step.centre) != 1 or len(step.centre) not in (2, 3):
+            raise InputError(f"{key}.centre", f"expected 2 or 3 numbers [m], got {_short(step.centre)}")
+        _numbers(f"{key}.centre", step.centre, (len(step.centre),), m, "m")
+        _numbers(f"{key}.start", step.start, (3,), m, "m")
+        _numbers(f"{key}.sweep", step.sweep, (), rad, "rad")
+        if not isinstance(step.samples, (int, np.integer)) or step.samples < 2:
+            raise InputError(f"{key}.samples", f"expected an integer >= 2, got {_short(step.samples)}")
+    if isinstance(step, Gripper):
+        for name in ("opening", "position", "loop"):
+            if getattr(step, name) is not None:
+                _numbers(f"{key}.{name}", getattr(step, name), (), m if name == "opening" else rad,
+                         "m" if name == "opening" else "rad", low=0.0 if name == "opening" else None)
+        _numbers(f"{key}.duration", step.duration, (), 3600.0, "s", low=0.0)
+    if isinstance(step, (Pick, Place)):
+        target = step.object if isinstance(step, Pick) else step.on
+        if not isinstance(target, str):
+            field = "object" if isinstance(step, Pick) else "on"
+            raise InputError(f"{key}.{field}", f"expected a name, got {_short(target)}")
+        if step.approach is not None:
+            _numbers(f"{key}.approach", step.approach, (), m, "m", low=0.0)
+    if pitch is not None:
+        _numbers(f"{key}.pitch", pitch, (), rad, "rad")
+    for name in getattr(step, "touching", ()):
+        if not isinstance(name, str):
+            raise InputError(f"{key}.touching", f"expected names of scene bodies, got {_short(name)}")

@@ -110,6 +110,29 @@ class Scene:
 
     # ------------------------------------------------------------------ building
 
+    @staticmethod
+    def _sizes(what: str, **values) -> None:
+        """Each value a finite number (None allowed where the default applies) within a
+        sensible range: coordinates [m] within 10 m, sizes and masses > 0 and within
+        10 m / 100 kg, angles within 100 rad. InputError names ``what.key``."""
+        for key, value in values.items():
+            if value is None:
+                continue
+            kind = ("angle" if key in ("angle", "yaw") else "mass" if key.endswith("mass")
+                    else "coordinate" if key in ("x", "y") or key.startswith("center") else "size")
+            limit, unit = {"angle": (100.0, "rad"), "mass": (100.0, "kg")}.get(kind, (10.0, "m"))
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise InputError(f"{what}.{key}", f"expected a number [{unit}], got {value!r}") from None
+            if not math.isfinite(v):
+                raise InputError(f"{what}.{key}", f"must be finite, got {v}")
+            if abs(v) > limit:
+                raise InputError(f"{what}.{key}", f"{v:.4g} {unit} is beyond any sensible value "
+                                                  f"(|x| <= {limit:g} {unit})")
+            if kind in ("size", "mass") and v <= 0:
+                raise InputError(f"{what}.{key}", f"must be > 0 {unit}, got {v:.4g}")
+
     def _name(self, name: str) -> str:
         if not isinstance(name, str) or not name:
             raise InputError("name", f"expected a non-empty name, got {name!r}")
@@ -127,6 +150,11 @@ class Scene:
 
     def add_box(self, name: str, size, center, yaw: float = 0.0) -> Obstacle:
         """A box of ``size`` (3,) [m] centred at ``center`` (3,) [m], turned ``yaw`` [rad]."""
+        for key, values in (("size", size), ("center", center)):
+            if np.ndim(values) != 1 or len(values) != 3:
+                raise InputError(f"box {name!r}.{key}", f"expected 3 numbers [m], got {values!r}")
+        self._sizes(f"box {name!r}", yaw=yaw, **{f"size[{i}]": v for i, v in enumerate(size)},
+                    **{f"center[{i}]": v for i, v in enumerate(center)})
         return self.add_obstacle(name, geometry.box(size), pose(*center, yaw))
 
     def add_holder(self, name: str, x: float, y: float, angle: float | None = None,
@@ -135,6 +163,8 @@ class Scene:
         """A cube holder on the table at (x, y) [m], its faces turned ``angle`` [rad]
         (default: facing the arm), with a cube on it when ``cube`` names one (True:
         ``cube_<name>``)."""
+        self._sizes(f"holder {name!r}", x=x, y=y, angle=angle, height=height, width=width,
+                    cube_edge=cube_edge, cube_mass=cube_mass)
         yaw = math.atan2(y, x) if angle is None else float(angle)
         self.add_obstacle(name, geometry.cube_holder(width, height), pose(x, y, 0.0, yaw))
         support = Support(name, float(x), float(y), float(height), yaw)
@@ -146,6 +176,7 @@ class Scene:
 
     def add_cube(self, name: str, on: str, edge: float = 0.025, mass: float = 0.01) -> SceneObject:
         """A cube of ``edge`` [m] standing on the support ``on``."""
+        self._sizes(f"cube {name!r}", edge=edge, mass=mass)
         s = self._support(on, "on")
         cube = SceneObject(self._name(name), "cube", geometry.cube(edge),
                            pose(s.x, s.y, s.z + edge / 2, s.yaw), float(mass), on, float(edge),
@@ -157,6 +188,7 @@ class Scene:
     def add_pen_holder(self, name: str, x: float, y: float, height: float = 0.04,
                        floor: float = 0.003) -> Support:
         """A pen holder (a cup) on the table at (x, y) [m]; a pen stands on its floor."""
+        self._sizes(f"pen holder {name!r}", x=x, y=y, height=height, floor=floor)
         self.add_obstacle(name, geometry.pen_holder(height=height), pose(x, y, 0.0))
         support = Support(name, float(x), float(y), float(floor))
         self.supports[name] = support
@@ -165,6 +197,7 @@ class Scene:
     def add_pen(self, name: str, on: str, length: float = geometry.PEN_LENGTH,
                 radius: float = geometry.PEN_RADIUS, mass: float = 0.01) -> SceneObject:
         """A pen standing tip down in the pen holder ``on`` (the pen tool holds it)."""
+        self._sizes(f"pen {name!r}", length=length, radius=radius, mass=mass)
         s = self._support(on, "on")
         pen = SceneObject(self._name(name), "pen", geometry.pen(length, radius),
                           pose(s.x, s.y, s.z), float(mass), on, 2 * float(radius),
@@ -176,6 +209,7 @@ class Scene:
                        thickness: float = 0.005) -> Obstacle:
         """A whiteboard lying on the table, centred at (x, y) [m]; its surface is at z =
         ``thickness``."""
+        self._sizes(f"whiteboard {name!r}", x=x, y=y, width=width, depth=depth, thickness=thickness)
         return self.add_obstacle(name, geometry.whiteboard(width, depth, thickness), pose(x, y, 0.0))
 
     def add_wire(self, name: str, points, radius: float = 0.0015) -> Obstacle:
