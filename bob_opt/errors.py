@@ -190,6 +190,25 @@ class BusError(ExecutionError):
         super().__init__(message)
 
 
+class RecordError(ExecutionError):
+    """The run's record could not be written (a full disk, a folder gone): the arm was
+    commanded to rest, as for any fault."""
+
+
+class WatchdogTripped(BusError):
+    """Servos whose Bus Watchdog tripped (the host was quiet longer than its setting)
+    and that therefore refuse every goal until it is cleared.
+
+    Attributes:
+        servos: Their IDs. stall: The host's longest quiet time [s] before it was found.
+    """
+
+    def __init__(self, message: str, servos: tuple[int, ...], stall: float) -> None:
+        self.servos = tuple(servos)
+        self.stall = stall
+        super().__init__(message, self.servos[0] if self.servos else None, "bus watchdog")
+
+
 class HardwareError(ExecutionError):
     """A servo reported a hardware error (alert bit; Hardware Error Status, address 70).
 
@@ -224,6 +243,8 @@ class TrackingError(ExecutionError):
 
 __all__ = [
     "BusError",
+    "RecordError",
+    "WatchdogTripped",
     "HardwareError",
     "TrackingError",
     "BobError",

@@ -39,7 +39,9 @@ def test_startup_configures_the_servos():
         bus = _bus(emu)
         regs = emu.command("state")["register"]
         for i in IDS:
-            assert regs[i][64] == 1 and regs[i][9] == 0 and regs[i][98] == 5
+            # the joints' Bus Watchdog armed (100 ms); the gripper's off: it is fed only
+            # when its goal changes, and holds its goal in position mode
+            assert regs[i][64] == 1 and regs[i][9] == 0 and regs[i][98] == (5 if i != 15 else 0)
             assert regs[i][11] == (1 if i != 15 else ct.MODE_CURRENT_POSITION)
         bus.close()
         regs = emu.command("state")["register"]
@@ -260,8 +262,10 @@ def test_a_second_open_writes_nothing_and_never_drops_torque():
         _bus(emu).close()
         first = emu.command("writes")
         assert (15, ct.BY_NAME["current_limit"].address) in [(i, a) for _, i, a, _, _ in first]
+        n_sync = len(emu.command("sync_writes"))
         bus = _bus(emu)
         assert _single_writes(emu, len(first)) == []  # settings, watchdog, torque all as needed
+        assert [w for w in emu.command("sync_writes")[n_sync:] if w[1] == 98] == []
         assert bus.settings_written == []
         bus.close()
 

@@ -32,7 +32,7 @@ the arm (all goal velocities 0) before it propagates.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -116,12 +116,31 @@ class ExecutionRecord:
         return np.sqrt((e**2).mean(axis=0)), np.abs(e).max(axis=0)
 
 
+class CycleSink(Protocol):
+    """Where each control cycle goes as it happens (the flight recorder,
+    :class:`bob_opt.report.record.FlightRecorder`): ``start(t0)`` once the trajectory's
+    clock starts at bus time ``t0``, then ``cycle(row)`` per cycle, row as recorded
+    (t, q_des, q, v_ff, v_cmd, e, stale, gripper). Either may raise (a full disk): the
+    arm is stopped as for any fault."""
+
+    def start(self, t0: float) -> None: ...
+
+    def cycle(self, row: tuple) -> None: ...
+
+
 class _Recorder:
-    def __init__(self) -> None:
+    def __init__(self, sink: CycleSink | None = None) -> None:
         self.rows: list[tuple] = []
+        self.sink = sink
+
+    def started(self, t0: float) -> None:
+        if self.sink is not None:
+            self.sink.start(t0)
 
     def add(self, *row) -> None:
         self.rows.append(row)
+        if self.sink is not None:
+            self.sink.cycle(row)
 
     def build(self, duration: float, n: int, start: float) -> ExecutionRecord:
         if not self.rows:
@@ -139,7 +158,7 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             gripper: Callable[[float], float] | None = None,
             position_mode: bool = False, stop: StopRequest | None = None,
             monitor: Callable[[float, np.ndarray], None] | None = None,
-            computed_torque=None) -> ExecutionRecord:
+            computed_torque=None, sink: CycleSink | None = None) -> ExecutionRecord:
     """Run ``traj`` on ``bus`` (a :class:`~bob_opt.hardware.bus.DynamixelBus`).
 
     Args:
@@ -154,6 +173,8 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             command Goal Current from it instead of the velocity PID (the joints must be
             in current mode); the record's ``v_cmd`` is then the torque [N m]. Monitored
             the same way; the stop holds the arm weightless (``bus.hold_currents``).
+        sink: Each cycle, as it is recorded (:class:`CycleSink`): the run's record on
+            disk while the arm moves.
 
     Raises:
         TrackingError: start, path, goal or time tolerance broken, or the host stalled
@@ -174,8 +195,7 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
     n = traj.n_joints
     duration = traj.duration
     time_limit = cfg.time_factor * duration + cfg.time_margin
-    watchdog = getattr(getattr(bus, "config", None), "watchdog", 0.0)
-    rec = _Recorder()
+    rec = _Recorder(sink)
     clock = bus.clock
     t0 = clock.now()
     try:
@@ -190,28 +210,28 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
         if computed_torque is not None:
             bus.hold_currents = computed_torque.hold
         if hasattr(bus, "arm_watchdog"):
-            bus.arm_watchdog()
+            bus.arm_watchdog()  # every servo armed and read back before streaming
         integral = np.zeros(n)
         e_prev = start_err
         t0 = clock.now()
+        rec.started(t0)
         t_prev = 0.0
         while True:
             if stop is not None and stop.requested:
                 raise Interrupted(f"interrupted ({stop.reason}) at t = {t_prev:.3f} s; the arm "
                                   f"was commanded to rest")
+            # every cycle, the first included: after a host stall longer than the Bus
+            # Watchdog the servos' registers say whether they still obey (WatchdogTripped)
             state = bus.read_state()
             t = state.t - t0
             dt = max(t - t_prev, 1e-4)
-            if watchdog and t_prev > 0.0 and dt > watchdog:
-                raise TrackingError(
-                    f"the control loop stalled for {dt * 1000:.0f} ms at t = {t:.3f} s, longer "
-                    f"than the {watchdog * 1000:.0f} ms Bus Watchdog: the servos stopped "
-                    f"themselves", "stall")
             q_des = traj.position(t)
             v_ff = traj.velocity(t + cfg.lead) if cfg.feedforward else np.zeros(n)
             e = q_des - state.q
             worst = int(np.argmax(np.abs(e)))
-            if abs(e[worst]) > cfg.path_tolerance:
+            # (a stale state is the last good one standing in: its error says nothing
+            # new, and the bus names the lost replies once the hold window is over)
+            if abs(e[worst]) > cfg.path_tolerance and not state.stale:
                 raise TrackingError(
                     f"joint {worst + 1} left the path tolerance at t = {t:.3f} s: error "
                     f"{e[worst]:+.3f} rad (tolerance {cfg.path_tolerance} rad)",

@@ -30,10 +30,11 @@ from __future__ import annotations
 
 import logging
 import struct
+from collections import deque
 
 import numpy as np
 
-from bob_opt.errors import BusError, HardwareError
+from bob_opt.errors import BusError, HardwareError, WatchdogTripped
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.clock import WallClock
 from bob_opt.hardware.config import BusConfig, BusState, StopReport
@@ -46,6 +47,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["BusConfig", "BusState", "DynamixelBus", "StopReport"]
 
+#: A host quiet for this share of the Bus Watchdog has its servos' registers checked.
+STALL_CHECK = 0.5
 #: Present Velocity (4) + Present Position (4): what a cycle reads from each joint.
 PRESENT_BLOCK = (A["present_velocity"], 8)
 _PRESENT = struct.Struct("<ii")
@@ -64,6 +67,7 @@ class DynamixelBus:
         self.ids = self.joint_ids + [self.gripper_id]
         self.units = self.model.servo
         self._sdk = _sdk()
+        self._measure = False
         Port, Packets, SyncRead = make_classes()
         self.port = Port(config.port, self.clock)
         self.latency = self._latency()
@@ -80,6 +84,7 @@ class DynamixelBus:
         self._write_gripper = self._sdk.GroupSyncWrite(self.port, self.packet, A["goal_position"], 4)
         self._write_cur = self._sdk.GroupSyncWrite(self.port, self.packet, A["goal_current"], 2)
         self._write_torque = self._sdk.GroupSyncWrite(self.port, self.packet, A["torque_enable"], 1)
+        self._write_wd = self._sdk.GroupSyncWrite(self.port, self.packet, A["bus_watchdog"], 1)
         self._write_mode = self._sdk.GroupSyncWrite(self.port, self.packet, A["operating_mode"], 1)
         #: The joints' operating mode now (a stop in current mode leaves them in velocity).
         self.joint_mode = config.joint_mode
@@ -92,7 +97,12 @@ class DynamixelBus:
         g = self.model.gripper
         self._gripper_range = (min(g.closed_position, g.open_position),
                                max(g.closed_position, g.open_position))
+        #: Goals are streamed: the joints' watchdogs were armed for a motion (by
+        #: :meth:`arm_watchdog`) and not stopped since, so a host stall matters.
+        self.streaming = False
         self._last_good: BusState | None = None
+        #: (bus time, good replies, replies asked) of recent cycle reads, for messages.
+        self._replies: deque[tuple[float, int, int]] = deque(maxlen=256)
         self._fail_since: float | None = None
         self._gripper_goal: int | None = None
         self.is_open = False
@@ -106,10 +116,12 @@ class DynamixelBus:
     def _latency(self) -> float:
         from bob_opt.hardware.settings import DEFAULT_LATENCY, adapter_latency, latency_advice
 
+        self.latency_measured = False
         if self.config.latency is not None:
             return self.config.latency
         found = adapter_latency(self.config.port)
         if found is None:
+            self._measure = True  # at open: a pseudo-terminal, or an adapter of another kind
             return DEFAULT_LATENCY
         if found > 0.001:
             log.warning(latency_advice(self.config.port, found))
@@ -178,36 +190,121 @@ class DynamixelBus:
         self.is_open = True
         try:
             start_servos(self)
+            if self._measure:
+                self.measure_latency()
         except BaseException:
             self.port.closePort()
             self.is_open = False
             raise
         return self
 
-    def arm_watchdog(self, present: dict[int, int] | None = None) -> None:
-        """Make every servo's Bus Watchdog its configured value, writing only where it
-        differs. A tripped watchdog (255) refuses goal velocities until cleared (0).
-        ``present``: the values if known, else they are read (one sync read)."""
-        wd = min(int(round(self.config.watchdog / ct.WATCHDOG_UNIT)), 127)
+    def measure_latency(self, pings: int = 20) -> float | None:
+        """The port's latency [s] from ``pings`` round trips, for a port whose adapter
+        says nothing of it (a pseudo-terminal, a non-FTDI adapter): the 90th percentile
+        of each ping's time beyond its bytes' wire time, at least
+        :data:`~bob_opt.hardware.settings.MIN_LATENCY` and at most the SDK's 16 ms. Every
+        reply timeout follows from it (wire time + 2 x latency + 2 ms), so a lost reply
+        costs milliseconds, not the 16 ms default's ~50. None (the default kept) when
+        fewer than half the pings were answered."""
+        from bob_opt.hardware.settings import DEFAULT_LATENCY, MIN_LATENCY
+
+        wire = (10 + 14) * 10.0 / self.config.baud  # ping and its status packet [s]
+        beyond = []
+        for k in range(pings):
+            dxl_id = self.joint_ids[k % len(self.joint_ids)]
+            t0 = self.clock.now()
+            _, result, _ = self._io(lambda: self.packet.ping(self.port, dxl_id))
+            if result == self._sdk.COMM_SUCCESS:
+                beyond.append(self.clock.now() - t0 - wire)
+        if len(beyond) < pings // 2:
+            return None
+        beyond.sort()
+        self.latency = min(DEFAULT_LATENCY, max(MIN_LATENCY, beyond[int(0.9 * (len(beyond) - 1))]))
+        self.port.latency_ms = self.latency * 1000.0
+        self.latency_measured = True
+        return self.latency
+
+    def arm_watchdog(self, present: dict[int, int] | None = None, stream: bool = True) -> None:
+        """Make every servo's Bus Watchdog its configured value and read it back before
+        anything streams. ``present``: the values if known, else they are read (one sync
+        read; where all match, that read is the read-back and nothing is written).
+
+        Where some differ, all of those are cleared (0, where not already) in one sync
+        write and set in another, so no servo is left armed while another waits its turn (a host stall
+        between two single writes would let the first trip again); then read back. A
+        tripped watchdog (255) refuses goals until cleared. A read-back that still does
+        not match -- the host stalled past the watchdog right after the set -- is tried
+        again (the arm is at rest meanwhile: a tripped servo's goal is 0), three times
+        in all; then :class:`BusError` names the servo. From then on (``stream``) the
+        bus is :attr:`streaming` until the next :meth:`stop`: each read checks for host
+        stalls."""
+        wanted = self.watchdog_units()
         if present is None:
+            present = self._read_watchdogs()
+        for _ in range(3):
+            wrong = [i for i in self.ids if present.get(i) != wanted[i]]
+            if not wrong:
+                self.port.take_quiet()  # the read-back: quiet counts from here
+                self.streaming = stream
+                return
+            tripped = [i for i in wrong if present.get(i) != 0]  # (or unread)
+            if tripped:
+                self._sync_write(self._write_wd, tripped, [0] * len(tripped), "clear bus watchdog",
+                                 size=1)
+            armed = [i for i in wrong if wanted[i]]
+            if armed:
+                self._sync_write(self._write_wd, armed, [wanted[i] for i in armed],
+                                 "set bus watchdog", size=1)
+            present = self._read_watchdogs()
+        bad = next(i for i in self.ids if present.get(i) != wanted[i])
+        raise BusError(f"servo {bad}: its Bus Watchdog reads {present.get(bad)} after arming it "
+                       f"to {wanted[bad]} three times", bad)
+
+    def watchdog_units(self) -> dict[int, int]:
+        """Each servo's Bus Watchdog setting [20 ms units]: the configured one for the
+        joints, which are fed every cycle; 0 (off) for the gripper, which is sent a goal
+        only when it changes and holds it in position mode: armed, it would trip within
+        every phase and refuse its next goal, and stopping it protects nothing."""
+        wd = min(int(round(self.config.watchdog / ct.WATCHDOG_UNIT)), 127)
+        return {i: (wd if i in self.joint_ids else 0) for i in self.ids}
+
+    def _read_watchdogs(self) -> dict[int, int | None]:
+        """Every servo's Bus Watchdog register (None where its reply failed)."""
+        for _ in range(3):
             self._io(self._read_watchdog.txRxPacket)
             present = {i: (self._read_watchdog.data_dict[i][0]
                            if self._read_watchdog.isAvailable(i, A["bus_watchdog"], 1) else None)
                        for i in self.ids}
-        for dxl_id in self.ids:
-            value = present.get(dxl_id)
-            if value == wd:
-                continue
-            if value != 0:
-                self.write_register(dxl_id, "bus_watchdog", 0, "clear bus watchdog")
-            if wd:
-                self.write_register(dxl_id, "bus_watchdog", wd, "set bus watchdog")
+            if None not in present.values():
+                break
+        return present
+
+    def _check_watchdogs(self, stall: float) -> None:
+        """After a host stall of ``stall`` [s], long enough for a Bus Watchdog to trip:
+        read the registers; a servo at 255 no longer obeys (:class:`WatchdogTripped`)."""
+        present = self._read_watchdogs()
+        tripped = tuple(i for i in self.ids if present.get(i) == ct.WATCHDOG_TRIPPED)
+        if not tripped:
+            return
+        self.stop()
+        names = ", ".join(str(i) for i in tripped)
+        which = "its" if len(tripped) == 1 else "their"
+        raise WatchdogTripped(f"servo{'s' if len(tripped) > 1 else ''} {names} refused commands: "
+                              f"{which} Bus Watchdog tripped after a {stall * 1000:.0f} ms host "
+                              f"stall (watchdog {self.config.watchdog * 1000:.0f} ms); stopped "
+                              f"the arm", tripped, stall)
 
     # ------------------------------------------------------------------ cycle
 
     def read_state(self) -> BusState:
-        """One sync read (retried once). Holds the last good state for ``hold_window``."""
+        """One sync read, retried while a retry still fits a quarter of the hold window
+        (three tries at most). Holds the last good state for ``hold_window``, then
+        :class:`BusError` saying how many replies were lost. While the servos are
+        :attr:`streaming`, a host stall since the last cycle -- anywhere: between two
+        transmits, or since the last byte -- long enough for a Bus Watchdog to trip is
+        checked against the servos' registers (:class:`WatchdogTripped`)."""
         now = self.clock.now()
+        stall = self.port.take_quiet() if self.streaming else 0.0
         attempt = 0
         read = self._read.fast_read if self.fast_sync_read else self._read.txRxPacket
         while True:
@@ -215,31 +312,44 @@ class DynamixelBus:
             result = self._io(read)
             self._alerts()
             ok = [self._read.isAvailable(i, *PRESENT_BLOCK) for i in self.joint_ids]
+            self._replies.append((self.clock.now(), sum(ok), len(ok)))
             if all(ok):
-                raw = [_PRESENT.unpack(bytes(self._read.data_dict[i])) for i in self.joint_ids]
-                vel = [r[0] for r in raw]
-                ticks = [r[1] for r in raw]
-                state = BusState(self.units.rad_from_ticks(ticks),
-                                 self.units.rad_s_from_velocity_units(vel), now, False)
-                self._last_good, self._fail_since = state, None
-                self.cycles += 1
-                return state
-            # Retry once; with no good state yet to stand in, keep trying for the window.
-            if attempt >= 2 and (self._last_good is not None
-                                 or self.clock.now() - now > self.config.hold_window):
                 break
+            if self._last_good is None:  # nothing to stand in yet: keep trying for the window
+                if self.clock.now() - now > self.config.hold_window:
+                    break
+            elif attempt >= 3 or self.clock.now() - now > 0.25 * self.config.hold_window:
+                break
+        if self.config.watchdog and stall > STALL_CHECK * self.config.watchdog:
+            self._check_watchdogs(stall)
+        if all(ok):
+            raw = [_PRESENT.unpack(bytes(self._read.data_dict[i])) for i in self.joint_ids]
+            vel = [r[0] for r in raw]
+            ticks = [r[1] for r in raw]
+            state = BusState(self.units.rad_from_ticks(ticks),
+                             self.units.rad_s_from_velocity_units(vel), now, False)
+            self._last_good, self._fail_since = state, None
+            self.cycles += 1
+            return state
         self.failed_reads += 1
         bad = next(i for i, good in zip(self.joint_ids, ok) if not good)
         text = self._text(self._read.results.get(bad, result))
         if self._fail_since is None:
             self._fail_since = now
-        if self._last_good is None or now - self._fail_since > self.config.hold_window:
+        end = self.clock.now()
+        if self._last_good is None or end - self._fail_since > self.config.hold_window:
             self.stop()
-            raise BusError(f"servo {bad}: no valid reply for "
-                           f"{(now - self._fail_since) * 1000:.0f} ms ({text}); stopped the arm",
-                           bad, text)
+            raise BusError(f"servo {bad}: no valid reply for {(end - self._fail_since) * 1000:.0f} "
+                           f"ms: {self.lost_replies(end)} ({text}); stopped the arm", bad, text)
         self.cycles += 1
         return BusState(self._last_good.q, self._last_good.v, now, True)
+
+    def lost_replies(self, now: float, window: float = 0.1) -> str:
+        """``"N of M replies lost in the last 100 ms"`` (of the joints' cycle reads)."""
+        recent = [(good, total) for t, good, total in self._replies if now - t <= window]
+        total = sum(n for _, n in recent)
+        lost = total - sum(g for g, _ in recent)
+        return f"{lost} of {total} replies lost in the last {window * 1000:.0f} ms"
 
     def _alerts(self) -> None:
         errors = getattr(self._read, "errors", {})
@@ -322,6 +432,7 @@ class DynamixelBus:
         arrives meanwhile (a second Ctrl-C) is held until every step has been tried,
         then raised."""
         interrupted = False
+        self.streaming = False
 
         def attempt(step):
             nonlocal interrupted

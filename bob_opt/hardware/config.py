@@ -70,3 +70,8 @@ class StopReport:
     def verified(self) -> bool:
         """Every joint read back a Goal Velocity of 0."""
         return bool(self.goal_velocity) and all(v == 0 for v in self.goal_velocity.values())
+
+    def as_dict(self) -> dict:
+        """For the report: ``{"writes", "goal_velocity" {servo: units or None}, "verified"}``."""
+        return {"writes": self.writes, "goal_velocity": {str(k): v for k, v in self.goal_velocity.items()},
+                "verified": self.verified}

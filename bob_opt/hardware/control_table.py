@@ -102,6 +102,8 @@ BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000
 
 #: Bus Watchdog unit [s] (address 98).
 WATCHDOG_UNIT = 0.020
+#: Bus Watchdog's value once it has tripped: goals are refused until it is cleared (0).
+WATCHDOG_TRIPPED = 255
 #: Return Delay Time unit [s] (address 9).
 RETURN_DELAY_UNIT = 2e-6
 

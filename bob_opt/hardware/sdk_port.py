@@ -28,6 +28,10 @@ def make_classes():
             super().__init__(port_name)
             self.clock = clock
             self.latency_ms = 16.0
+            #: The clock's time [s] of the last byte sent or received (None: none yet),
+            #: and the longest quiet time [s] between two since :meth:`take_quiet`.
+            self.last_activity = None
+            self.longest_quiet = 0.0
 
         def setPacketTimeout(self, packet_length):  # noqa: N802 (SDK name)
             wire = self.tx_time_per_byte * packet_length  # [ms]
@@ -40,10 +44,26 @@ def make_classes():
             return self.clock.timed_out(self)
 
         def readPort(self, length):  # noqa: N802 (SDK name)
-            return self.clock.read(self, length)
+            data = self.clock.read(self, length)
+            if data:
+                self.last_activity = self.clock.now()
+            return data
 
         def writePort(self, packet):  # noqa: N802 (SDK name)
+            now = self.clock.now()
+            if self.last_activity is not None:
+                self.longest_quiet = max(self.longest_quiet, now - self.last_activity)
+            self.last_activity = now
             return self.clock.write(self, bytes(packet))
+
+        def take_quiet(self) -> float:
+            """The host's longest quiet time on the bus [s] since the last call: between
+            two transmits, or from the last byte to now; then counting starts again."""
+            quiet = self.longest_quiet
+            if self.last_activity is not None:
+                quiet = max(quiet, self.clock.now() - self.last_activity)
+            self.longest_quiet = 0.0
+            return quiet
 
         def clearPort(self):  # noqa: N802 (SDK name)
             self.clock.clear(self)

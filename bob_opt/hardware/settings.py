@@ -23,8 +23,12 @@ A = {item.name: item.address for item in ct.ITEMS}  # register addresses by name
 SETTINGS_BLOCK = (0, A["bus_watchdog"] + 1)
 #: Drive Mode bit 0: reverse direction.
 DRIVE_MODE_REVERSE = 0x01
-#: The SDK's default USB latency timer [s], when the adapter's cannot be read.
+#: The SDK's default USB latency timer [s], when the adapter's cannot be read (and
+#: until a port's own is measured, :meth:`~bob_opt.hardware.bus.DynamixelBus.measure_latency`).
 DEFAULT_LATENCY = 0.016
+#: The least latency [s] a measured port is given: its replies' timeouts keep 4 ms over
+#: their wire time.
+MIN_LATENCY = 0.001
 #: Where Linux lists USB serial adapters, each with its ``latency_timer`` [ms].
 SYSFS_USB_SERIAL = "/sys/bus/usb-serial/devices"
 
@@ -114,7 +118,7 @@ def start_servos(bus) -> None:
         for name, value in differs.items():
             bus.write_register(dxl_id, name, value, f"set {name.replace('_', ' ')}")
             bus.settings_written.append((dxl_id, name, value))
-    bus.arm_watchdog({i: found[i]["bus_watchdog"] for i in bus.ids})
+    bus.arm_watchdog({i: found[i]["bus_watchdog"] for i in bus.ids}, stream=False)
     current_mode = bus.config.joint_mode == ct.MODE_CURRENT
     for dxl_id in bus.ids:
         if not found[dxl_id]["torque_enable"]:
