@@ -124,10 +124,13 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    """task file -> scene and steps -> plan -> timed plan -> verified plan -> run -> report."""
-    from bob_opt.control.run import Run, execute_plan
-    from bob_opt.control.stop import stop_on_signals
-    from bob_opt.tasks.task import RUN_TIMINGS, load_task
+    """task file -> scene and steps -> plan -> timed plan -> verified plan -> run -> report.
+
+    The flight recorder (:mod:`bob_opt.report.record`) holds the record from the first
+    moment: report.json says ``running`` and the stage until the run ends, however it
+    ends, and its final status agrees with the exit code."""
+    from bob_opt.control.stop import held_signals, last_signal
+    from bob_opt.report.record import FlightRecorder
 
     def progress(text: str) -> None:
         print(f"bob: {text}", file=sys.stderr, flush=True)
@@ -136,48 +139,79 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise InputError("--baud", f"must be > 0, got {args.baud}")
     if not 0.0 <= args.margin <= 50.0:
         raise InputError("--margin", f"must be within 0..50 mm, got {args.margin}")
+    recorder = FlightRecorder(args.out, args.task)  # before anything moves: --out writable
+    try:
+        return _run_recorded(args, recorder, progress)
+    except KeyboardInterrupt:
+        why = f"interrupted ({last_signal()}) while {recorder.stage_name}"
+        if recorder.stage_name != "writing":
+            why += "; nothing moved" if recorder.stage_name != "moving" else ""
+        with held_signals():
+            _finish_failure(recorder, args.task, "interrupted", why)
+        print(f"bob: {why}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BobError as exc:
+        status = "rejected" if exc.exit_code in (2, 3) else "fault"
+        with held_signals():
+            _finish_failure(recorder, args.task, status, exc)
+        raise
+    finally:
+        recorder.close()
+
+
+def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
+    from bob_opt.control.stop import held_signals
+    from bob_opt.tasks.task import RUN_TIMINGS, load_task
+
     if args.timing is not None and args.timing not in RUN_TIMINGS:
         raise InputError("--timing", f"unknown timing method {args.timing!r}; expected one of "
                                      f"{', '.join(RUN_TIMINGS)}")
-    bus = None
     with contextlib.ExitStack() as stack:
-        try:
-            start_q, stop = None, None
-            task = load_task(args.task)
-            if args.port is not None and not args.plan_only:
-                # The real arm: opened once for the run, planned from where it stands. From
-                # here on a signal only asks to stop, so none lands inside a reply wait.
-                from bob_opt.hardware.bus import BusConfig, DynamixelBus
+        start_q, bus = None, None
+        task = load_task(args.task)
+        if args.port is not None and not args.plan_only:
+            # The real arm: opened once for the run, planned from where it stands.
+            from bob_opt.control.run import joint_mode
+            from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
-                stop = stack.enter_context(stop_on_signals())
-                from bob_opt.control.run import joint_mode
-
-                bus = DynamixelBus(BusConfig(args.port, baud=args.baud, configure=args.configure,
-                                             joint_mode=joint_mode(args.controller)))
-                stack.callback(bus.close)
-                progress(f"opening {args.port} at {args.baud} bit/s")
+            recorder.stage("start-up")
+            bus = DynamixelBus(BusConfig(args.port, baud=args.baud, configure=args.configure,
+                                         joint_mode=joint_mode(args.controller)))
+            stack.callback(bus.close)
+            progress(f"opening {args.port} at {args.baud} bit/s")
+            with held_signals():  # start-up runs to its end (torque on), then a signal acts
                 bus.open()
-                start_q = bus.read_state().q
-            progress(f"planning {task.kind} from {args.task}")
-            plan = task.plan(start_q)
-            timing = args.timing or task.timing
-            progress(f"planned {len(plan.phases)} phases in {plan.planning_time:.2f} s; timing with {timing}")
-            timed = plan.time(timing)
-            progress("verifying limits and swept collisions of the timed trajectories")
-            verified = timed.verify()
-            if args.plan_only:
-                run = Run(verified, [], [], "planned", False)
-            else:
-                run = execute_plan(verified, args.port, args.baud, progress=progress,
-                                   realtime=args.realtime, bus=bus, stop=stop,
-                                   margin=args.margin / 1000.0, controller=args.controller)
-        except BobError as exc:
-            _write_failure(args.out, args.task, "rejected" if exc.exit_code in (2, 3) else "fault", exc)
-            raise
-        except KeyboardInterrupt:
-            _write_failure(args.out, args.task, "interrupted", "interrupted before the motion began")
-            raise
-    report = run.report(args.out, plots=not args.no_plots, replay=not args.no_replay)
+            start_q = bus.read_state().q
+        recorder.stage("planning")
+        progress(f"planning {task.kind} from {args.task}")
+        plan = task.plan(start_q)
+        timing = args.timing or task.timing
+        recorder.stage("timing")
+        progress(f"planned {len(plan.phases)} phases in {plan.planning_time:.2f} s; timing with {timing}")
+        timed = plan.time(timing)
+        recorder.stage("verifying")
+        progress("verifying limits and swept collisions of the timed trajectories")
+        verified = timed.verify()
+        if args.plan_only:
+            from bob_opt.control.run import Run
+
+            run = Run(verified, [], [], "planned", False)
+        else:
+            from bob_opt.control.run import execute_plan
+
+            recorder.stage("start-up" if bus is None else "moving")
+            run = execute_plan(verified, args.port, args.baud, progress=progress,
+                               realtime=args.realtime, bus=bus, margin=args.margin / 1000.0,
+                               controller=args.controller, sink=recorder)
+            if bus is not None:
+                bus.close()  # the real arm at rest, its stop read back, before the writing
+                run.stop = bus.last_stop.as_dict() if bus.last_stop is not None else run.stop
+    recorder.stage("writing")
+    if not args.plan_only:
+        progress(f"writing the report, plots and replay into {args.out}")
+    stopped = run.status == "interrupted"  # asked to stop: the record, not the pictures
+    report = run.report(args.out, plots=not (args.no_plots or stopped),
+                        replay=not (args.no_replay or stopped), recorder=recorder)
     line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "
             f"({timed.method}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
     if "tracking_rms_deg" in report:
@@ -187,6 +221,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if run.clock == "simulated" and factor:
             line += f"; {run.motion_time:.1f} s simulated in {run.wall_time:.1f} s ({factor:.1f}x real time)"
     print(f"{line}; wrote the report into {args.out}")
+    if run.stop is not None and not run.stop["verified"]:
+        print(f"bob: warning: the stop's read-back did not confirm rest: Goal Velocity "
+              f"{run.stop['goal_velocity']} ({run.stop['writes']} of 2 zero writes went out)",
+              file=sys.stderr)
     where = f" (phase {run.fault_phase[0]}: {run.fault_phase[1]})" if run.fault_phase else ""
     if report["status"] == "interrupted":
         print(f"bob: {run.faults[0]}", file=sys.stderr)
@@ -200,17 +238,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_failure(out: Path, task: Path, status: str, error) -> None:
-    """report.json for a run that ended before it had a plan to report on."""
-    import json
+def _finish_failure(recorder, task: Path, status: str, error) -> None:
+    """The final report.json of a run that ended early: the stage it ended in, what
+    ended it, and what was executed (the streamed executed.csv)."""
+    from bob_opt.errors import RecordError
 
+    faults = [*recorder.pending.get("faults", []), str(error)]
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "report.json").write_text(json.dumps(
-            {"task": str(task), "status": status, "executed": False, "phase": "planning",
-             "faults": [str(error)]}, indent=2))
-    except OSError:
-        pass
+        recorder.finish({"task": str(task), **recorder.pending, "status": status,
+                         "executed": recorder.streamed, "stage": recorder.stage_name,
+                         "faults": faults})
+    except RecordError:
+        pass  # the disk refused even that: the exit code and stderr carry it
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
@@ -436,9 +475,22 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from bob_opt.control.stop import install_process_handlers, last_signal
+
+    install_process_handlers()  # SIGTERM as SIGINT, for the life of the process
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # an interrupt before or after a command's own handling
+        print(f"bob: interrupted ({last_signal()})", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
+    from bob_opt.control.stop import last_signal
+
     handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes,
                 "emulator": _cmd_emulator, "export": _cmd_export, "view": _cmd_view,
                 "teach": _cmd_teach, "bench": _cmd_bench}
@@ -448,7 +500,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"bob: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("bob: interrupted", file=sys.stderr)
+        print(f"bob: interrupted ({last_signal()})", file=sys.stderr)
         return EXIT_INTERRUPTED
 
 

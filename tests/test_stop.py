@@ -209,7 +209,7 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
         delay = delays[0]
         out = tmp_path / f"run{runs}"
         last = len(delays) == 1
-        plots = () if last else ("--no-plots", "--no-replay")  # ~2 s: the last run makes them
+        plots = () if last else ("--no-plots", "--no-replay")  # ~2 s: the last run asks for them
         proc = _bob_run(task, out, standalone.port, *plots)
         _wait_for(proc, "[1/" if delay > 0 else "opening")
         time.sleep(delay)
@@ -225,7 +225,8 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
         assert report["status"] == "interrupted" and report["faults"], report
         if report.get("executed"):
             assert (out / "executed.csv").exists()
-            assert not last or (out / "tracking.png").exists()
+            # asked to stop, it writes the record and exits, without the pictures
+            assert not (out / "tracking.png").exists()
         seen.append(delay)
         delays.pop(0)
     assert len(seen) == 20, f"only {len(seen)} interrupts in {runs} runs"

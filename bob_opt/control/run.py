@@ -56,6 +56,12 @@ class Run:
             ``[(phase index, {object: pose 4x4})]``; ``physics`` at the end of the run,
             once things have settled (objects, where the pen touched the board, the
             buzzer loop against the wire). None on a real arm.
+        stage: Where the run ended: ``"start-up"`` (before the first phase began: the
+            port, the servos' settings, the start pose), ``"moving"`` (in a phase) or
+            ``"done"``; ``""`` when not run.
+        stop: The last stop's read-back (:class:`~bob_opt.hardware.config.StopReport`
+            as a dict: zero writes sent, each joint's Goal Velocity read back, whether
+            all read 0), or None if no stop was sent.
     """
 
     verified: object
@@ -71,6 +77,8 @@ class Run:
     monitors: list | None = None
     observed: list | None = None
     physics: dict | None = None
+    stage: str = ""
+    stop: dict | None = None
 
     @property
     def realtime_factor(self) -> float | None:
@@ -81,17 +89,19 @@ class Run:
     def plan(self):
         return self.verified.plan if self.verified is not None else None
 
-    def report(self, out=None, plots: bool = True, replay: bool = True) -> dict:
+    def report(self, out=None, plots: bool = True, replay: bool = True, recorder=None) -> dict:
         """The report's figures (:func:`bob_opt.report.summary.summary`); with ``out``, also
-        written there: report.json, trajectory.csv, executed.csv, (``plots``) the PNGs and
-        (``replay``) replay.html, the run in 3-D to play in a browser."""
+        written there: trajectory.csv, executed.csv, (``plots``) the PNGs, (``replay``)
+        replay.html, the run in 3-D to play in a browser, and report.json last. With
+        ``recorder`` (the run's :class:`~bob_opt.report.record.FlightRecorder`), its
+        streamed executed.csv stands and it writes the final report.json."""
         from bob_opt.report.summary import summary
 
         figures = summary(self)
         if out is not None:
             from bob_opt.report.writer import write_outputs
 
-            write_outputs(out, figures, self, plots=plots, replay=replay)
+            write_outputs(out, figures, self, plots=plots, replay=replay, recorder=recorder)
         return figures
 
 
@@ -118,11 +128,18 @@ def _monitor(phase, traj, check, margin: float):
 def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                  progress: Callable[[str], None] = lambda s: None, emulator_config=None,
                  realtime: bool = False, bus=None, configure: bool = False,
-                 margin: float = 0.001, stop=None, controller: str = "velocity-pid") -> Run:
+                 margin: float = 0.001, stop=None, controller: str = "velocity-pid",
+                 sink=None) -> Run:
     """Run the phases of ``verified`` (a :class:`~bob_opt.verify.plan.VerifiedPlan`) on
     ``bus`` (an open bus, left open), else on the real arm at ``port``, else on the
     emulated arm (started here; in simulated time unless ``realtime``). SIGINT and
     SIGTERM stop the arm and end the run ``interrupted``.
+
+    Raises:
+        BobError: at start-up, before any phase began (a port that cannot be opened, a
+            servo missing or wrongly set, a hardware error latched, the arm away from
+            the plan's start): nothing has moved. A fault from then on is the returned
+            run's ``status``, with its record.
 
     Args:
         configure: Write servo settings that do not match the model (real arm).
@@ -133,6 +150,9 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
             already be in the matching mode.
         stop: A :class:`~bob_opt.control.stop.StopRequest` the caller's signal handlers
             set; None: SIGINT and SIGTERM are handled here while the arm moves.
+        sink: The run's record as it happens (the flight recorder): ``phase(index,
+            name)`` at each phase's start, ``event(kind, **fields)`` for the fault and the
+            stop, and each cycle (:class:`~bob_opt.control.executor.CycleSink`).
     """
     from bob_opt.control import execute
     from bob_opt.control.stop import stop_on_signals
@@ -150,6 +170,9 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
     fault_phase = None
     clock_kind = "real"
     motion_time = wall_time = 0.0
+    stage = "start-up"
+    start_error: BobError | None = None
+    event = getattr(sink, "event", lambda kind, **fields: None)
     with contextlib.nullcontext(stop) if stop is not None else stop_on_signals() as stop:
         try:
             if bus is None:
@@ -188,11 +211,15 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                     raise Interrupted(f"interrupted ({stop.reason}) before {ph.name!r}; the arm "
                                       f"was commanded to rest")
                 progress(f"[{k + 1}/{len(plan.phases)}] {ph.name} ({traj.duration:.2f} s)")
+                stage = "moving"
+                if sink is not None:
+                    sink.phase(k, ph.name)
                 monitor = _monitor(ph, traj, check, margin)
                 try:
                     rec = execute(bus, traj, gripper=gripper_schedule(ph, traj), stop=stop,
                                   monitor=monitor, computed_torque=(_controller(plan, ph) if
-                                                                    mode == ct.MODE_CURRENT else None))
+                                                                    mode == ct.MODE_CURRENT else None),
+                                  sink=sink)
                 except ExecutionError as exc:
                     fault_phase = (k + 1, ph.name)
                     if exc.record is not None:
@@ -213,6 +240,7 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                         raise
             if mode == ct.MODE_CURRENT:
                 bus.stop()  # from the weightless hold to rest, in velocity mode
+            stage = "done"
         except Interrupted as exc:
             if bus is not None and bus.is_open and bus.joint_mode == ct.MODE_CURRENT:
                 bus.stop()  # between phases: still held weightless
@@ -228,7 +256,12 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                 bus.stop()
             faults.append(str(exc))
             status = "fault"
+            if stage == "start-up":
+                start_error = exc  # nothing moved: raised, once the emulator is closed
         finally:
+            if faults:
+                event("fault", status=status, stage=stage, phase=fault_phase, message=faults[0])
+            last_stop = bus.last_stop if bus is not None else None
             if emu is not None and emu.alive:
                 try:  # let what was let go come to rest, then look
                     if bus is not None and bus.is_open:
@@ -238,10 +271,17 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                     physics = None
             if own_bus and bus is not None:
                 bus.close()
+                last_stop = bus.last_stop or last_stop
             if emu is not None:
                 emu.close()
+    stop_report = last_stop.as_dict() if last_stop is not None else None
+    if stop_report is not None:
+        event("stop", **stop_report)
+    if start_error is not None:
+        raise start_error
     return Run(verified, records, faults, status, True, clock_kind, motion_time, wall_time,
-               fault_phase, grasps, monitors, observed if emu is not None else None, physics)
+               fault_phase, grasps, monitors, observed if emu is not None else None, physics,
+               stage, stop_report)
 
 
 def _controller(plan, phase):

@@ -37,7 +37,8 @@ def summary(run) -> dict:
     status = "out_of_tolerance" if run.status == "ok" and broken else run.status
     out = {
         "task": plan.source, "kind": plan.kind, "tool": plan.tool, "timing": timed.method,
-        "status": status, "executed": run.executed, "clock": run.clock,
+        "status": status, "stage": run.stage or ("planned" if run.status == "planned" else ""),
+        "executed": run.executed, "clock": run.clock,
         "phases": len(plan.phases),
         "moves": sum(1 for ph in plan.phases if ph.kind == "move"),
         "duration_s": timed.duration,
@@ -49,6 +50,7 @@ def summary(run) -> dict:
                                       for m in metrics), default=0.0)),
         "min_clearance_m": verified.min_clearance,
         "faults": run.faults,
+        "stop": run.stop,
         "fault_phase": ({"index": run.fault_phase[0], "name": run.fault_phase[1]}
                         if run.fault_phase else None),
         "tolerances": [tol.as_dict() for tol in plan.tolerances],

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from bob_opt.errors import RecordError
+from bob_opt.report import record
 from bob_opt.timing.trajectory import sample_times
 
 
@@ -40,51 +41,55 @@ def planned_samples(timed, dt: float = 1e-3) -> dict:
 
 
 def write_outputs(out_dir: str | Path, report: dict, run, plots: bool = True,
-                  replay: bool = True) -> list[Path]:
-    """``run``'s report.json, trajectory.csv, executed.csv, (unless ``plots`` is False)
-    the PNGs and (unless ``replay`` is False) replay.html."""
+                  replay: bool = True, recorder=None) -> list[Path]:
+    """``run``'s trajectory.csv, executed.csv, (unless ``plots`` is False) the PNGs,
+    (unless ``replay`` is False) replay.html, and report.json last, atomically, so that
+    a report in the folder means the rest is there. With ``recorder`` (the run's
+    :class:`~bob_opt.report.record.FlightRecorder`, which streamed executed.csv while
+    the arm moved) executed.csv is left as streamed, and the recorder writes the report.
+
+    Raises:
+        RecordError: a file could not be written (a full disk, a folder gone).
+    """
     records = run.records
     timed = run.verified.timed
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     written = []
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json))
+    if recorder is not None:
+        recorder.pending = report  # what an interrupted or failed writing still reports
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        s = planned_samples(timed)
+        with record._open(out / "trajectory.csv", "w") as f:
+            f.write("t,q1,q2,q3,q4,qd1,qd2,qd3,qd4,qdd1,qdd2,qdd3,qdd4,gripper,phase\n")
+            for k in range(len(s["t"])):
+                row = [s["t"][k], *s["q"][k], *s["v"][k], *s["a"][k], s["gripper"][k]]
+                f.write(",".join(f"{v:.6f}" for v in row) + f",{int(s['phase'][k])}\n")
+        written.append(out / "trajectory.csv")
+        if recorder is None or not recorder.streamed:
+            with record._open(out / "executed.csv", "w") as f:
+                f.write(record.EXECUTED_HEADER)
+                origin = records[0].start if records else 0.0
+                for k, rec in enumerate(records):
+                    for i in range(len(rec.t)):
+                        f.write(record.executed_row(
+                            rec.start - origin + rec.t[i], k,
+                            (rec.t[i], rec.q_des[i], rec.q[i], rec.v_ff[i], rec.v_cmd[i],
+                             rec.e[i], rec.stale[i])))
+        written.append(out / "executed.csv")
+        if plots:
+            from bob_opt.report.plots import run_plots
+
+            written += run_plots(out, timed, s, records)
+        if replay:
+            from bob_opt.report.replay import write_replay
+
+            written.append(write_replay(run, out / "replay.html"))
+        if recorder is not None:
+            recorder.finish(report)
+        else:
+            record.write_json_atomic(out / "report.json", report)
+    except OSError as exc:
+        raise RecordError(f"cannot write the report into {out}: {exc.strerror or exc}") from None
     written.append(out / "report.json")
-    s = planned_samples(timed)
-    header = ("t,q1,q2,q3,q4,qd1,qd2,qd3,qd4,qdd1,qdd2,qdd3,qdd4,gripper,phase")
-    with open(out / "trajectory.csv", "w") as f:
-        f.write(header + "\n")
-        for k in range(len(s["t"])):
-            row = [s["t"][k], *s["q"][k], *s["v"][k], *s["a"][k], s["gripper"][k]]
-            f.write(",".join(f"{v:.6f}" for v in row) + f",{int(s['phase'][k])}\n")
-    written.append(out / "trajectory.csv")
-    with open(out / "executed.csv", "w") as f:
-        # t: the bus clock since the first phase began (one row per control cycle, so
-        # one per time); t_phase: the phase trajectory's own time
-        f.write("t,phase,t_phase,q_des1,q_des2,q_des3,q_des4,q1,q2,q3,q4,v_ff1,v_ff2,v_ff3,"
-                "v_ff4,v_cmd1,v_cmd2,v_cmd3,v_cmd4,e1,e2,e3,e4,stale\n")
-        origin = records[0].start if records else 0.0
-        for k, rec in enumerate(records):
-            for i in range(len(rec.t)):
-                row = [rec.start - origin + rec.t[i], rec.t[i], *rec.q_des[i], *rec.q[i],
-                       *rec.v_ff[i], *rec.v_cmd[i], *rec.e[i]]
-                f.write(f"{row[0]:.6f},{k}," + ",".join(f"{v:.6f}" for v in row[1:])
-                        + f",{int(rec.stale[i])}\n")
-    written.append(out / "executed.csv")
-    if plots:
-        from bob_opt.report.plots import run_plots
-
-        written += run_plots(out, timed, s, records)
-    if replay:
-        from bob_opt.report.replay import write_replay
-
-        written.append(write_replay(run, out / "replay.html"))
     return written
-
-
-def _json(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    return str(value)
