@@ -109,6 +109,9 @@ def _parser() -> argparse.ArgumentParser:
     plan = bench_sub.add_parser("plan", help="the planner against OMPL's RRTConnect")
     plan.add_argument("--layouts", type=int, default=50, help="random holder layouts")
     plan.add_argument("--seed", type=int, default=0)
+    rec = bench_sub.add_parser("record", help="how soon SIGINT/SIGTERM ends bob run at each "
+                               "stage, and what a SIGKILL costs the record (wall clock)")
+    rec.add_argument("--tries", type=int, default=10, help="runs per stage, and kills")
     timing = bench_sub.add_parser("timing", help="timing methods across whole tasks")
     timing.add_argument("--random", type=int, default=100, help="random pick-and-place layouts")
     timing.add_argument("--jobs", type=int, default=1, help="parallel processes")
@@ -445,6 +448,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.steps < 100:
             raise InputError("--steps", "must be >= 100")
         sim_bench.run(steps=args.steps)
+    elif args.what == "record":
+        from bob_opt.bench import record_bench
+
+        if args.tries < 1:
+            raise InputError("--tries", "must be >= 1")
+        record_bench.run(tries=args.tries)
     elif args.what == "plan":
         from bob_opt.bench import plan_bench
 

@@ -47,7 +47,8 @@ def test_bench_timing_writes_tables_and_plots(tmp_path):
     assert "bob bench timing [" in err  # the progress bar
 
 
-@pytest.mark.parametrize("args", [("bench", "timing", "--jobs", 0), ("bench", "ik", "--n", 0)])
+@pytest.mark.parametrize("args", [("bench", "timing", "--jobs", 0), ("bench", "ik", "--n", 0),
+                                  ("bench", "record", "--tries", 0)])
 def test_bench_bad_options(args):
     code, _, err = _bob(*args)
     assert code == 2 and "must be >=" in err
