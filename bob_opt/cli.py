@@ -212,7 +212,7 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
     recorder.stage("writing")
     if not args.plan_only:
         progress(f"writing the report, plots and replay into {args.out}")
-    stopped = run.status == "interrupted"  # asked to stop: the record, not the pictures
+    stopped = run.outcome == "interrupted"  # asked to stop: the record, not the pictures
     report = run.report(args.out, plots=not (args.no_plots or stopped),
                         replay=not (args.no_replay or stopped), recorder=recorder)
     line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -20,6 +20,12 @@ from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted
 
 #: A grasp whose fingers end closer than this [m] closed on nothing.
 EMPTY_GRASP = 0.002
+#: [m] A grasp holds its object when the fingers stop this close to its width (a grasp
+#: closes to 2 mm under the width: an empty one ends there).
+GRASP_WIDTH_TOLERANCE = 0.0015
+#: The share of the gripper's Current Limit a grip draws, at least (an empty grasp draws
+#: next to nothing once the fingers stop).
+GRIP_CURRENT = 0.5
 #: [s] on the emulated arm's clock after the last phase, before the physics is read.
 SETTLE = 0.5
 #: The joint controllers ``execute_plan`` and ``bob run --controller`` offer.
@@ -44,7 +50,8 @@ class Run:
         records: One ExecutionRecord per executed phase, the failed one included (up to
             its last control cycle).
         faults: The fault's message, if any.
-        status: ``"ok"``, ``"fault"`` or ``"interrupted"`` (``"planned"``: not run).
+        outcome: How the motion ended: ``"ok"``, ``"fault"`` or ``"interrupted"``
+            (``"planned"``: not run). :attr:`status` is the run's status as judged.
         fault_phase: (1-based index, name) of the phase that failed, or None.
         clock: ``"simulated"`` (the emulated arm's clock), ``"real"`` or ``""`` (not run).
         motion_time: Bus-clock seconds from the first phase's start to the last's end.
@@ -67,7 +74,7 @@ class Run:
     verified: object
     records: list
     faults: list[str]
-    status: str
+    outcome: str
     executed: bool
     clock: str = ""
     motion_time: float = 0.0
@@ -79,6 +86,15 @@ class Run:
     physics: dict | None = None
     stage: str = ""
     stop: dict | None = None
+    _figures: dict | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def status(self) -> str:
+        """The run's status, judged (the report's, computed in one place:
+        :func:`bob_opt.report.summary.summary`): ``outcome``, or ``"out_of_tolerance"``
+        for a motion that ended ok but broke a tolerance -- an object not where the plan
+        leaves it, a tip path off its commanded one, the task's own."""
+        return self.report()["status"]
 
     @property
     def realtime_factor(self) -> float | None:
@@ -97,7 +113,9 @@ class Run:
         streamed executed.csv stands and it writes the final report.json."""
         from bob_opt.report.summary import summary
 
-        figures = summary(self)
+        if self._figures is None:
+            self._figures = summary(self)
+        figures = self._figures
         if out is not None:
             from bob_opt.report.writer import write_outputs
 
@@ -292,15 +310,31 @@ def _controller(plan, phase):
 
 
 def _check_grasp(bus, phase) -> dict:
-    """After a grasp: the fingers' opening and the gripper's current; fully closed
-    fingers closed on nothing (a fault)."""
+    """After a grasp: the fingers' opening and the gripper's current, read from the
+    servo (so it works the same on a real arm). Holding the object means the fingers
+    stopped on it -- the opening within :data:`GRASP_WIDTH_TOLERANCE` of its width --
+    and the servo pushes: at least :data:`GRIP_CURRENT` of its Current Limit. Anything
+    else is a :class:`GraspError` naming the object, raised before the lift."""
     from bob_opt.errors import GraspError
 
     position, current = bus.read_gripper()
-    opening = bus.model.gripper.opening_for_position(position)
-    if opening < EMPTY_GRASP:
+    gripper = bus.model.gripper
+    opening = gripper.opening_for_position(position)
+    _, width, _ = phase.event
+    name = phase.info.get("held", ("the object",))[0]
+    least = GRIP_CURRENT * gripper.current_limit
+    # (a tool with jaws of short travel instead of fingers -- the pen gripper -- stops
+    # on its jaws' end stops: only fully closed fingers say anything there)
+    fingers = "finger_left" in getattr(phase.world, "body_names", ())
+    if opening < EMPTY_GRASP or fingers and (abs(opening - width) > GRASP_WIDTH_TOLERANCE
+                                             or abs(current) < least):
         bus.stop()
-        raise GraspError(f"{phase.name}: the gripper closed on nothing (the fingers are "
-                         f"{opening * 1000:.1f} mm apart, drawing {current:.2f} A); stopped the arm",
+        why = ("closed on nothing" if opening < EMPTY_GRASP else
+               f"is not on {name}" if abs(opening - width) > GRASP_WIDTH_TOLERANCE else
+               f"does not grip {name}")
+        raise GraspError(f"{phase.name}: the gripper {why}: the fingers are {opening * 1000:.1f} mm "
+                         f"apart for {name}'s {width * 1000:.1f} mm, drawing {abs(current):.2f} A "
+                         f"(a grip draws at least {least:.2f} A); stopped the arm before the lift",
                          opening, current)
-    return {"phase": phase.name, "opening_m": opening, "current_a": current}
+    return {"phase": phase.name, "object": name, "opening_m": opening, "current_a": current,
+            "width_m": width}

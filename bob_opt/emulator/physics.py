@@ -186,6 +186,11 @@ class ArmPhysics:
         self.pen_contacts: list[tuple[float, float, float]] = []
         self.buzzes = 0
         self.loop_wire_min = math.inf
+        #: Per wire point: whether the wire's axis there has passed through the ring's
+        #: hole (its side of the ring's plane changed with the point inside the hole).
+        self.wire_threaded = (np.zeros(len(self._wire_points), bool)
+                              if self._wire_points is not None else None)
+        self._wire_side: np.ndarray | None = None
         self._touching = False
 
     def _sample_wire(self, spacing: float):
@@ -203,6 +208,11 @@ class ArmPhysics:
                 radius = max(radius, float(size[0]))
         return (np.vstack(pts) if pts else None), radius
 
+    @property
+    def wire_points(self) -> np.ndarray | None:
+        """The points along the wire's axis (k, 3) [m] that the loop is judged on."""
+        return self._wire_points
+
     def loop_wire_distance(self) -> float:
         """The gap [m] between the buzzer loop (the true ring: radius LOOP_RADIUS, tube
         LOOP_WIRE, centred on its body, its axis the body's y) and the wire, from points
@@ -213,6 +223,10 @@ class ArmPhysics:
         h = v @ n
         rho = np.sqrt(np.maximum(np.einsum("ij,ij->i", v, v) - h * h, 0.0))
         gap = np.sqrt((rho - geometry.LOOP_RADIUS) ** 2 + h * h) - geometry.LOOP_WIRE - self._wire_radius
+        side = h >= 0.0
+        if self._wire_side is not None:  # the ring's plane swept over these points
+            self.wire_threaded |= (side != self._wire_side) & (rho < geometry.LOOP_RADIUS - geometry.LOOP_WIRE)
+        self._wire_side = side
         return float(gap.min())
 
     def _look_at_contacts(self) -> None:

@@ -11,7 +11,18 @@ import numpy as np
 
 from bob_opt.report import figures as executed_figures
 from bob_opt.report import physics
+from bob_opt.tasks.task import TIP_TOLERANCE_MM
+from bob_opt.tasks.tolerance import Tolerance
 from bob_opt.timing import motion_metrics
+
+#: A tip-path step's measured tip stays this close to its commanded path, on a plan
+#: whose task sets none (an API plan): the task files' default.
+TIP_PATHS = Tolerance("tip_path_max_deviation_mm", TIP_TOLERANCE_MM, True,
+                      "the default tip tolerance")
+#: Every object ends where the plan leaves it (moved, put back or never touched), on
+#: any task: the judge's own tolerances per object (a task's for its cubes).
+OBJECTS_WHERE_PLANNED = Tolerance("objects_not_on_target", 0, True,
+                                  "every object where the plan leaves it")
 
 
 def summary(run) -> dict:
@@ -26,15 +37,27 @@ def summary(run) -> dict:
              if ph.loop is not None and ph.kind != "hold" and c.swept is not None]
     if loops:
         figures["planned_wire_clearance_mm"] = float(min(loops) * 1000)
+    tolerances = list(plan.tolerances)
     if run.records and run.physics is not None:  # the emulated arm: judged by its physics
-        figures.update(physics.judge_objects(plan, run.observed or [], run.physics))
+        judged = physics.judge_objects(plan, run.observed or [], run.physics, run.records)
+        figures.update(judged)
+        if "objects_not_on_target" in judged:  # every object, whatever the task kind
+            tolerances.append(OBJECTS_WHERE_PLANNED)
         figures.update(physics.judge_drawing(plan, run.physics))
         if loops:
-            figures.update(physics.judge_wire(run.physics))
+            figures.update(physics.judge_wire(plan, run.physics, figures["planned_wire_clearance_mm"]))
+            tolerances += [Tolerance("wire_not_threaded", 0, True, "the loop goes round the wire"),
+                           Tolerance("wire_clearance_disagreement_mm", physics.WIRE_CLEARANCE_AGREEMENT,
+                                     True, "executed clearance near the planned one")]
     elif run.records:  # a real arm: what its joints say
         figures.update(executed_figures.executed(plan, timed.trajectories, run.records))
-    broken = [why for tol in plan.tolerances if (why := tol.broken(figures))] if run.records else []
-    status = "out_of_tolerance" if run.status == "ok" and broken else run.status
+    if run.records:  # every tip-path step, by the measured joints
+        figures.update(executed_figures.tip_paths(plan, run.records))
+        if "tip_path_max_deviation_mm" in figures and not any(
+                t.figure == "tip_path_max_deviation_mm" for t in tolerances):
+            tolerances.append(TIP_PATHS)
+    broken = [why for tol in tolerances if (why := tol.broken(figures))] if run.records else []
+    status = "out_of_tolerance" if run.outcome == "ok" and broken else run.outcome
     out = {
         "task": plan.source, "kind": plan.kind, "tool": plan.tool, "timing": timed.method,
         "status": status, "stage": run.stage or ("planned" if run.status == "planned" else ""),
@@ -53,7 +76,7 @@ def summary(run) -> dict:
         "stop": run.stop,
         "fault_phase": ({"index": run.fault_phase[0], "name": run.fault_phase[1]}
                         if run.fault_phase else None),
-        "tolerances": [tol.as_dict() for tol in plan.tolerances],
+        "tolerances": [tol.as_dict() for tol in tolerances],
         "out_of_tolerance": broken,
         "task_figures": figures,
         "wall_clock": {"planning_s": plan.planning_time, "timing_s": timed.timing_time,

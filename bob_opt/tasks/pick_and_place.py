@@ -57,7 +57,7 @@ class PickAndPlaceTask:
     cube_mass: float
     approach: float  # [m] above the cube's top
     tolerance: float = 0.003  # [m] a cube's final position from its target
-    tolerance_deg: float = 3.0  # its final turn about the vertical from its target
+    tolerance_deg: float = 3.0  # its final rotation from its target (the full angle)
 
 def parse(root: Table, model: ArmModel) -> PickAndPlaceTask:
     tool = root.string("tool", "standard", choices=("standard", "offset"))
@@ -162,5 +162,5 @@ def tolerances(task: PickAndPlaceTask) -> tuple[Tolerance, ...]:
     """Every cube ends on its target: within ``tolerance_mm`` and ``tolerance_deg``, and
     neither slipped, fell nor toppled on the way."""
     return (Tolerance("cube_position_error_mm", task.tolerance * 1000.0, True, "tolerance_mm"),
-            Tolerance("cube_yaw_error_deg", task.tolerance_deg, True, "tolerance_deg"),
+            Tolerance("cube_rotation_error_deg", task.tolerance_deg, True, "tolerance_deg"),
             Tolerance("cubes_not_on_target", 0, True, "tolerance_mm, tolerance_deg"))

@@ -15,6 +15,7 @@ from bob_opt.errors import BobError
 from bob_opt.model.arm_model import ArmModel, default_model
 from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import load_toml
+from bob_opt.tasks.tolerance import Tolerance
 
 KINDS = ("square", "pick_and_place", "drawing", "buzz_wire")
 #: Timing methods a task may name; the quintic heuristics are scaled to the limits.
@@ -55,6 +56,11 @@ class Task:
             raise
 
 
+#: [mm] How far the measured tip may stray from a tip-path step's commanded path (lines,
+#: paths, arcs, a square's sides), unless the task file says (``tip_tolerance_mm``).
+TIP_TOLERANCE_MM = 2.0
+
+
 def load_task(path: str | Path, model: ArmModel | None = None) -> Task:
     """Read and validate the task file at ``path``.
 
@@ -74,7 +80,9 @@ def load_task(path: str | Path, model: ArmModel | None = None) -> Task:
             j = int(np.argmax(over))
             raise root.error("start_deg", f"joint {j + 1} starts outside its limits by "
                                           f"{np.degrees(over[j]):.1f} deg")
+    tip_mm = root.number("tip_tolerance_mm", TIP_TOLERANCE_MM, positive=True, max=50.0)
     spec = module.parse(root, model)
     root.done()
     scene, steps, figures, tolerances = module.describe(spec, model)
+    tolerances = (*tolerances, Tolerance("tip_path_max_deviation_mm", tip_mm, True, "tip_tolerance_mm"))
     return Task(str(path), kind, scene, tuple(steps), timing, start, figures, tuple(tolerances))
