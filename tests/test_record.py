@@ -303,17 +303,29 @@ def test_a_signal_while_planning_ends_the_run_interrupted(sig, tiny, tmp_path):
 def test_sigkill_at_10_instants_leaves_a_prefix_of_the_record(tiny, tmp_path):
     """SIGKILL at 10 instants of the motion: report.json says ``running`` (a reader
     can tell the run is incomplete), and executed.csv holds whole rows, each the same as
-    the full run's (simulated time: exact), up to where the kill came."""
+    the full run's (simulated time: exact), up to where the kill came. The ten runs go
+    side by side, each killed its own time after its first phase began."""
+    import threading
+
     task, nominal = tiny
     full = (nominal / "executed.csv").read_text().splitlines(keepends=True)
-    seen = []
-    for k, delay in enumerate([0.0, 0.1, 0.25, 0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0]):
-        out = tmp_path / f"kill{k}"
+    delays = [0.0, 0.1, 0.25, 0.4, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0]
+    outs = [tmp_path / f"kill{k}" for k in range(len(delays))]
+
+    def kill_after(out, delay):
         proc = _spawn(task, out)
         _await(proc, "[1/")
         time.sleep(delay)
         proc.kill()
-        proc.communicate(timeout=60)
+        proc.communicate(timeout=120)
+
+    threads = [threading.Thread(target=kill_after, args=a) for a in zip(outs, delays)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=300)
+    seen = []
+    for out in outs:
         report = _report(out)
         text = (out / "executed.csv").read_text() if (out / "executed.csv").exists() else ""
         rows = text.splitlines(keepends=True)
