@@ -420,8 +420,14 @@ def test_a_grasp_that_closes_on_nothing_is_a_fault():
     from bob_opt.errors import GraspError
     from bob_opt.control.run import _check_grasp
 
+    class World:
+        body_names = ("link4", "tool", "finger_left", "finger_right")
+
     class Phase:
         name = "close the gripper"
+        event = ("grasp", 0.025, 0.01)
+        info = {"held": ("cube_A", None)}
+        world = World()
 
     with EmulatorProcess() as emu:
         bus = _bus(emu)
@@ -430,4 +436,13 @@ def test_a_grasp_that_closes_on_nothing_is_a_fault():
         with pytest.raises(GraspError) as exc:
             _check_grasp(bus, Phase())
         assert "closed on nothing" in str(exc.value) and exc.value.opening < 0.002
+        # as a planned grasp closes: to 2 mm under the cube's width, on nothing
+        g = bus.model.gripper
+        bus.write_gripper(g.position_for_opening(0.023))
+        bus.clock.sleep(0.6)
+        with pytest.raises(GraspError) as exc:
+            _check_grasp(bus, Phase())
+        message = str(exc.value)
+        assert "cube_A" in message and "25.0 mm" in message and "before the lift" in message
+        assert exc.value.opening == pytest.approx(0.023, abs=5e-4)
         bus.close()

@@ -212,3 +212,34 @@ def test_every_object_and_tip_path_of_a_shipped_task_is_judged(name, shipped_run
     paths = [k + 1 for k, ph in enumerate(plan.phases) if ph.kind in ("line", "path")]
     assert paths and [t["index"] for t in figures["tip_paths"]] == paths
     assert all(t["max_mm"] <= 2.0 for t in figures["tip_paths"])
+
+
+def test_slip_is_judged_against_the_measured_tip(out_and_back):
+    """The cube moves 8 mm in the gripper between the grip and the lift: slipped. The
+    arm lagging 8 mm behind its plan with the cube fast in the fingers: not slipped
+    (judged against the planned tip, it was)."""
+    from types import SimpleNamespace
+
+    from bob_opt.kinematics.forward import forward_kinematics
+    from bob_opt.report.physics import judge_objects
+
+    plan = out_and_back
+    held = [k for k, ph in enumerate(plan.phases) if ph.info.get("held")][:2]  # grip, lift
+    rel = plan.phases[held[0]].info["held"][1]
+    physics = {"objects": {n: plan.final_poses[n] for n in plan.scene.objects}}
+    lag = np.array([0.03, 0.0, 0.0, 0.0])  # joint 1 behind by 30 mrad: ~5 mm at the tip
+
+    def judged(q_end, cube_shift):
+        records = [SimpleNamespace(q=np.array([ph.vias[-1]])) for ph in plan.phases]
+        observed = []
+        for k in held:
+            records[k] = SimpleNamespace(q=np.array([q_end(plan.phases[k])]))
+            tip = forward_kinematics(records[k].q[-1], plan.tool, plan.model)
+            shifted = rel.copy()
+            shifted[:3, 3] += cube_shift if k == held[1] else 0.0
+            observed.append((k, {"cube_A": tip @ shifted}))
+        return {o["name"]: o for o in judge_objects(plan, observed, physics, records)["objects"]}
+
+    assert judged(lambda ph: ph.vias[-1], np.array([0.0, 0.0, 0.008]))["cube_A"]["outcome"] == "slipped"
+    lagging = judged(lambda ph: ph.vias[-1] - (lag if ph is plan.phases[held[1]] else 0), np.zeros(3))
+    assert lagging["cube_A"]["outcome"] == "on_target"

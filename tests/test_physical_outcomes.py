@@ -1,5 +1,5 @@
 """Pick and place judged by the physics: a cube that is not where the plan thinks, a
-cube let go above its holder, a grip too weak to hold. Each run is on the emulated arm
+cube let go above its holder, a grip too weak to close. Each run is on the emulated arm
 in simulated time, and each failure must be reported as what it is, never ``ok``."""
 
 import dataclasses
@@ -104,11 +104,14 @@ def test_a_cube_let_go_30_mm_above_its_holder_falls(tmp_path):
     assert figures["status"] == "out_of_tolerance"
 
 
-def test_a_grip_too_weak_to_hold_lets_the_cube_slip_on_the_lift(tmp_path):
-    """A 100 g cube in a grip limited to 10 mA (about 0.45 N a finger: friction holds
-    0.7 N of its 1 N weight)."""
+def test_a_grip_too_weak_to_close_is_a_grasp_error_before_the_lift(tmp_path):
+    """A 100 g cube in a grip limited to 10 mA: the fingers cannot even close on it in
+    the grasp's time. The read-back of the opening says so, and the arm stops before
+    the lift (a grip that closes and then lets the cube slip: test_judges)."""
     model = default_model()
     weak = dataclasses.replace(model, gripper=dataclasses.replace(model.gripper, current_limit=0.01))
     figures = _run(tmp_path, mass=0.1, model=weak)
-    assert _cube(figures)["outcome"] == "slipped"
-    assert figures["status"] != "ok"
+    assert figures["status"] == "fault"
+    assert "is not on cube_A" in figures["faults"][0] and "before the lift" in figures["faults"][0]
+    assert figures["fault_phase"]["name"].endswith("close the gripper")
+    assert _cube(figures)["outcome"] == "off_target"  # still at A, not on C

@@ -60,7 +60,7 @@ def summary(run) -> dict:
     status = "out_of_tolerance" if run.outcome == "ok" and broken else run.outcome
     out = {
         "task": plan.source, "kind": plan.kind, "tool": plan.tool, "timing": timed.method,
-        "status": status, "stage": run.stage or ("planned" if run.status == "planned" else ""),
+        "status": status, "stage": run.stage or ("planned" if run.outcome == "planned" else ""),
         "executed": run.executed, "clock": run.clock,
         "phases": len(plan.phases),
         "moves": sum(1 for ph in plan.phases if ph.kind == "move"),
