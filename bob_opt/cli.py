@@ -513,5 +513,21 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_INTERRUPTED
 
 
+def entry() -> None:
+    """The ``bob`` command: :func:`main`, then out at once. By then every record is
+    written and closed; what is left is the interpreter's teardown of the native
+    libraries (MuJoCo, numba, CasADi), about 0.6 s of nothing after a Ctrl-C."""
+    import os
+
+    code = main()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

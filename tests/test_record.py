@@ -23,15 +23,7 @@ from bob_opt.errors import InputError, RecordError
 from bob_opt.report import record
 from bob_opt.report.record import FLUSH_EVERY, OUTPUTS, FlightRecorder
 
-TINY = """kind = "square"
-tool = "standard"
-[[squares]]
-plane = "xz"
-centre = [0.22, 0.0, 0.18]
-side = 0.05
-points_per_side = 4
-pitch_deg = 0.0
-"""
+from bob_opt.bench.record_bench import TASK as TINY  # a small square, 3 s of motion
 
 
 def _report(out: Path) -> dict:

@@ -18,6 +18,7 @@ import pytest
 
 import dynamixel_sdk as sdk
 
+from bob_opt.bench.record_bench import TASK as TINY  # a small square, 3 s of motion
 from bob_opt.control import execute
 from bob_opt.control.stop import StopRequest
 from bob_opt.emulator.process import EmulatorProcess
@@ -119,15 +120,6 @@ def test_a_stop_request_ends_the_motion_interrupted_with_its_record():
 
 # ----------------------------------------------------------------- the real-arm path
 
-TINY = """kind = "square"
-tool = "standard"
-[[squares]]
-plane = "xz"
-centre = [0.22, 0.0, 0.18]
-side = 0.05
-points_per_side = 4
-pitch_deg = 0.0
-"""
 
 
 class StandaloneEmulator:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 
+#: A small square task (two phases, about 3 s of motion): quick to plan and to run.
 TASK = """kind = "square"
 tool = "standard"
 [[squares]]
@@ -54,8 +55,12 @@ def _spawn(task: Path, out: Path, plots: bool) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
-def _await(proc: subprocess.Popen, text: str | None) -> bool:
-    if text is None:
+def _await(proc: subprocess.Popen, text: str | None, out: Path | None = None) -> bool:
+    if text is None:  # loading: from when the record says so
+        while out is not None and not (out / "report.json").exists():
+            if proc.poll() is not None:
+                return False
+            time.sleep(0.001)
         return True
     while True:
         line = proc.stderr.readline()
@@ -75,7 +80,7 @@ def run(tries: int = 10) -> dict:
         for k in range(tries):
             out = folder / f"{stage}{k}"
             proc = _spawn(task, out, plots=stage == "writing")
-            if not _await(proc, line):
+            if not _await(proc, line, out):
                 proc.wait()
                 continue
             sig = signal.SIGINT if k % 2 == 0 else signal.SIGTERM

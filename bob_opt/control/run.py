@@ -281,8 +281,8 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
                 event("fault", status=status, stage=stage, phase=fault_phase, message=faults[0])
             last_stop = bus.last_stop if bus is not None else None
             if emu is not None and emu.alive:
-                try:  # let what was let go come to rest, then look
-                    if bus is not None and bus.is_open:
+                try:  # let what was let go come to rest, then look (unless asked to stop)
+                    if bus is not None and bus.is_open and status != "interrupted":
                         bus.clock.sleep(SETTLE)
                     physics = emu.command("physics")
                 except (BobError, RuntimeError, OSError, EOFError):
