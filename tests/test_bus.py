@@ -446,3 +446,24 @@ def test_a_grasp_that_closes_on_nothing_is_a_fault():
         assert "cube_A" in message and "25.0 mm" in message and "before the lift" in message
         assert exc.value.opening == pytest.approx(0.023, abs=5e-4)
         bus.close()
+
+def test_the_pen_grippers_jaws_closing_on_nothing_are_a_fault():
+    """The pen gripper's jaws travel 4 mm to their end stops: with no pen between them
+    they stop there, drawing the full current, which the check knows from a grip."""
+    from bob_opt.control.run import _check_grasp
+    from bob_opt.errors import GraspError
+    from bob_opt.scene.scene import Scene
+
+    class Phase:
+        name = "take the pen: close the gripper"
+        event = ("grasp", 0.012, 0.01)
+        info = {"held": ("pen", None)}
+        world = type("World", (), {"body_names": ("link4", "tool")})()
+
+    with EmulatorProcess(EmulatorConfig(scene=Scene(tool="pen").spec())) as emu:
+        bus = _bus(emu)
+        bus.write_gripper(bus.model.gripper.closed_position)
+        bus.clock.sleep(0.6)
+        with pytest.raises(GraspError, match="closed its jaws on nothing: the jaws closed 4"):
+            _check_grasp(bus, Phase())
+        bus.close()

@@ -17,12 +17,16 @@ from typing import Callable
 import numpy as np
 
 from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted
+from bob_opt.model.mjcf import JAW_TRAVEL
 
 #: A grasp whose fingers end closer than this [m] closed on nothing.
 EMPTY_GRASP = 0.002
 #: [m] A grasp holds its object when the fingers stop this close to its width (a grasp
 #: closes to 2 mm under the width: an empty one ends there).
 GRASP_WIDTH_TOLERANCE = 0.0015
+#: [m] The pen gripper's jaws hold something when they stop this far short of their end
+#: stops (a pen stops them after its play, 0.5 mm; nothing, at the stops).
+JAW_MARGIN = 0.001
 #: The share of the gripper's Current Limit a grip draws, at least (an empty grasp draws
 #: next to nothing once the fingers stop).
 GRIP_CURRENT = 0.5
@@ -323,17 +327,20 @@ def _check_grasp(bus, phase) -> dict:
     _, width, _ = phase.event
     name = phase.info.get("held", ("the object",))[0]
     least = GRIP_CURRENT * gripper.current_limit
-    # (a tool with jaws of short travel instead of fingers -- the pen gripper -- stops
-    # on its jaws' end stops: only fully closed fingers say anything there)
-    fingers = "finger_left" in getattr(phase.world, "body_names", ())
-    if opening < EMPTY_GRASP or fingers and (abs(opening - width) > GRASP_WIDTH_TOLERANCE
-                                             or abs(current) < least):
-        bus.stop()
+    if "finger_left" in getattr(phase.world, "body_names", ()):  # fingers: they stop on it
         why = ("closed on nothing" if opening < EMPTY_GRASP else
                f"is not on {name}" if abs(opening - width) > GRASP_WIDTH_TOLERANCE else
-               f"does not grip {name}")
-        raise GraspError(f"{phase.name}: the gripper {why}: the fingers are {opening * 1000:.1f} mm "
-                         f"apart for {name}'s {width * 1000:.1f} mm, drawing {abs(current):.2f} A "
+               f"does not grip {name}" if abs(current) < least else None)
+        seen = f"the fingers are {opening * 1000:.1f} mm apart for {name}'s {width * 1000:.1f} mm"
+    else:  # the pen gripper's jaws, of short travel: short of their end stops
+        travel = gripper.rack * abs(gripper.open_position - position)
+        why = ("closed its jaws on nothing" if travel > JAW_TRAVEL - JAW_MARGIN else
+               f"does not grip {name}" if abs(current) < least else None)
+        seen = (f"the jaws closed {travel * 1000:.1f} mm of their {JAW_TRAVEL * 1000:.0f} mm on "
+                f"{name}'s {width * 1000:.1f} mm")
+    if why is not None:
+        bus.stop()
+        raise GraspError(f"{phase.name}: the gripper {why}: {seen}, drawing {abs(current):.2f} A "
                          f"(a grip draws at least {least:.2f} A); stopped the arm before the lift",
                          opening, current)
     return {"phase": phase.name, "object": name, "opening_m": opening, "current_a": current,
