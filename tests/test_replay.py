@@ -37,6 +37,11 @@ def _arm_pixels(img: np.ndarray) -> int:
     return int(((b - r >= 8) & (np.maximum(r, b) < 175)).sum())
 
 
+def _changed(first: np.ndarray, second: np.ndarray) -> float:
+    """The share of the viewport's pixels that differ between two screenshots."""
+    return float(np.any(first[VIEWPORT] != second[VIEWPORT], axis=-1).mean())
+
+
 def test_replay_is_written_beside_the_report_and_small(shipped_runs):
     for name, (code, out, _) in shipped_runs.items():
         page = out / "replay.html"
@@ -51,13 +56,18 @@ def test_replay_plays_in_headless_chromium_from_the_file_alone(shipped_runs, chr
     browser = Browser()
     try:
         browser.navigate(page.as_uri())
-        deadline = time.monotonic() + 20.0
+        # a guard against a hang, not a figure: on a loaded machine software WebGL can
+        # take tens of seconds for its first frames; each wait ends as soon as it is met
+        deadline = time.monotonic() + 180.0
         first = _pixels(browser.screenshot())
         while _arm_pixels(first) < ARM_MIN_PIXELS and time.monotonic() < deadline:
             browser.pump(0.25)
             first = _pixels(browser.screenshot())
         browser.pump(1.0)
         second = _pixels(browser.screenshot())
+        while _changed(first, second) <= 0.002 and time.monotonic() < deadline:
+            browser.pump(0.5)
+            second = _pixels(browser.screenshot())
         requests = list(browser.requests)
     finally:
         browser.close()
@@ -66,8 +76,7 @@ def test_replay_plays_in_headless_chromium_from_the_file_alone(shipped_runs, chr
         [u for u in requests if not u.startswith("data:")]
     assert len(np.unique(first[VIEWPORT].reshape(-1, 3), axis=0)) > 50  # not blank
     assert _arm_pixels(first) >= ARM_MIN_PIXELS  # the arm is in view
-    changed = np.any(first[VIEWPORT] != second[VIEWPORT], axis=-1).mean()
-    assert changed > 0.002  # it moved
+    assert _changed(first, second) > 0.002  # it moved
 
 
 def _free_port() -> int:
