@@ -212,14 +212,20 @@ def test_a_rejected_run_leaves_no_earlier_file_beside_its_report(tiny, tmp_path)
     assert report["status"] == "rejected" and report["stage"] == "planning"
 
 
-def test_a_full_disk_while_moving_stops_the_arm_and_exits_4(tiny, tmp_path, monkeypatch):
+@pytest.mark.parametrize("flush_every", [FLUSH_EVERY, float("inf")])
+def test_a_full_disk_while_moving_stops_the_arm_and_exits_4(tiny, tmp_path, monkeypatch,
+                                                            flush_every):
+    """Phase 1 writes some 500 rows (105 kB). With room for half of them the disk fills
+    in phase 1 however the wall clock times the flushes, even when only the flush at the
+    phase's end comes (``inf``): that one belongs to the phase too."""
     task, _ = tiny
-    _full_disk_for(monkeypatch, "executed.csv", 100_000)  # room for some 400 cycles
+    monkeypatch.setattr(record, "FLUSH_EVERY", flush_every)
+    _full_disk_for(monkeypatch, "executed.csv", 50_000)
     code, _, err = _bob("run", task, "--out", tmp_path / "out")
     assert code == 4
     lines = err.strip().splitlines()
     assert "Traceback" not in err and lines[-1].startswith("bob: error: cannot write"), err
-    assert "No space left on device" in lines[-1] and "(phase " in lines[-1]
+    assert "No space left on device" in lines[-1] and "(phase 1: " in lines[-1], lines[-1]
     report = _report(tmp_path / "out")
     assert report["status"] == "fault" and report["fault_phase"]["index"] >= 1
     assert report["stop"]["verified"]  # the arm commanded to rest, and read back

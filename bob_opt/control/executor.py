@@ -120,12 +120,15 @@ class CycleSink(Protocol):
     """Where each control cycle goes as it happens (the flight recorder,
     :class:`bob_opt.report.record.FlightRecorder`): ``start(t0)`` once the trajectory's
     clock starts at bus time ``t0``, then ``cycle(row)`` per cycle, row as recorded
-    (t, q_des, q, v_ff, v_cmd, e, stale, gripper). Either may raise (a full disk): the
-    arm is stopped as for any fault."""
+    (t, q_des, q, v_ff, v_cmd, e, stale, gripper), and ``flush()`` once the trajectory
+    has ended, so that what it buffered is written while its phase is still the one
+    that failed. Any may raise (a full disk): the arm is stopped as for any fault."""
 
     def start(self, t0: float) -> None: ...
 
     def cycle(self, row: tuple) -> None: ...
+
+    def flush(self) -> None: ...
 
 
 class _Recorder:
@@ -141,6 +144,10 @@ class _Recorder:
         self.rows.append(row)
         if self.sink is not None:
             self.sink.cycle(row)
+
+    def finished(self) -> None:
+        if self.sink is not None:
+            self.sink.flush()
 
     def build(self, duration: float, n: int, start: float) -> ExecutionRecord:
         if not self.rows:
@@ -274,6 +281,7 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             if t > time_limit:
                 raise TrackingError(f"execution exceeded its time limit of {time_limit:.2f} s",
                                     "time")
+        rec.finished()
     except BaseException as exc:
         try:
             exc.record = rec.build(duration, n, t0)  # KeyboardInterrupt's too
