@@ -13,27 +13,50 @@ The pipeline, one subpackage per stage, each value carrying the arm model it was
     run = bob_opt.plan(scene, steps).time("toppra").verify().execute()
     run.report("out")
 
-``import bob_opt`` stays light (numpy only): the names below that need CasADi, FCL,
-toppra, ruckig, matplotlib or dynamixel-sdk load their modules when first used.
+``import bob_opt`` stays light (the standard library only): every name below loads its
+module when first used, so that CasADi, FCL, numba, toppra and the rest load only for
+what a program uses.
 """
 
 from __future__ import annotations
 
-import importlib
 import logging
+from typing import TYPE_CHECKING
 
+from bob_opt._lazy import attach
 from bob_opt.errors import BobError, PlanningError, UnreachableError
-from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
-from bob_opt.ik.nlp import IKResult, solve_ik
-from bob_opt.kinematics.forward import forward_kinematics, frames, tool_pitch
-from bob_opt.model.arm_model import ArmModel, Tool, default_model, load_arm_model
+
+if TYPE_CHECKING:
+    from bob_opt.control.run import Run
+    from bob_opt.emulator.config import EmulatorConfig
+    from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
+    from bob_opt.ik.nlp import IKResult, solve_ik
+    from bob_opt.kinematics.forward import forward_kinematics, frames, tool_pitch
+    from bob_opt.model.arm_model import ArmModel, Tool, default_model, load_arm_model
+    from bob_opt.planning.plan import Plan, plan
+    from bob_opt.planning.steps import Arc, Gripper, Line, Move, Path, Pick, Place
+    from bob_opt.scene.scene import Scene
+    from bob_opt.tasks.task import Task, load_task
+    from bob_opt.timing.plan import TimedPlan
+    from bob_opt.verify.plan import VerifiedPlan
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 __version__ = "0.1.0"
 
-#: The pipeline's public names, by the module that defines them (loaded on first use).
-_LAZY = {
+#: The public names, by the module that defines them (loaded on first use).
+__getattr__, __dir__, _lazy = attach(__name__, {
+    "ArmModel": "bob_opt.model.arm_model",
+    "Tool": "bob_opt.model.arm_model",
+    "default_model": "bob_opt.model.arm_model",
+    "load_arm_model": "bob_opt.model.arm_model",
+    "forward_kinematics": "bob_opt.kinematics.forward",
+    "frames": "bob_opt.kinematics.forward",
+    "tool_pitch": "bob_opt.kinematics.forward",
+    "inverse_kinematics": "bob_opt.ik.closed_form",
+    "solve_closed_form": "bob_opt.ik.closed_form",
+    "IKResult": "bob_opt.ik.nlp",
+    "solve_ik": "bob_opt.ik.nlp",
     "Scene": "bob_opt.scene.scene",
     "Move": "bob_opt.planning.steps",
     "Line": "bob_opt.planning.steps",
@@ -50,32 +73,6 @@ _LAZY = {
     "load_task": "bob_opt.tasks.task",
     "Task": "bob_opt.tasks.task",
     "EmulatorConfig": "bob_opt.emulator.config",
-}
+})
 
-
-def __getattr__(name: str):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'bob_opt' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-__all__ = [
-    "ArmModel",
-    "BobError",
-    "IKResult",
-    "PlanningError",
-    "Tool",
-    "UnreachableError",
-    "default_model",
-    "forward_kinematics",
-    "frames",
-    "inverse_kinematics",
-    "load_arm_model",
-    "solve_closed_form",
-    "solve_ik",
-    "tool_pitch",
-    *_LAZY,
-]
+__all__ = sorted([*_lazy, "BobError", "PlanningError", "UnreachableError"])

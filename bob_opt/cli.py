@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from bob_opt import __version__
 from bob_opt.errors import (EXIT_EXECUTION, EXIT_INTERRUPTED, EXIT_OUT_OF_TOLERANCE, BobError,
                             InputError)
 
@@ -16,10 +17,13 @@ log = logging.getLogger("bob_opt")
 
 
 def _parser() -> argparse.ArgumentParser:
-    from bob_opt.control.run import CONTROLLERS
+    from bob_opt.control.modes import CONTROLLERS
+    from bob_opt.emulator.config import add_fault_options
+
     parser = argparse.ArgumentParser(prog="bob", description="bob_opt motion stack for the "
                                      "OpenMANIPULATOR-X")
     parser.add_argument("-v", "--verbose", action="store_true", help="log details")
+    parser.add_argument("--version", action="version", version=f"bob_opt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="plan, verify, execute and report a task file (tasks/*.toml)")
@@ -37,8 +41,11 @@ def _parser() -> argparse.ArgumentParser:
                      "Drive Mode and Homing Offset where they do not match the arm model "
                      "(default: refuse to start)")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    run.add_argument("--no-replay", action="store_true", help="skip replay.html")
+    run.add_argument("--plots", action=argparse.BooleanOptionalAction, default=None,
+                     help="write the PNG plots (default: yes, but not with --plan-only)")
+    run.add_argument("--replay", action=argparse.BooleanOptionalAction, default=None,
+                     help="write replay.html, the run in 3-D (default: yes, but not with "
+                     "--plan-only)")
 
     teach = sub.add_parser("teach", help="hold the arm weightless (current mode) and record "
                            "waypoints by hand: Enter records one, q and Enter (or Ctrl-C) ends")
@@ -71,8 +78,6 @@ def _parser() -> argparse.ArgumentParser:
 
     emu = sub.add_parser("emulator", help="serve the emulated arm on a pseudo-terminal "
                          "(real time), with faults to inject")
-    from bob_opt.emulator.process import add_fault_options
-
     add_fault_options(emu)
 
     meshes = sub.add_parser("meshes", help="regenerate the STL files in meshes/")
@@ -164,7 +169,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
     from bob_opt.control.stop import held_signals
-    from bob_opt.tasks.task import RUN_TIMINGS, load_task
+    from bob_opt.tasks.task import load_task
+    from bob_opt.timing.methods import RUN_TIMINGS
 
     if args.timing is not None and args.timing not in RUN_TIMINGS:
         raise InputError("--timing", f"unknown timing method {args.timing!r}; expected one of "
@@ -210,11 +216,12 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
                 bus.close()  # the real arm at rest, its stop read back, before the writing
                 run.stop = bus.last_stop.as_dict() if bus.last_stop is not None else run.stop
     recorder.stage("writing")
-    if not args.plan_only:
-        progress(f"writing the report, plots and replay into {args.out}")
     stopped = run.outcome == "interrupted"  # asked to stop: the record, not the pictures
-    report = run.report(args.out, plots=not (args.no_plots or stopped),
-                        replay=not (args.no_replay or stopped), recorder=recorder)
+    plots, replay = ((not args.plan_only if asked is None else asked) and not stopped
+                     for asked in (args.plots, args.replay))
+    progress(f"writing the report into {args.out}")
+    report = run.report(args.out, plots=plots, replay=replay, recorder=recorder,
+                        progress=progress)
     line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "
             f"({timed.method}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
     if "tracking_rms_deg" in report:
@@ -264,7 +271,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_emulator(args: argparse.Namespace) -> int:
-    from bob_opt.emulator.process import config_from_options, serve_forever
+    from bob_opt.emulator.config import config_from_options
+    from bob_opt.emulator.process import serve_forever
 
     config = config_from_options(args)
     print("emulated OpenMANIPULATOR-X (servos 11-15, real time) on the port below; Ctrl-C "

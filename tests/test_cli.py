@@ -15,13 +15,20 @@ def bob(*args, cwd=None):
                           capture_output=True, text=True, cwd=cwd or ROOT, timeout=300)
 
 
-def test_run_square_plan_only_writes_outputs(tmp_path):
-    res = bob("run", ROOT / "tasks" / "square.toml", "--plan-only", "--out", tmp_path)
+def test_run_square_plan_only_writes_the_report_and_plots_only_when_asked(tmp_path):
+    res = bob("run", ROOT / "tasks" / "square.toml", "--plan-only", "--out", tmp_path / "a")
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == [
+        "events.jsonl", "executed.csv", "report.json", "trajectory.csv"]
+    report = json.loads((tmp_path / "a" / "report.json").read_text())
+    assert report["status"] == "planned" and report["executed"] is False
+    res = bob("run", ROOT / "tasks" / "square.toml", "--plan-only", "--plots", "--out",
+              tmp_path / "b")
     assert res.returncode == 0, res.stderr
     for name in ("squares.png", "joints.png", "scene.png", "report.json", "trajectory.csv"):
-        assert (tmp_path / name).stat().st_size > 0
-    report = json.loads((tmp_path / "report.json").read_text())
-    assert report["status"] == "planned" and report["executed"] is False
+        assert (tmp_path / "b" / name).stat().st_size > 0
+    assert not (tmp_path / "b" / "replay.html").exists()
+    assert "plotting joints" in res.stderr
 
 
 def test_plot_arm(tmp_path):

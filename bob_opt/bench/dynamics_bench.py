@@ -18,7 +18,7 @@ import numpy as np
 from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR, plan_scene
 from bob_opt.control import ExecutorConfig, execute
 from bob_opt.control.computed_torque import ComputedTorque
-from bob_opt.control.run import CONTROLLERS, joint_mode
+from bob_opt.control.modes import CONTROLLERS, joint_mode
 from bob_opt.emulator import EmulatorConfig
 from bob_opt.emulator.process import EmulatorProcess
 from bob_opt.errors import BobError

@@ -32,39 +32,84 @@ from bob_opt.collision.spheres import SphereSet
 def _tree(s: SphereSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A binary tree over the spheres by recursive median splits along the longest
     extent: node centres (m, 3), radii (m,), children (m, 2) (-1 for a leaf); node 0
-    is the root. Every node contains its children."""
-    centres, radii, kids = [], [], []
-
-    def build(idx: np.ndarray) -> int:
-        k = len(radii)
-        centres.append(None)
-        radii.append(0.0)
-        kids.append((-1, -1))
-        if len(idx) == 1:
-            centres[k], radii[k] = s.centres[idx[0]].copy(), float(s.radii[idx[0]])
-            return k
-        c = s.centres[idx]
-        axis = int(np.argmax(c.max(0) - c.min(0)))
-        order = idx[np.argsort(c[:, axis], kind="stable")]
-        left, right = build(order[: len(order) // 2]), build(order[len(order) // 2:])
-        centres[k], radii[k] = _enclose(centres[left], radii[left], centres[right], radii[right])
-        kids[k] = (left, right)
-        return k
-
-    build(np.arange(len(s)))
-    return np.array(centres), np.array(radii), np.array(kids, dtype=np.int64)
+    is the root, nodes numbered depth first, left before right. Every node contains
+    its children. Built once per cover and kept (:data:`_TREES`, by the cover's bytes)."""
+    key = (s.centres.tobytes(), s.radii.tobytes())
+    tree = _TREES.get(key)
+    if tree is None:
+        tree = _TREES[key] = _build_tree(np.ascontiguousarray(s.centres, dtype=float),
+                                         np.ascontiguousarray(s.radii, dtype=float))
+    return tree
 
 
-def _enclose(c1, r1, c2, r2) -> tuple[np.ndarray, float]:
-    """The smallest sphere containing two spheres."""
-    d = float(np.linalg.norm(c2 - c1))
-    if d + r2 <= r1:
-        return c1.copy(), r1
-    if d + r1 <= r2:
-        return c2.copy(), r2
-    r = (d + r1 + r2) / 2
-    c = c1 + (c2 - c1) * ((r - r1) / d)
-    return c, r * (1 + 1e-12) + 1e-12
+#: Each cover's tree, by the bytes of its centres and radii: a collision world (nine
+#: per pick-and-place task) reuses its bodies' trees instead of rebuilding them.
+_TREES: dict[tuple[bytes, bytes], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+@njit(cache=True)
+def _build_tree(centres, radii):
+    n = len(radii)
+    m = max(2 * n - 1, 0)
+    node_c = np.zeros((m, 3))
+    node_r = np.zeros(m)
+    kids = np.full((m, 2), -1, dtype=np.int64)
+    order = np.arange(n)
+    # depth first from a stack of (first, end, parent, side): left is popped before
+    # right, so that node numbers are those of the recursion "node, left tree, right tree"
+    first = np.empty(m + 1, dtype=np.int64)
+    end = np.empty(m + 1, dtype=np.int64)
+    parent = np.empty(m + 1, dtype=np.int64)
+    side = np.empty(m + 1, dtype=np.int64)
+    top = 0
+    first[0], end[0], parent[0], side[0] = 0, n, -1, 0
+    count = 0
+    while top >= 0 and n > 0:
+        lo, hi, up, sd = first[top], end[top], parent[top], side[top]
+        top -= 1
+        k = count
+        count += 1
+        if up >= 0:
+            kids[up, sd] = k
+        if hi - lo == 1:
+            node_c[k] = centres[order[lo]]
+            node_r[k] = radii[order[lo]]
+            continue
+        axis, widest = 0, -1.0
+        for a in range(3):
+            low, high = np.inf, -np.inf
+            for i in range(lo, hi):
+                v = centres[order[i], a]
+                low, high = min(low, v), max(high, v)
+            if high - low > widest:
+                axis, widest = a, high - low
+        part = order[lo:hi].copy()
+        keys = np.empty(hi - lo)
+        for i in range(hi - lo):
+            keys[i] = centres[part[i], axis]
+        order[lo:hi] = part[np.argsort(keys, kind="mergesort")]
+        mid = lo + (hi - lo) // 2
+        top += 1
+        first[top], end[top], parent[top], side[top] = mid, hi, k, 1
+        top += 1
+        first[top], end[top], parent[top], side[top] = lo, mid, k, 0
+    for k in range(m - 1, -1, -1):  # children come after their parent: enclose upwards
+        a, b = kids[k, 0], kids[k, 1]
+        if a < 0:
+            continue
+        c1, r1, c2, r2 = node_c[a], node_r[a], node_c[b], node_r[b]
+        dx, dy, dz = c2[0] - c1[0], c2[1] - c1[1], c2[2] - c1[2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if d + r2 <= r1:
+            node_c[k], node_r[k] = c1, r1
+        elif d + r1 <= r2:
+            node_c[k], node_r[k] = c2, r2
+        else:
+            r = (d + r1 + r2) / 2
+            f = (r - r1) / d
+            node_c[k, 0], node_c[k, 1], node_c[k, 2] = c1[0] + dx * f, c1[1] + dy * f, c1[2] + dz * f
+            node_r[k] = r * (1 + 1e-12) + 1e-12
+    return node_c, node_r, kids
 
 
 @njit(cache=True, inline="always")

@@ -21,24 +21,23 @@ from typing import NamedTuple
 import numpy as np
 import trimesh
 
+from bob_opt.collision.dimensions import (  # noqa: F401 (re-exported)
+    XM430,
+    XM430_AXIS_FROM_END,
+    PLATE,
+    FINGER,
+    FINGER_OVERHANG,
+    PEN_RADIUS,
+    PEN_LENGTH,
+    PEN_PLAY,
+    LOOP_RADIUS,
+    LOOP_WIRE,
+    CYLINDER_SECTIONS,
+)
 from bob_opt.errors import InputError
 from bob_opt.kinematics.forward import frames
 from bob_opt.kinematics.planar import planar_arm
 from bob_opt.model.arm_model import ArmModel, Tool
-
-#: Dynamixel XM430-W350 body: width, height, depth (along the horn axis) [m].
-XM430 = (0.0285, 0.0465, 0.034)
-#: Distance from the horn axis to the near end of the body along its height [m].
-XM430_AXIS_FROM_END = 0.012
-PLATE = 0.004  # bracket plate thickness [m]
-FINGER = (0.060, 0.005, 0.020)  # finger length (along the tool), thickness, height [m]
-FINGER_OVERHANG = 0.012  # fingers reach this far past the tool tip [m]
-PEN_RADIUS = 0.006
-PEN_LENGTH = 0.120
-PEN_PLAY = 0.0005  # gap between the held pen and each jaw [m]
-LOOP_RADIUS = 0.015  # buzzer loop: ring radius and wire radius [m]
-LOOP_WIRE = 0.002
-CYLINDER_SECTIONS = 24
 
 
 class Primitive(NamedTuple):

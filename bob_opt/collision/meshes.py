@@ -83,10 +83,29 @@ def _robot_files(model: ArmModel | None = None) -> list[str]:
 
 
 def load_mesh(path: str | Path) -> trimesh.Trimesh:
-    """Load one STL; a missing, empty or corrupt file is an InputError naming it."""
+    """Load one STL; a missing, empty or corrupt file is an InputError naming it.
+
+    Each file is read once per process (and again when its size or modification time
+    changes); every call returns a copy, which the caller may change."""
     path = Path(path)
-    if not path.is_file():
+    try:
+        stat = path.stat()
+    except OSError:
+        stat = None
+    if stat is None or not path.is_file():
         raise InputError("mesh", "file not found", str(path))
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    mesh = _LOADED.get(key)
+    if mesh is None:
+        mesh = _LOADED[key] = _read_mesh(path)
+    return mesh.copy()
+
+
+#: The meshes read so far, by (file, modification time, size).
+_LOADED: dict[tuple[str, int, int], trimesh.Trimesh] = {}
+
+
+def _read_mesh(path: Path) -> trimesh.Trimesh:
     try:
         mesh = trimesh.load_mesh(path, file_type="stl", process=True)
     except Exception as exc:  # trimesh raises many kinds on a corrupt file

@@ -16,7 +16,8 @@ from typing import Callable
 
 import numpy as np
 
-from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted
+from bob_opt.control.modes import joint_mode
+from bob_opt.errors import BobError, ExecutionError, Interrupted
 from bob_opt.model.mjcf import JAW_TRAVEL
 
 #: A grasp whose fingers end closer than this [m] closed on nothing.
@@ -32,20 +33,6 @@ JAW_MARGIN = 0.001
 GRIP_CURRENT = 0.5
 #: [s] on the emulated arm's clock after the last phase, before the physics is read.
 SETTLE = 0.5
-#: The joint controllers ``execute_plan`` and ``bob run --controller`` offer.
-CONTROLLERS = ("velocity-pid", "computed-torque")
-
-
-def joint_mode(controller: str) -> int:
-    """The joints' Operating Mode for ``controller`` (one of :data:`CONTROLLERS`)."""
-    from bob_opt.hardware import control_table as ct
-
-    if controller not in CONTROLLERS:
-        raise InputError("controller", f"unknown controller {controller!r}; expected one of "
-                                       f"{', '.join(CONTROLLERS)}")
-    return ct.MODE_CURRENT if controller == "computed-torque" else ct.MODE_VELOCITY
-
-
 @dataclass
 class Run:
     """What happened on the arm, for the verified plan it ran.
@@ -109,12 +96,14 @@ class Run:
     def plan(self):
         return self.verified.plan if self.verified is not None else None
 
-    def report(self, out=None, plots: bool = True, replay: bool = True, recorder=None) -> dict:
+    def report(self, out=None, plots: bool = True, replay: bool = True, recorder=None,
+               progress: Callable[[str], None] | None = None) -> dict:
         """The report's figures (:func:`bob_opt.report.summary.summary`); with ``out``, also
         written there: trajectory.csv, executed.csv, (``plots``) the PNGs, (``replay``)
         replay.html, the run in 3-D to play in a browser, and report.json last. With
         ``recorder`` (the run's :class:`~bob_opt.report.record.FlightRecorder`), its
-        streamed executed.csv stands and it writes the final report.json."""
+        streamed executed.csv stands and it writes the final report.json. ``progress``
+        hears of each slow file (the plots, the replay) before it is written."""
         from bob_opt.report.summary import summary
 
         if self._figures is None:
@@ -123,7 +112,8 @@ class Run:
         if out is not None:
             from bob_opt.report.writer import write_outputs
 
-            write_outputs(out, figures, self, plots=plots, replay=replay, recorder=recorder)
+            write_outputs(out, figures, self, plots=plots, replay=replay, recorder=recorder,
+                          progress=progress)
         return figures
 
 

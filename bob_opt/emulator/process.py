@@ -18,7 +18,7 @@ import tty
 from multiprocessing.connection import Connection
 
 from bob_opt.emulator.arm import EmulatedArm
-from bob_opt.emulator.config import EmulatorConfig
+from bob_opt.emulator.config import EmulatorConfig, add_fault_options, config_from_options
 from bob_opt.emulator.scheduler import serve_realtime, serve_simulated
 
 
@@ -136,45 +136,6 @@ class EmulatorProcess:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def add_fault_options(parser) -> None:
-    """``bob emulator``'s options: the baud rate and the faults to inject."""
-    parser.add_argument("--baud", type=int, default=1_000_000)
-    parser.add_argument("--overload", action="append", default=[], metavar="ID@T",
-                        help="servo ID raises overload T s after the emulator starts")
-    parser.add_argument("--silent", action="append", default=[], metavar="ID@T",
-                        help="servo ID stops answering T s after the emulator starts")
-    parser.add_argument("--vanish", type=float, default=None, metavar="T",
-                        help="the port vanishes T s after the emulator starts")
-    parser.add_argument("--drop-rate", type=float, default=0.0,
-                        help="probability that a servo does not reply")
-    parser.add_argument("--crc-rate", type=float, default=0.0,
-                        help="probability that a reply's CRC is corrupted")
-
-
-def config_from_options(args) -> EmulatorConfig:
-    """A real-time :class:`EmulatorConfig` from :func:`add_fault_options`' options."""
-    from bob_opt.errors import InputError
-
-    def at(values, option):
-        out = {}
-        for text in values:
-            dxl_id, sep, t = text.partition("@")
-            try:
-                out[int(dxl_id)] = float(t)
-            except ValueError:
-                raise InputError(option, f"expected ID@SECONDS, e.g. 13@2.5, got {text!r}") from None
-        return out
-
-    for name, value in (("--drop-rate", args.drop_rate), ("--crc-rate", args.crc_rate)):
-        if not 0.0 <= value <= 1.0:
-            raise InputError(name, f"must be within 0..1, got {value}")
-    if args.baud <= 0:
-        raise InputError("--baud", f"must be > 0, got {args.baud}")
-    return EmulatorConfig(realtime=True, baud=args.baud, overload_at=at(args.overload, "--overload"),
-                          silent_at=at(args.silent, "--silent"), vanish_at=args.vanish,
-                          drop_rate=args.drop_rate, crc_rate=args.crc_rate)
 
 
 def main(argv=None) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -41,12 +42,14 @@ def planned_samples(timed, dt: float = 1e-3) -> dict:
 
 
 def write_outputs(out_dir: str | Path, report: dict, run, plots: bool = True,
-                  replay: bool = True, recorder=None) -> list[Path]:
+                  replay: bool = True, recorder=None,
+                  progress: Callable[[str], None] | None = None) -> list[Path]:
     """``run``'s trajectory.csv, executed.csv, (unless ``plots`` is False) the PNGs,
     (unless ``replay`` is False) replay.html, and report.json last, atomically, so that
     a report in the folder means the rest is there. With ``recorder`` (the run's
     :class:`~bob_opt.report.record.FlightRecorder`, which streamed executed.csv while
     the arm moved) executed.csv is left as streamed, and the recorder writes the report.
+    ``progress`` hears of the plots and the replay before each is written.
 
     Raises:
         RecordError: a file could not be written (a full disk, a folder gone).
@@ -77,13 +80,16 @@ def write_outputs(out_dir: str | Path, report: dict, run, plots: bool = True,
                             (rec.t[i], rec.q_des[i], rec.q[i], rec.v_ff[i], rec.v_cmd[i],
                              rec.e[i], rec.stale[i])))
         written.append(out / "executed.csv")
+        say = progress or (lambda text: None)
         if plots:
             from bob_opt.report.plots import run_plots
 
+            say("plotting joints, tracking and the scene")
             written += run_plots(out, timed, s, records)
         if replay:
             from bob_opt.report.replay import write_replay
 
+            say("writing replay.html")
             written.append(write_replay(run, out / "replay.html"))
         if recorder is not None:
             recorder.finish(report)

@@ -31,7 +31,6 @@ import numpy as np
 from bob_opt.errors import UnreachableError
 from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning.steps import Gripper, Move, Path
-from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import Table
 from bob_opt.tasks.tolerance import Tolerance
 
@@ -120,6 +119,8 @@ def buzzer_angles(task: BuzzWireTask, pts2d: np.ndarray, theta1: np.ndarray) -> 
 
 def describe(task: BuzzWireTask, model: ArmModel):
     """The wire in the scene; turn the loop, thread it on, follow the wire, take it off."""
+    from bob_opt.scene.scene import Scene
+
     g = model.gripper
     mid = 0.5 * (g.open_position + g.closed_position)
     half = 0.5 * abs(g.open_position - g.closed_position)

@@ -16,10 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bob_opt.collision import geometry
+from bob_opt.collision.dimensions import PEN_LENGTH, PEN_RADIUS
 from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning.steps import Gripper, Line, Move, Path, Pick, Place, arc_points
-from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import Table
 from bob_opt.tasks.tolerance import Tolerance
 
@@ -51,8 +50,8 @@ def parse(root: Table, model: ArmModel) -> DrawingTask:
     tolerance = root.number("tolerance_mm", 2.0, positive=True, max=50.0) / 1000.0
     drawn = root.number("drawn_fraction", 0.95, min=0.0, max=1.0)
     pen_t = root.table("pen", {})
-    length = pen_t.number("length", geometry.PEN_LENGTH, positive=True, max=0.2)
-    radius = pen_t.number("radius", geometry.PEN_RADIUS, positive=True, max=0.02)
+    length = pen_t.number("length", PEN_LENGTH, positive=True, max=0.2)
+    radius = pen_t.number("radius", PEN_RADIUS, positive=True, max=0.02)
     mass = pen_t.number("mass", 0.01, min=0.0, max=0.2)
     pen_t.done()
     h = root.table("pen_holder")
@@ -99,6 +98,8 @@ def tolerances(task: DrawingTask) -> tuple[Tolerance, ...]:
 
 def describe(task: DrawingTask, model: ArmModel):
     """The pen in its holder and the whiteboard; take the pen, draw, put it back."""
+    from bob_opt.scene.scene import Scene
+
     scene = Scene(task.tool, model)
     scene.add_pen_holder("pen_holder", *task.holder_xy, height=task.holder_height)
     scene.add_whiteboard("whiteboard", *task.board_xy, *task.board_size)

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from bob_opt.errors import InputError
 from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning.steps import Gripper, Pick, Place
-from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import Table
 from bob_opt.tasks.tolerance import Tolerance
 
@@ -143,6 +142,8 @@ def parse(root: Table, model: ArmModel) -> PickAndPlaceTask:
 
 def describe(task: PickAndPlaceTask, model: ArmModel):
     """The holders and cubes as a scene; each step a pick and a place."""
+    from bob_opt.scene.scene import Scene
+
     scene = Scene(task.tool, model)
     for h in task.holders:
         scene.add_holder(h.name, h.x, h.y, h.angle, h.height, h.width, cube=h.cube,

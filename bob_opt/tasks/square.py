@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from bob_opt.errors import UnreachableError
-from bob_opt.ik.closed_form import ELBOWS, inverse_kinematics
 from bob_opt.model.arm_model import ArmModel, default_model
 from bob_opt.tasks.schema import Table, load_toml
 
@@ -67,7 +66,7 @@ def parse_square_task(root: Table, model: ArmModel | None = None) -> SquareTask:
     """Read a ``kind = "square"`` task table."""
     model = model or default_model()
     tool = root.string("tool", "standard", choices=model.tool_names)
-    elbow = root.string("elbow", "up", choices=ELBOWS)
+    elbow = root.string("elbow", "up", choices=("up", "down"))  # ik.closed_form.ELBOWS
     squares = []
     for t in root.tables("squares", min_count=1):
         squares.append(
@@ -97,6 +96,8 @@ def trace_squares(task: SquareTask, model: ArmModel | None = None) -> SquareTrac
     Raises:
         UnreachableError: naming the file, the square and the failing point.
     """
+    from bob_opt.ik.closed_form import inverse_kinematics
+
     model = model or default_model()
     targets, joints = [], []
     for i, sq in enumerate(task.squares):

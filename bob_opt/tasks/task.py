@@ -8,21 +8,20 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bob_opt.errors import BobError
 from bob_opt.model.arm_model import ArmModel, default_model
-from bob_opt.scene.scene import Scene
 from bob_opt.tasks.schema import load_toml
 from bob_opt.tasks.tolerance import Tolerance
+from bob_opt.timing.methods import RUN_TIMINGS
+
+if TYPE_CHECKING:
+    from bob_opt.scene.scene import Scene
 
 KINDS = ("square", "pick_and_place", "drawing", "buzz_wire")
-#: Timing methods a task may name; the quintic heuristics are scaled to the limits.
-RUN_TIMINGS = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "toppra", "toppra-torque",
-               "toppra-jerk", "topp3", "ruckig")
-
-
 @dataclass(frozen=True)
 class Task:
     """A validated task: its scene and steps, and what the file says about running them.

@@ -7,25 +7,30 @@ Ruckig retiming, one :class:`Trajectory` type, and motion metrics.
 
 from __future__ import annotations
 
-from bob_opt.errors import InputError
-from bob_opt.timing.heuristics import ALLOCATIONS, quintic_timing, via_times
-from bob_opt.timing.limits import JointLimits
-from bob_opt.timing.metrics import MotionMetrics, motion_metrics
-from bob_opt.timing.quintic import quintic_spline
-from bob_opt.timing.trajectory import Trajectory, TrajectorySample
+from typing import TYPE_CHECKING
 
-#: Every timing method by name.
-METHODS = (
-    "quintic-linear",
-    "quintic-velocity",
-    "quintic-acceleration",
-    "quintic-scaled",
-    "toppra",
-    "toppra-torque",
-    "toppra-jerk",
-    "topp3",
-    "ruckig",
-)
+from bob_opt._lazy import attach
+from bob_opt.errors import InputError
+from bob_opt.timing.methods import METHODS, RUN_TIMINGS
+
+if TYPE_CHECKING:
+    from bob_opt.timing.heuristics import ALLOCATIONS, quintic_timing, via_times
+    from bob_opt.timing.limits import JointLimits
+    from bob_opt.timing.metrics import MotionMetrics, motion_metrics
+    from bob_opt.timing.quintic import quintic_spline
+    from bob_opt.timing.trajectory import Trajectory, TrajectorySample
+
+__getattr__, __dir__, _lazy = attach(__name__, {
+    "ALLOCATIONS": "bob_opt.timing.heuristics",
+    "quintic_timing": "bob_opt.timing.heuristics",
+    "via_times": "bob_opt.timing.heuristics",
+    "JointLimits": "bob_opt.timing.limits",
+    "MotionMetrics": "bob_opt.timing.metrics",
+    "motion_metrics": "bob_opt.timing.metrics",
+    "quintic_spline": "bob_opt.timing.quintic",
+    "Trajectory": "bob_opt.timing.trajectory",
+    "TrajectorySample": "bob_opt.timing.trajectory",
+})
 
 
 def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -> Trajectory:
@@ -41,6 +46,9 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -
     jerk limit (:mod:`~bob_opt.timing.jerk_filter`); ``ruckig`` adds the jerk limit
     segment by segment.
     """
+    from bob_opt.timing.heuristics import ALLOCATIONS, quintic_timing
+    from bob_opt.timing.limits import JointLimits
+
     limits = limits or JointLimits.from_model()
     if method == "toppra":
         from bob_opt.timing.toppra_retime import toppra_retime
@@ -72,6 +80,4 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -
                                f"{', '.join(METHODS)}")
 
 
-__all__ = ["ALLOCATIONS", "JointLimits", "METHODS", "MotionMetrics", "Trajectory",
-           "TrajectorySample", "motion_metrics", "quintic_spline", "quintic_timing",
-           "time_path", "via_times"]
+__all__ = sorted([*_lazy, "METHODS", "RUN_TIMINGS", "time_path"])

@@ -1,6 +1,16 @@
 """Verification of timed trajectories before any motion: joint, velocity and
 acceleration limits, and swept collision of the trajectory as timed."""
 
-from bob_opt.verify.checks import Verification, verify_trajectory
+from __future__ import annotations
 
-__all__ = ["Verification", "verify_trajectory"]
+from typing import TYPE_CHECKING
+
+from bob_opt._lazy import attach
+
+if TYPE_CHECKING:
+    from bob_opt.verify.checks import Verification, verify_trajectory
+
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "Verification": "bob_opt.verify.checks",
+    "verify_trajectory": "bob_opt.verify.checks",
+})
