@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import types
 from typing import Any, Callable, Mapping
 
 
@@ -30,4 +31,20 @@ def attach(package: str, names: Mapping[str, str]
     def __dir__() -> list[str]:
         return sorted({*vars(sys.modules[package]), *names})
 
+    # A name that is also its module's (bob_opt.planning.astar, the function, in the
+    # module astar): importing the submodule binds the package's attribute to the
+    # module. The package keeps the name for the function, as an eager import would.
+    shadowed = {name for name, module in names.items() if module == f"{package}.{name}"}
+    if shadowed:
+        sys.modules[package].__class__ = _keeping(shadowed)
     return __getattr__, __dir__, sorted(names)
+
+
+def _keeping(shadowed: set[str]) -> type:
+    class LazyPackage(types.ModuleType):
+        def __setattr__(self, name: str, value: Any) -> None:
+            if name in shadowed and isinstance(value, types.ModuleType):
+                return  # the submodule stays in sys.modules; the name stays the function
+            super().__setattr__(name, value)
+
+    return LazyPackage

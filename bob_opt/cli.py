@@ -117,6 +117,12 @@ def _parser() -> argparse.ArgumentParser:
     rec = bench_sub.add_parser("record", help="how soon SIGINT/SIGTERM ends bob run at each "
                                "stage, and what a SIGKILL costs the record (wall clock)")
     rec.add_argument("--tries", type=int, default=10, help="runs per stage, and kills")
+    start = bench_sub.add_parser("startup", help="how fast bob answers: import, --help, a "
+                                 "broken task's error, --plan-only and a full run, warm and "
+                                 "cold (wall clock)")
+    start.add_argument("--task", type=Path, default=Path("tasks/pick_and_place.toml"))
+    start.add_argument("--repeat", type=int, default=5, help="processes per quick figure")
+    start.add_argument("--runs", type=int, default=3, help="processes per run figure")
     timing = bench_sub.add_parser("timing", help="timing methods across whole tasks")
     timing.add_argument("--random", type=int, default=100, help="random pick-and-place layouts")
     timing.add_argument("--jobs", type=int, default=1, help="parallel processes")
@@ -462,6 +468,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.tries < 1:
             raise InputError("--tries", "must be >= 1")
         record_bench.run(tries=args.tries)
+    elif args.what == "startup":
+        from bob_opt.bench import startup_bench
+
+        if args.repeat < 1 or args.runs < 1:
+            raise InputError("--repeat" if args.repeat < 1 else "--runs", "must be >= 1")
+        if not args.task.is_file():
+            raise InputError(str(args.task), "file not found")
+        startup_bench.run(args.task, repeat=args.repeat, runs=args.runs)
     elif args.what == "plan":
         from bob_opt.bench import plan_bench
 

@@ -4,11 +4,15 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 import numpy as np
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# generated files (the emulated arm's MJCF) are cached in a folder of this session's
+# own, which the emulator processes inherit: no test reads what an earlier program wrote
+os.environ["BOB_OPT_CACHE"] = tempfile.mkdtemp(prefix="bob_opt_cache_")
 
 from bob_opt.bench.common import reachable_targets  # noqa: E402
 from bob_opt.model.arm_model import default_model  # noqa: E402
@@ -52,3 +56,45 @@ def shipped_runs(tmp_path_factory):
             code = cli.main(["run", str(tasks / f"{name}.toml"), "--out", str(out_dir)])
         runs[name] = (code, out_dir, out.getvalue())
     return runs
+
+
+class ShippedTasks:
+    """The shipped tasks planned, timed and verified once per test session, each stage
+    on demand: ``plan(name)``, ``timed(name, method)``, ``verified(name, method)``
+    (method None: the task file's). Tests only read them."""
+
+    TASKS = ("square", "pick_and_place", "drawing", "buzz_wire")
+
+    def __init__(self) -> None:
+        from pathlib import Path
+
+        self.folder = Path(__file__).resolve().parent.parent / "tasks"
+        self._cache: dict = {}
+
+    def _get(self, key, make):
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
+
+    def task(self, name: str):
+        from bob_opt.tasks.task import load_task
+
+        return self._get(("task", name), lambda: load_task(self.folder / f"{name}.toml"))
+
+    def plan(self, name: str):
+        return self._get(("plan", name), lambda: self.task(name).plan())
+
+    def timed(self, name: str, method: str | None = None):
+        method = method or self.task(name).timing
+        return self._get(("timed", name, method), lambda: self.plan(name).time(method))
+
+    def verified(self, name: str, method: str | None = None):
+        method = method or self.task(name).timing
+        return self._get(("verified", name, method), lambda: self.timed(name, method).verify())
+
+
+@pytest.fixture(scope="session")
+def shipped():
+    """:class:`ShippedTasks`: the shipped tasks' plans, timed plans and verified plans,
+    each computed once per session."""
+    return ShippedTasks()

@@ -26,6 +26,7 @@ def test_the_readme_example_is_short_and_uses_only_bob_opt():
     assert imports == ["import bob_opt"]
 
 
+@pytest.mark.slow
 def test_the_readme_example_runs_verbatim(tmp_path):
     res = subprocess.run([sys.executable, "-c", _api_block()], cwd=tmp_path, capture_output=True,
                          text=True, timeout=600)

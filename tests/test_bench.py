@@ -27,12 +27,14 @@ def test_bench_collision():
     assert "collision_free_batch per config" in out and "swept (FCL only): clear" in out
 
 
+@pytest.mark.slow
 def test_bench_plan_without_or_with_ompl():
     code, out, _ = _bob("bench", "plan", "--layouts", 1)
     assert code == 0 and "bob_opt, FCL + Python A*" in out and "success" in out
     assert "faster" in out
 
 
+@pytest.mark.slow
 def test_bench_timing_writes_tables_and_plots(tmp_path):
     code, out, err = _bob("bench", "timing", "--random", 2, "--repeat", 1, "--out", tmp_path)
     assert code == 0, err
@@ -54,6 +56,7 @@ def test_bench_bad_options(args):
     assert code == 2 and "must be >=" in err
 
 
+@pytest.mark.slow
 def test_bench_bus():
     code, out, err = _bob("bench", "bus", "--seconds", 0.5)
     assert code == 0, err
@@ -62,6 +65,7 @@ def test_bench_bus():
     assert "feedforward PID" in out and "position mode" in out
 
 
+@pytest.mark.slow
 def test_bench_dynamics_times_a_random_layout_with_every_method():
     from bob_opt.bench.dynamics_bench import TIMINGS, timing_row
     from bob_opt.bench.task_timing import plan_scene
@@ -77,3 +81,20 @@ def test_bench_dynamics_times_a_random_layout_with_every_method():
     assert d["toppra-torque"] < 0.6 * d["toppra"] < d["toppra"] < d["toppra-jerk"] < d["ruckig"]
     assert d["toppra"] < d["topp3"] < d["ruckig"] and d["toppra-jerk"] <= d["topp3"]
     assert 0.0 < row["toppra-torque"]["peak_stall"] <= 0.7 + 1e-6  # the default margin
+
+
+@pytest.mark.slow
+def test_bench_startup_measures_every_figure(tmp_path, capsys):
+    from bob_opt.bench import startup_bench
+    from bob_opt.bench.record_bench import TASK
+
+    task = tmp_path / "tiny.toml"
+    task.write_text(TASK)
+    figures = startup_bench.run(task, repeat=1, runs=1)
+    assert set(figures) == {"import bob_opt", "bob --help", "broken task file's error",
+                            "--plan-only, warm", "--plan-only, cold", "full run, warm",
+                            "full run, cold"}
+    assert all(f["median_s"] > 0 and f["n"] == 1 for f in figures.values())
+    assert figures["full run, warm"]["motion_s"] == pytest.approx(
+        figures["full run, cold"]["motion_s"])  # simulated time: the same motion
+    assert "cold / warm" in capsys.readouterr().out

@@ -30,6 +30,7 @@ def test_current_mode_firmware_gives_goal_current_as_torque():
     assert abs(arm.physics.motor_torque[0]) <= 0.2 * model.servo.torque_constant * 1.001
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["slow move (0.05 rad/s)", "full reach"])
 def test_computed_torque_tracks_the_hard_cases_at_least_as_well_as_the_pid(case):
     traj = hard_cases()[case]
@@ -39,6 +40,7 @@ def test_computed_torque_tracks_the_hard_cases_at_least_as_well_as_the_pid(case)
     assert ctq["max_deg"] <= 1.5
 
 
+@pytest.mark.slow
 def test_a_task_timed_to_the_torque_runs_with_computed_torque(tmp_path):
     out = tmp_path / "out"
     code = main(["run", "tasks/square.toml", "--timing", "toppra-torque", "--controller",

@@ -6,7 +6,6 @@ import pytest
 from bob_opt.kinematics.forward import frames
 from bob_opt.model.arm_model import default_model
 from bob_opt.model.dynamics import ArmDynamics
-from bob_opt.tasks.task import load_task
 from bob_opt.timing.plan import moves
 from bob_opt.timing.torque_retime import peak_load, toppra_torque_retime
 from bob_opt.verify.checks import verify_trajectory
@@ -47,10 +46,8 @@ def test_available_torque_follows_the_speed_torque_line():
 
 
 @pytest.fixture(scope="module")
-def shipped_plans():
-    from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
-
-    return {name: load_task(TASKS_DIR / f"{name}.toml").plan() for name in SHIPPED}
+def shipped_plans(shipped):
+    return {name: shipped.plan(name) for name in shipped.TASKS}
 
 
 def test_toppra_torque_is_within_the_torque_and_well_under_the_capped_timing(shipped_plans):

@@ -24,6 +24,7 @@ def _run_reference_move(config=None):
     return rec, writes
 
 
+@pytest.mark.slow
 def test_simulated_runs_are_identical_idle_and_under_load():
     idle, idle_writes = _run_reference_move()
     with cpu_load(2):

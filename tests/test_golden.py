@@ -4,6 +4,8 @@ Re-bless after an intended change with ``bob bench timing --bless``.
 """
 
 import json
+
+import pytest
 from pathlib import Path
 
 from bob_opt.bench.golden import GOLDEN_KEYS, compute_golden, regressions
@@ -22,6 +24,7 @@ def test_baseline_covers_every_set_and_method():
             assert set(figures) == set(GOLDEN_KEYS)
 
 
+@pytest.mark.slow
 def test_no_timing_regression():
     baseline = json.loads(BASELINE.read_text())
     problems = regressions(compute_golden(), baseline)

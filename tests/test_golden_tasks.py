@@ -7,6 +7,8 @@ more than 0.5 mm, or when an executed figure gets worse. Re-bless: ``bob bench t
 import json
 from pathlib import Path
 
+import pytest
+
 from bob_opt.bench.golden import (compute_task_golden, executed_figures, executed_problems,
                                   task_problems)
 from bob_opt.bench.task_timing import METHODS, SHIPPED
@@ -21,9 +23,11 @@ def test_task_baseline_covers_every_task_and_method():
     assert all(set(m) == set(METHODS) for m in baseline.values())
 
 
-def test_no_task_regression_collision_or_broken_limit():
+@pytest.mark.slow
+def test_no_task_regression_collision_or_broken_limit(shipped):
     baseline = json.loads(BASELINE.read_text())
-    problems = task_problems(compute_task_golden(), baseline)
+    plans = {name: shipped.plan(name) for name in shipped.TASKS}
+    problems = task_problems(compute_task_golden(plans), baseline)
     assert not problems, "\n".join(problems)
 
 
@@ -39,6 +43,7 @@ def test_task_check_catches_collisions_and_limits():
     assert not task_problems(baseline, baseline)
 
 
+@pytest.mark.slow
 def test_executed_figures_match_the_baseline(shipped_runs):
     baseline = json.loads(EXECUTED.read_text())
     assert set(baseline) == set(SHIPPED)

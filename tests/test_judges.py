@@ -60,6 +60,7 @@ def out_and_back():
     return bob_opt.plan(scene, steps)
 
 
+@pytest.mark.slow
 def test_an_object_put_back_and_one_never_touched_are_judged(out_and_back):
     run = _execute(out_and_back)
     report = run.report()
@@ -73,6 +74,7 @@ def test_an_object_put_back_and_one_never_touched_are_judged(out_and_back):
     assert report["task_figures"]["tip_path_max_deviation_mm"] < 2.0
 
 
+@pytest.mark.slow
 def test_a_cube_put_back_8_mm_off_is_out_of_tolerance(out_and_back):
     """Before: a cube the plan returns was never judged, and this ended ok."""
     def shift(spec):
@@ -85,6 +87,7 @@ def test_a_cube_put_back_8_mm_off_is_out_of_tolerance(out_and_back):
     assert any("objects_not_on_target" in why for why in report["out_of_tolerance"])
 
 
+@pytest.mark.slow
 def test_an_untouched_cube_out_of_place_is_out_of_tolerance(out_and_back):
     def shift(spec):
         _move(spec, "cube_D", dx=(0.0, 0.01, 0.0))  # on its holder's edge, 10 mm off
@@ -127,6 +130,7 @@ def test_a_quarter_turned_object_turned_about_the_vertical_is_seen(kind):
     assert tilt < 1e-6
 
 
+@pytest.mark.slow
 def test_a_pen_never_let_go_is_out_of_tolerance(tmp_path):
     """The drawing's release and retreat commanded as a grip: the pen leaves with the
     arm. Before: drawn 1.0, ok, with the pen 105 mm from its holder."""
@@ -148,11 +152,11 @@ def test_a_pen_never_let_go_is_out_of_tolerance(tmp_path):
     assert report["status"] == "out_of_tolerance"
 
 
-def test_a_wire_away_from_the_loop_is_not_threaded(tmp_path):
+@pytest.mark.slow
+def test_a_wire_away_from_the_loop_is_not_threaded(shipped):
     """The wire stands 60 mm from where the plan has it: no buzz, and before this the
     run said ok; the game was never played."""
-    task = load_task(TASKS / "buzz_wire.toml")
-    plan = task.plan()
+    plan = shipped.plan("buzz_wire")
     nominal = _execute(plan).report()
     assert nominal["task_figures"]["wire_threaded_fraction"] == 1.0
     assert nominal["status"] == "ok"
@@ -185,6 +189,7 @@ def test_an_empty_grasp_is_a_grasp_error_before_the_lift():
     assert len(run.records) < lift + 1  # the lift never ran
 
 
+@pytest.mark.slow
 def test_a_tip_path_beyond_the_tasks_tolerance_is_out_of_tolerance(tmp_path):
     """``tip_tolerance_mm`` in a task file: the square's sides judged against it."""
     text = (TASKS / "square.toml").read_text()
@@ -196,19 +201,20 @@ def test_a_tip_path_beyond_the_tasks_tolerance_is_out_of_tolerance(tmp_path):
     assert any("tip_tolerance_mm" in why for why in report["out_of_tolerance"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["square", "pick_and_place", "drawing", "buzz_wire"])
-def test_every_object_and_tip_path_of_a_shipped_task_is_judged(name, shipped_runs):
+def test_every_object_and_tip_path_of_a_shipped_task_is_judged(name, shipped_runs, shipped):
     """Walk the report: each scene object has an outcome, each tip-path phase a figure."""
     import json
 
     code, out, _ = shipped_runs[name]
     report = json.loads((out / "report.json").read_text())
     assert code == 0 and report["status"] == "ok"
-    task = load_task(TASKS / f"{name}.toml")
+    task = shipped.task(name)
     figures = report["task_figures"]
     assert sorted(o["name"] for o in figures.get("objects", [])) == sorted(task.scene.objects)
     assert all(o["outcome"] == "on_target" for o in figures.get("objects", []))
-    plan = task.plan()
+    plan = shipped.plan(name)
     paths = [k + 1 for k, ph in enumerate(plan.phases) if ph.kind in ("line", "path")]
     assert paths and [t["index"] for t in figures["tip_paths"]] == paths
     assert all(t["max_mm"] <= 2.0 for t in figures["tip_paths"])

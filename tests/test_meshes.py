@@ -169,6 +169,7 @@ def test_corrupt_mesh_file_is_named(tmp_path):
         CollisionWorld(mesh_dir=tmp_path / "meshes")
 
 
+@pytest.mark.slow
 def test_generated_in_memory_without_mesh_dir(tmp_path):
     world = CollisionWorld(mesh_dir=tmp_path / "absent")
     assert not world.in_collision(np.zeros(4)).colliding

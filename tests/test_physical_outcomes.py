@@ -64,6 +64,7 @@ def _obstacle(spec, name):
     return next(o for o in spec["obstacles"] if o["name"] == name)
 
 
+@pytest.mark.slow
 def test_the_one_cube_task_succeeds_as_planned(tmp_path):
     figures = _run(tmp_path)
     assert figures["status"] == "ok"
@@ -72,6 +73,7 @@ def test_the_one_cube_task_succeeds_as_planned(tmp_path):
     assert cube["position_error_mm"] < 1.0 and cube["yaw_error_deg"] < 1.0
 
 
+@pytest.mark.slow
 def test_a_cube_picked_8_mm_off_centre_is_placed_off_target(tmp_path):
     """The cube stands 8 mm further out along the arm than the plan thinks: the fingers,
     closing across it, cannot centre it in that direction."""
@@ -90,6 +92,7 @@ def test_a_cube_picked_8_mm_off_centre_is_placed_off_target(tmp_path):
     assert any("cube_position_error_mm" in why for why in figures["out_of_tolerance"])
 
 
+@pytest.mark.slow
 def test_a_cube_let_go_30_mm_above_its_holder_falls(tmp_path):
     """Holder C stands 30 mm lower than the plan thinks: the gripper opens with the cube
     30 mm above it."""

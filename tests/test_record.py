@@ -298,6 +298,7 @@ def test_a_signal_while_planning_ends_the_run_interrupted(sig, tiny, tmp_path):
     assert signal.Signals(sig).name in report["faults"][0]
 
 
+@pytest.mark.slow
 def test_sigkill_at_10_instants_leaves_a_prefix_of_the_record(tiny, tmp_path):
     """SIGKILL at 10 instants of the motion: report.json says ``running`` (a reader
     can tell the run is incomplete), and executed.csv holds whole rows, each the same as

@@ -42,6 +42,7 @@ def _changed(first: np.ndarray, second: np.ndarray) -> float:
     return float(np.any(first[VIEWPORT] != second[VIEWPORT], axis=-1).mean())
 
 
+@pytest.mark.slow
 def test_replay_is_written_beside_the_report_and_small(shipped_runs):
     for name, (code, out, _) in shipped_runs.items():
         page = out / "replay.html"
@@ -51,6 +52,7 @@ def test_replay_is_written_beside_the_report_and_small(shipped_runs):
         assert page.stat().st_size <= 10_000_000, name
 
 
+@pytest.mark.slow
 def test_replay_plays_in_headless_chromium_from_the_file_alone(shipped_runs, chromium):
     page = shipped_runs["pick_and_place"][1] / "replay.html"
     browser = Browser()
@@ -87,6 +89,7 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("what", ["plan", "run"])
 def test_bob_view_serves_on_localhost_and_stops_on_ctrl_c(shipped_runs, what):
     import signal

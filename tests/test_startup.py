@@ -64,3 +64,22 @@ def test_a_broken_task_file_is_reported_before_the_heavy_libraries_load(tmp_path
         "assert code == 2, code\n")
     assert loaded == [], err
     assert err.count("\n") == 1 and err.startswith(f"bob: error: {task}") and says in err, err
+
+
+def test_a_lazy_name_that_is_also_its_modules_stays_the_function():
+    code = ("import bob_opt.planning.astar\n"
+            "from bob_opt.planning import astar\n"
+            "assert callable(astar) and astar.__module__ == 'bob_opt.planning.astar', astar\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+
+
+def test_every_packages_public_names_resolve_and_are_listed():
+    import importlib
+
+    for package in ("bob_opt", "bob_opt.control", "bob_opt.ik", "bob_opt.kinematics",
+                    "bob_opt.planning", "bob_opt.scene", "bob_opt.timing", "bob_opt.verify"):
+        module = importlib.import_module(package)
+        for name in module.__all__:
+            assert getattr(module, name) is not None, (package, name)
+            assert name in dir(module), (package, name)

@@ -184,6 +184,7 @@ def standalone():
     emu.close()
 
 
+@pytest.mark.slow
 def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalone, monkeypatch):
     """``bob run --port`` interrupted by SIGINT to its process group (what Ctrl-C in a
     terminal sends) at 20 instants, from the port's opening to the end of the motion:

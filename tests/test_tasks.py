@@ -29,8 +29,8 @@ def _verified(path, timing=None):
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_task_plans_and_verifies(name):
-    verified = _verified(TASKS / f"{name}.toml")
+def test_shipped_task_plans_and_verifies(name, shipped):
+    verified = shipped.verified(name)
     plan = verified.plan
     assert plan.phases and len(verified.timed.trajectories) == len(plan.phases)
     for check in verified.checks:
@@ -50,11 +50,13 @@ def test_pick_and_place_with_the_offset_gripper(tmp_path):
     assert all(ph.world.tool.name == "offset" for ph in plan.phases)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("timing", RUN_TIMINGS)
-def test_every_timing_method_plans_pick_and_place(timing):
-    assert all(c.ok for c in _verified(TASKS / "pick_and_place.toml", timing).checks)
+def test_every_timing_method_plans_pick_and_place(timing, shipped):
+    assert all(c.ok for c in shipped.verified("pick_and_place", timing).checks)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_task_runs_on_the_emulator(name, shipped_runs):
     code, out_dir, stdout = shipped_runs[name]
@@ -80,6 +82,7 @@ def test_shipped_task_runs_on_the_emulator(name, shipped_runs):
         assert "executed_wire_contact" not in figures
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_csvs_have_one_row_per_time(name, shipped_runs):
     _, out_dir, _ = shipped_runs[name]
@@ -111,6 +114,7 @@ def _run(path, out_dir):
                           text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_a_run_is_byte_identical_idle_and_under_load(tmp_path):
     from utils import cpu_load
 
@@ -129,6 +133,7 @@ def test_a_run_is_byte_identical_idle_and_under_load(tmp_path):
     assert reports[0] == reports[1]
 
 
+@pytest.mark.slow
 def test_a_drawing_out_of_its_tolerance_says_so(tmp_path):
     text = (TASKS / "drawing.toml").read_text()
     text = text.replace("hover_height = 0.03", "hover_height = 0.03\ntolerance_mm = 0.05")

@@ -54,6 +54,7 @@ def test_quintic_properties(vias):
             assert np.abs(after - before).max(initial=0.0) <= 1e-8 * size, (method, order)
 
 
+@pytest.mark.slow
 @property_settings
 @given(vias=via_arrays(8))
 def test_limited_methods_hold_limits_at_1ms(vias):
@@ -204,6 +205,7 @@ def test_unknown_method():
         time_path(via_set("reach_2"), "bang-bang")
 
 
+@pytest.mark.slow
 def test_toppra_jerk_is_jerk_limited_and_shorter_than_ruckig_on_dense_paths():
     from bob_opt.timing.jerk_filter import averaged, box_filtered, jerk_filter
 

@@ -76,16 +76,20 @@ def regressions(current: dict, baseline: dict, tol: float = TOLERANCE) -> list[s
 LIMIT_AWARE = ("quintic-scaled", "toppra", "toppra-jerk", "topp3", "ruckig")
 
 
-def compute_task_golden() -> dict:
-    """{task: {method: figures}} for the shipped tasks."""
+def compute_task_golden(plans: dict | None = None) -> dict:
+    """{task: {method: figures}} for the shipped tasks (planned here, or given as
+    ``plans``: {task: Plan})."""
     from bob_opt.bench.task_timing import METHODS as TASK_METHODS
     from bob_opt.bench.task_timing import SHIPPED, evaluate, plan_scene
 
     out: dict = {}
     for name in SHIPPED:
-        _, phases, why = plan_scene(("shipped", name))
-        if phases is None:
-            raise RuntimeError(f"shipped task {name} does not plan: {why}")
+        if plans is not None and name in plans:
+            phases = plans[name].phases
+        else:
+            _, phases, why = plan_scene(("shipped", name))
+            if phases is None:
+                raise RuntimeError(f"shipped task {name} does not plan: {why}")
         out[name] = {}
         for method in TASK_METHODS:
             r = evaluate(phases, method)

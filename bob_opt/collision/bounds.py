@@ -47,79 +47,72 @@ def _tree(s: SphereSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 _TREES: dict[tuple[bytes, bytes], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
-@njit(cache=True)
-def _build_tree(centres, radii):
+def _build_tree(centres: np.ndarray, radii: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The tree of :func:`_tree`, a level at a time: each level splits every range of
+    the sphere order in two at its median along its longest extent (a stable sort, so
+    ties keep their order), then the nodes are enclosed from the deepest level up.
+    (Plain numpy: a compiled builder cost seconds of compilation on a first run.)"""
     n = len(radii)
     m = max(2 * n - 1, 0)
-    node_c = np.zeros((m, 3))
-    node_r = np.zeros(m)
+    node_c, node_r = np.zeros((m, 3)), np.zeros(m)
     kids = np.full((m, 2), -1, dtype=np.int64)
+    if n == 0:
+        return node_c, node_r, kids
     order = np.arange(n)
-    # depth first from a stack of (first, end, parent, side): left is popped before
-    # right, so that node numbers are those of the recursion "node, left tree, right tree"
-    first = np.empty(m + 1, dtype=np.int64)
-    end = np.empty(m + 1, dtype=np.int64)
-    parent = np.empty(m + 1, dtype=np.int64)
-    side = np.empty(m + 1, dtype=np.int64)
-    top = 0
-    first[0], end[0], parent[0], side[0] = 0, n, -1, 0
-    count = 0
-    while top >= 0 and n > 0:
-        lo, hi, up, sd = first[top], end[top], parent[top], side[top]
-        top -= 1
-        k = count
-        count += 1
-        if up >= 0:
-            kids[up, sd] = k
-        if hi - lo == 1:
-            node_c[k] = centres[order[lo]]
-            node_r[k] = radii[order[lo]]
+    # the level's nodes: their ranges [lo, hi) of ``order`` and their depth-first
+    # numbers (a subtree over s spheres has 2 s - 1 nodes: a right child's number is
+    # its parent's + 2 x the left child's spheres)
+    lo, hi, ids = np.array([0]), np.array([n]), np.array([0])
+    levels = []
+    while len(lo):
+        levels.append((lo, hi, ids))
+        split = hi - lo > 1
+        lo, hi, ids = lo[split], hi[split], ids[split]
+        if not len(lo):
+            break
+        size = hi - lo
+        seg = np.repeat(np.arange(len(lo)), size)
+        pos = np.concatenate([np.arange(a, b) for a, b in zip(lo, hi)])
+        pts = centres[order[pos]]
+        extent = (np.maximum.reduceat(pts, np.cumsum(size) - size, axis=0)
+                  - np.minimum.reduceat(pts, np.cumsum(size) - size, axis=0))
+        axis = np.argmax(extent, axis=1)
+        key = pts[np.arange(len(pos)), axis[seg]]
+        order[pos] = order[pos][np.lexsort((key, seg))]
+        mid = lo + size // 2
+        left, right = ids + 1, ids + 2 * (mid - lo)
+        kids[ids, 0], kids[ids, 1] = left, right
+        lo, hi, ids = np.concatenate([lo, mid]), np.concatenate([mid, hi]), \
+            np.concatenate([left, right])
+    for lo, hi, ids in reversed(levels):  # children sit one level deeper: enclose upwards
+        leaf = hi - lo == 1
+        node_c[ids[leaf]] = centres[order[lo[leaf]]]
+        node_r[ids[leaf]] = radii[order[lo[leaf]]]
+        k = ids[~leaf]
+        if not len(k):
             continue
-        axis, widest = 0, -1.0
-        for a in range(3):
-            low, high = np.inf, -np.inf
-            for i in range(lo, hi):
-                v = centres[order[i], a]
-                low, high = min(low, v), max(high, v)
-            if high - low > widest:
-                axis, widest = a, high - low
-        part = order[lo:hi].copy()
-        keys = np.empty(hi - lo)
-        for i in range(hi - lo):
-            keys[i] = centres[part[i], axis]
-        order[lo:hi] = part[np.argsort(keys, kind="mergesort")]
-        mid = lo + (hi - lo) // 2
-        top += 1
-        first[top], end[top], parent[top], side[top] = mid, hi, k, 1
-        top += 1
-        first[top], end[top], parent[top], side[top] = lo, mid, k, 0
-    for k in range(m - 1, -1, -1):  # children come after their parent: enclose upwards
         a, b = kids[k, 0], kids[k, 1]
-        if a < 0:
-            continue
         c1, r1, c2, r2 = node_c[a], node_r[a], node_c[b], node_r[b]
-        dx, dy, dz = c2[0] - c1[0], c2[1] - c1[1], c2[2] - c1[2]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if d + r2 <= r1:
-            node_c[k], node_r[k] = c1, r1
-        elif d + r1 <= r2:
-            node_c[k], node_r[k] = c2, r2
-        else:
+        dx, dy, dz = c2[:, 0] - c1[:, 0], c2[:, 1] - c1[:, 1], c2[:, 2] - c1[:, 2]
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        with np.errstate(divide="ignore", invalid="ignore"):
             r = (d + r1 + r2) / 2
-            f = (r - r1) / d
-            node_c[k, 0], node_c[k, 1], node_c[k, 2] = c1[0] + dx * f, c1[1] + dy * f, c1[2] + dz * f
-            node_r[k] = r * (1 + 1e-12) + 1e-12
+            c = c1 + (c2 - c1) * ((r - r1) / d)[:, None]
+        first, second = d + r2 <= r1, (d + r1 <= r2) & ~(d + r2 <= r1)
+        node_c[k] = np.where(first[:, None], c1, np.where(second[:, None], c2, c))
+        node_r[k] = np.where(first, r1, np.where(second, r2, r * (1 + 1e-12) + 1e-12))
     return node_c, node_r, kids
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _moved(T, c):
     return (T[0, 0] * c[0] + T[0, 1] * c[1] + T[0, 2] * c[2] + T[0, 3],
             T[1, 0] * c[0] + T[1, 1] * c[1] + T[1, 2] * c[2] + T[1, 3],
             T[2, 0] * c[0] + T[2, 1] * c[1] + T[2, 2] * c[2] + T[2, 3])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _box(x, y, z, R, t, h):
     """Signed distance of point (x, y, z) to the box (axes = columns of R, centre t,
     half extents h)."""
@@ -131,13 +124,13 @@ def _box(x, y, z, R, t, h):
     return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _node_box(Tb, node_c, node_r, node, R, t, h):
     x, y, z = _moved(Tb, node_c[node])
     return _box(x, y, z, R, t, h) - node_r[node]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _node_node(Ta, Tb, node_c, node_r, na, nb):
     xa, ya, za = _moved(Ta, node_c[na])
     xb, yb, zb = _moved(Tb, node_c[nb])

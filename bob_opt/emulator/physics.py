@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from bob_opt.collision import geometry
+from bob_opt.collision.dimensions import LOOP_RADIUS, LOOP_WIRE
 from bob_opt.model import mjcf
 from bob_opt.model.arm_model import ArmModel
 
@@ -222,10 +222,10 @@ class ArmPhysics:
         v = self._wire_points - body.xpos
         h = v @ n
         rho = np.sqrt(np.maximum(np.einsum("ij,ij->i", v, v) - h * h, 0.0))
-        gap = np.sqrt((rho - geometry.LOOP_RADIUS) ** 2 + h * h) - geometry.LOOP_WIRE - self._wire_radius
+        gap = np.sqrt((rho - LOOP_RADIUS) ** 2 + h * h) - LOOP_WIRE - self._wire_radius
         side = h >= 0.0
         if self._wire_side is not None:  # the ring's plane swept over these points
-            self.wire_threaded |= (side != self._wire_side) & (rho < geometry.LOOP_RADIUS - geometry.LOOP_WIRE)
+            self.wire_threaded |= (side != self._wire_side) & (rho < LOOP_RADIUS - LOOP_WIRE)
         self._wire_side = side
         return float(gap.min())
 

@@ -220,7 +220,9 @@ def _placed(q, consts, joints, stage_of, tail, out):
     stages = np.zeros((n_steps + 1, 4, 4))
     tmp = np.empty((4, 4))
     for i in range(q.shape[0]):
-        stages[0] = np.eye(4)
+        for r in range(4):  # (element by element, like the rest: array expressions and
+            for c in range(4):  # views here cost seconds of compilation on a first run)
+                stages[0, r, c] = 1.0 if r == c else 0.0
         for s in range(n_steps):
             # stages[s + 1] = stages[s] @ consts[s] @ Rz(q[joint])
             for r in range(4):
@@ -237,10 +239,10 @@ def _placed(q, consts, joints, stage_of, tail, out):
                 stages[s + 1, r, 2] = tmp[r, 2]
                 stages[s + 1, r, 3] = tmp[r, 3]
         for b in range(stage_of.shape[0]):
-            S = stages[stage_of[b]]
+            sb = stage_of[b]
             for r in range(4):
                 for c in range(4):
                     acc = 0.0
                     for k in range(4):
-                        acc += S[r, k] * tail[b, k, c]
+                        acc += stages[sb, r, k] * tail[b, k, c]
                     out[i, b, r, c] = acc

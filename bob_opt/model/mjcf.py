@@ -22,14 +22,14 @@
 
 from __future__ import annotations
 
+import json
 import math
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from bob_opt._cache import cached_text, source_digest
 from bob_opt._geometry import quaternion_wxyz
-from bob_opt.collision import geometry
-from bob_opt.kinematics.forward import frames
 from bob_opt.model.arm_model import ArmModel
 
 #: MuJoCo's step [s]; the emulator's 1 ms step is this many of them.
@@ -87,6 +87,8 @@ def _geom_xml(prim, origin, cls: str, name: str) -> list[str]:
 
 
 def _prims(mesh) -> list[tuple]:
+    from bob_opt.collision import geometry
+
     return [tuple(p)[:6] for p in geometry.primitives(mesh)]
 
 
@@ -100,7 +102,23 @@ def build_mjcf(model: ArmModel, scene: dict | None = None, payload=None) -> str:
     """The MJCF XML of the arm with ``scene`` (a :meth:`bob_opt.scene.scene.Scene.spec`);
     without one, the standard tool over the bare table. ``payload``: (mass [kg], position
     [m] in the tip frame) of a held object fixed to the tip, for inverse dynamics (a
-    25 mm cube's inertia)."""
+    25 mm cube's inertia).
+
+    Generated once per model, scene, payload and program version, then read from the
+    cache (:mod:`bob_opt._cache`): the emulated arm starts without loading the mesh code."""
+    def plain(value):
+        return np.asarray(value).tolist()
+
+    key = json.dumps({"model": repr(model), "scene": scene, "payload": payload,
+                      "code": source_digest("model", "collision", "kinematics")},
+                     sort_keys=True, default=plain)
+    return cached_text("mjcf", key, lambda: _generate(model, scene, payload))
+
+
+def _generate(model: ArmModel, scene: dict | None, payload) -> str:
+    from bob_opt.collision import geometry
+    from bob_opt.kinematics.forward import frames
+
     scene = scene or {"tool": "standard", "obstacles": [{"name": "table", "pose": np.eye(4).tolist(),
                       "primitives": _prims(geometry.table())}], "objects": []}
     tool = model.tool(scene["tool"])

@@ -67,10 +67,10 @@ def _h_py(dx: float, dy: float, dz: float) -> float:
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-_h = njit(cache=True, inline="always")(_h_py)
+_h = njit(cache=True)(_h_py)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _before(f, g, c, i, j):
     """Heap order: smaller f, then larger g (deeper), then smaller cell."""
     if f[i] != f[j]:
