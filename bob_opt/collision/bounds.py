@@ -106,34 +106,36 @@ def _build_tree(centres: np.ndarray, radii: np.ndarray
 
 
 @njit(cache=True)
-def _moved(T, c):
-    return (T[0, 0] * c[0] + T[0, 1] * c[1] + T[0, 2] * c[2] + T[0, 3],
-            T[1, 0] * c[0] + T[1, 1] * c[1] + T[1, 2] * c[2] + T[1, 3],
-            T[2, 0] * c[0] + T[2, 1] * c[1] + T[2, 2] * c[2] + T[2, 3])
+def _moved(T, i, b, c, n):
+    """Point ``c[n]`` moved by transform ``T[i, b]``."""
+    return (T[i, b, 0, 0] * c[n, 0] + T[i, b, 0, 1] * c[n, 1] + T[i, b, 0, 2] * c[n, 2] + T[i, b, 0, 3],
+            T[i, b, 1, 0] * c[n, 0] + T[i, b, 1, 1] * c[n, 1] + T[i, b, 1, 2] * c[n, 2] + T[i, b, 1, 3],
+            T[i, b, 2, 0] * c[n, 0] + T[i, b, 2, 1] * c[n, 1] + T[i, b, 2, 2] * c[n, 2] + T[i, b, 2, 3])
 
 
 @njit(cache=True)
-def _box(x, y, z, R, t, h):
-    """Signed distance of point (x, y, z) to the box (axes = columns of R, centre t,
-    half extents h)."""
-    dx, dy, dz = x - t[0], y - t[1], z - t[2]
-    qx = abs(dx * R[0, 0] + dy * R[1, 0] + dz * R[2, 0]) - h[0]
-    qy = abs(dx * R[0, 1] + dy * R[1, 1] + dz * R[2, 1]) - h[1]
-    qz = abs(dx * R[0, 2] + dy * R[1, 2] + dz * R[2, 2]) - h[2]
+def _box(x, y, z, box_R, box_t, box_h, o):
+    """Signed distance of point (x, y, z) to box ``o`` (axes = columns of its R, centre
+    t, half extents h). The kernels index whole arrays instead of taking views of them:
+    views cost seconds of compilation on a first run, and nothing once compiled."""
+    dx, dy, dz = x - box_t[o, 0], y - box_t[o, 1], z - box_t[o, 2]
+    qx = abs(dx * box_R[o, 0, 0] + dy * box_R[o, 1, 0] + dz * box_R[o, 2, 0]) - box_h[o, 0]
+    qy = abs(dx * box_R[o, 0, 1] + dy * box_R[o, 1, 1] + dz * box_R[o, 2, 1]) - box_h[o, 1]
+    qz = abs(dx * box_R[o, 0, 2] + dy * box_R[o, 1, 2] + dz * box_R[o, 2, 2]) - box_h[o, 2]
     ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
     return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
 
 
 @njit(cache=True)
-def _node_box(Tb, node_c, node_r, node, R, t, h):
-    x, y, z = _moved(Tb, node_c[node])
-    return _box(x, y, z, R, t, h) - node_r[node]
+def _node_box(T, i, b, node_c, node_r, node, box_R, box_t, box_h, o):
+    x, y, z = _moved(T, i, b, node_c, node)
+    return _box(x, y, z, box_R, box_t, box_h, o) - node_r[node]
 
 
 @njit(cache=True)
-def _node_node(Ta, Tb, node_c, node_r, na, nb):
-    xa, ya, za = _moved(Ta, node_c[na])
-    xb, yb, zb = _moved(Tb, node_c[nb])
+def _node_node(T, i, a, b, node_c, node_r, na, nb):
+    xa, ya, za = _moved(T, i, a, node_c, na)
+    xb, yb, zb = _moved(T, i, b, node_c, nb)
     return math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[na] - node_r[nb]
 
 
@@ -149,11 +151,10 @@ def _pair_bounds(T, root, node_c, node_r, node_kids, box_R, box_t, box_h, rs, rr
     for i in range(n):
         for k in range(rs.shape[0]):
             b, o = rs[k, 0], rs[k, 1]
-            Tb, R, t, h = T[i, b], box_R[o], box_t[o], box_h[o]
             best = np.inf
             top = 0
             stack[0] = root[b]
-            dist[0] = _node_box(Tb, node_c, node_r, root[b], R, t, h)
+            dist[0] = _node_box(T, i, b, node_c, node_r, root[b], box_R, box_t, box_h, o)
             while top >= 0:
                 node, d = stack[top], dist[top]
                 top -= 1
@@ -163,8 +164,8 @@ def _pair_bounds(T, root, node_c, node_r, node_kids, box_R, box_t, box_h, rs, rr
                     best = d
                     continue
                 c0, c1 = node_kids[node, 0], node_kids[node, 1]
-                d0 = _node_box(Tb, node_c, node_r, c0, R, t, h)
-                d1 = _node_box(Tb, node_c, node_r, c1, R, t, h)
+                d0 = _node_box(T, i, b, node_c, node_r, c0, box_R, box_t, box_h, o)
+                d1 = _node_box(T, i, b, node_c, node_r, c1, box_R, box_t, box_h, o)
                 if d0 > d1:
                     c0, c1, d0, d1 = c1, c0, d1, d0
                 if d1 < best:
@@ -176,11 +177,10 @@ def _pair_bounds(T, root, node_c, node_r, node_kids, box_R, box_t, box_h, rs, rr
             out_rs[i, k] = best
         for k in range(rr.shape[0]):
             a, b = rr[k, 0], rr[k, 1]
-            Ta, Tb = T[i, a], T[i, b]
             best = np.inf
             top = 0
             stack[0], stack_b[0] = root[a], root[b]
-            dist[0] = _node_node(Ta, Tb, node_c, node_r, root[a], root[b])
+            dist[0] = _node_node(T, i, a, b, node_c, node_r, root[a], root[b])
             while top >= 0:
                 na, nb_, d = stack[top], stack_b[top], dist[top]
                 top -= 1
@@ -194,8 +194,8 @@ def _pair_bounds(T, root, node_c, node_r, node_kids, box_R, box_t, box_h, rs, rr
                     a0, a1, b0, b1 = node_kids[na, 0], node_kids[na, 1], nb_, nb_
                 else:
                     a0, a1, b0, b1 = na, na, node_kids[nb_, 0], node_kids[nb_, 1]
-                d0 = _node_node(Ta, Tb, node_c, node_r, a0, b0)
-                d1 = _node_node(Ta, Tb, node_c, node_r, a1, b1)
+                d0 = _node_node(T, i, a, b, node_c, node_r, a0, b0)
+                d1 = _node_node(T, i, a, b, node_c, node_r, a1, b1)
                 if d0 > d1:
                     a0, a1, b0, b1, d0, d1 = a1, a0, b1, b0, d1, d0
                 if d1 < best:
