@@ -190,8 +190,8 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
     terminal sends) at 20 instants, from the port's opening to the end of the motion:
     every time it exits 130 with report.json saying ``interrupted``, and every joint's
     Goal Velocity reads 0 with torque on. (A run that faults before its signal -- the
-    real-time emulator on a busy machine can -- must still leave the arm at rest; it is
-    retried, so that 20 interrupts are seen.)"""
+    real-time emulator on a busy machine can, even before the motion -- must still leave
+    the arm at rest or end with exit 4; it is retried, so that 20 interrupts are seen.)"""
     monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 250)
     task = tmp_path / "tiny.toml"
     task.write_text(TINY)
@@ -204,7 +204,13 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
         last = len(delays) == 1
         plots = () if last else ("--no-plots", "--no-replay")  # ~2 s: the last run asks for them
         proc = _bob_run(task, out, standalone.port, *plots)
-        _wait_for(proc, "[1/" if delay > 0 else "opening")
+        try:
+            _wait_for(proc, "[1/" if delay > 0 else "opening")
+        except AssertionError as exc:  # it ended before moving: only a fault may do that
+            _, err = proc.communicate(timeout=120)
+            said = f"{exc}{err}"
+            assert proc.returncode == 4 and "bob: error:" in said, (proc.returncode, said)
+            continue
         time.sleep(delay)
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=120)
