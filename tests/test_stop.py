@@ -191,13 +191,14 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
     every time it exits 130 with report.json saying ``interrupted``, and every joint's
     Goal Velocity reads 0 with torque on. (A run that faults before its signal -- the
     real-time emulator on a busy machine can, even before the motion -- must still leave
-    the arm at rest or end with exit 4; it is retried, so that 20 interrupts are seen.)"""
+    the arm at rest or end with exit 4; it is retried, so that 20 interrupts are seen: up
+    to 60 runs, as beside another test worker a third or more of the runs fault.)"""
     monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 250)
     task = tmp_path / "tiny.toml"
     task.write_text(TINY)
     delays = list(np.linspace(0.0, 1.6, 20))
-    seen, runs = [], 0
-    while delays and runs < 30:
+    seen, faults, runs = [], [], 0
+    while delays and runs < 60:
         runs += 1
         delay = delays[0]
         out = tmp_path / f"run{runs}"
@@ -210,6 +211,7 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
             _, err = proc.communicate(timeout=120)
             said = f"{exc}{err}"
             assert proc.returncode == 4 and "bob: error:" in said, (proc.returncode, said)
+            faults.append(said.strip().splitlines()[-1])
             continue
         time.sleep(delay)
         os.killpg(proc.pid, signal.SIGINT)
@@ -219,6 +221,7 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
         assert torque == [1, 1, 1, 1, 1], (delay, err)
         report = json.loads((out / "report.json").read_text())
         if report["status"] == "fault":
+            faults.append(report["faults"][0])
             continue  # not interrupted: a fault came first; the arm is still at rest
         assert proc.returncode == 130, (delay, err)
         assert report["status"] == "interrupted" and report["faults"], report
@@ -228,7 +231,7 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
             assert not (out / "tracking.png").exists()
         seen.append(delay)
         delays.pop(0)
-    assert len(seen) == 20, f"only {len(seen)} interrupts in {runs} runs"
+    assert len(seen) == 20, f"only {len(seen)} interrupts in {runs} runs; faults: {faults}"
 
 
 def test_a_lost_port_is_exit_4_one_line_and_a_report(tmp_path):
