@@ -44,35 +44,7 @@ logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 __version__ = "0.1.0"
 
-#: The public names, by the module that defines them (loaded on first use).
-__getattr__, __dir__, _lazy = attach(__name__, {
-    "ArmModel": "bob_opt.model.arm_model",
-    "Tool": "bob_opt.model.arm_model",
-    "default_model": "bob_opt.model.arm_model",
-    "load_arm_model": "bob_opt.model.arm_model",
-    "forward_kinematics": "bob_opt.kinematics.forward",
-    "frames": "bob_opt.kinematics.forward",
-    "tool_pitch": "bob_opt.kinematics.forward",
-    "inverse_kinematics": "bob_opt.ik.closed_form",
-    "solve_closed_form": "bob_opt.ik.closed_form",
-    "IKResult": "bob_opt.ik.nlp",
-    "solve_ik": "bob_opt.ik.nlp",
-    "Scene": "bob_opt.scene.scene",
-    "Move": "bob_opt.planning.steps",
-    "Line": "bob_opt.planning.steps",
-    "Path": "bob_opt.planning.steps",
-    "Arc": "bob_opt.planning.steps",
-    "Gripper": "bob_opt.planning.steps",
-    "Pick": "bob_opt.planning.steps",
-    "Place": "bob_opt.planning.steps",
-    "plan": "bob_opt.planning.plan",
-    "Plan": "bob_opt.planning.plan",
-    "TimedPlan": "bob_opt.timing.plan",
-    "VerifiedPlan": "bob_opt.verify.plan",
-    "Run": "bob_opt.control.run",
-    "load_task": "bob_opt.tasks.task",
-    "Task": "bob_opt.tasks.task",
-    "EmulatorConfig": "bob_opt.emulator.config",
-})
+#: The public names: those imported for type checkers above, each loaded on first use.
+__getattr__, __dir__, _names = attach(__name__)
 
-__all__ = sorted([*_lazy, "BobError", "PlanningError", "UnreachableError"])
+__all__ = sorted([*_names, "BobError", "PlanningError", "UnreachableError"])

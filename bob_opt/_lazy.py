@@ -1,24 +1,31 @@
 """Lazy public names for a package (PEP 562), so that importing it loads nothing heavy.
 
-    __getattr__, __dir__, __all__ = attach(__name__, {"Trajectory": "bob_opt.timing.trajectory"})
+    if TYPE_CHECKING:
+        from bob_opt.timing.trajectory import Trajectory, TrajectorySample
 
-A name is imported from its module the first time it is read, then kept in the
-package's namespace. ``dir(package)`` lists every public name before any is loaded.
-Type checkers see the same names through the package's ``if TYPE_CHECKING:`` imports.
+    __getattr__, __dir__, __all__ = attach(__name__)
+
+The package's ``if TYPE_CHECKING:`` imports are the one list of its lazy names: type
+checkers read them as imports, and :func:`attach` reads them (from the package's
+source) as the names to load. A name is imported from its module the first time it is
+read, then kept in the package's namespace. ``dir(package)`` lists every public name
+before any is loaded.
 """
 
 from __future__ import annotations
 
+import ast
 import importlib
 import sys
 import types
-from typing import Any, Callable, Mapping
+from pathlib import Path
+from typing import Any, Callable
 
 
-def attach(package: str, names: Mapping[str, str]
-           ) -> tuple[Callable[[str], Any], Callable[[], list[str]], list[str]]:
-    """``(__getattr__, __dir__, __all__)`` for ``package``, whose public ``names`` are
-    each defined in the module named by its value."""
+def attach(package: str) -> tuple[Callable[[str], Any], Callable[[], list[str]], list[str]]:
+    """``(__getattr__, __dir__, __all__)`` for ``package``: its public names are those
+    its ``if TYPE_CHECKING:`` block imports, each from the module it names there."""
+    names = _type_checking_imports(sys.modules[package].__file__)
 
     def __getattr__(name: str) -> Any:
         module = names.get(name)
@@ -38,6 +45,22 @@ def attach(package: str, names: Mapping[str, str]
     if shadowed:
         sys.modules[package].__class__ = _keeping(shadowed)
     return __getattr__, __dir__, sorted(names)
+
+
+def _type_checking_imports(path: str) -> dict[str, str]:
+    """{name: module} of the ``from MODULE import NAME`` lines in the top-level
+    ``if TYPE_CHECKING:`` blocks of the source at ``path``."""
+    tree = ast.parse(Path(path).read_text(encoding="utf-8"))
+    names: dict[str, str] = {}
+    for node in tree.body:
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) \
+                and node.test.id == "TYPE_CHECKING":
+            for stmt in node.body:
+                if isinstance(stmt, ast.ImportFrom) and stmt.module and not stmt.level:
+                    names.update({a.asname or a.name: stmt.module for a in stmt.names})
+    if not names:
+        raise ImportError(f"{path}: no 'if TYPE_CHECKING:' imports to take lazy names from")
+    return names
 
 
 def _keeping(shadowed: set[str]) -> type:

@@ -17,6 +17,7 @@ Files are binary STL in metres:
 
 from __future__ import annotations
 
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -89,12 +90,12 @@ def load_mesh(path: str | Path) -> trimesh.Trimesh:
     changes); every call returns a copy, which the caller may change."""
     path = Path(path)
     try:
-        stat = path.stat()
+        found = path.stat()
     except OSError:
-        stat = None
-    if stat is None or not path.is_file():
+        found = None
+    if found is None or not stat.S_ISREG(found.st_mode):
         raise InputError("mesh", "file not found", str(path))
-    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    key = (str(path.resolve()), found.st_mtime_ns, found.st_size)
     mesh = _LOADED.get(key)
     if mesh is None:
         mesh = _LOADED[key] = _read_mesh(path)

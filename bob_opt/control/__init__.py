@@ -9,9 +9,5 @@ from bob_opt._lazy import attach
 if TYPE_CHECKING:
     from bob_opt.control.executor import ExecutionRecord, ExecutorConfig, PIDGains, execute
 
-__getattr__, __dir__, __all__ = attach(__name__, {
-    "ExecutionRecord": "bob_opt.control.executor",
-    "ExecutorConfig": "bob_opt.control.executor",
-    "PIDGains": "bob_opt.control.executor",
-    "execute": "bob_opt.control.executor",
-})
+#: The public names: those imported for type checkers above, each loaded on first use.
+__getattr__, __dir__, __all__ = attach(__name__)

@@ -10,11 +10,5 @@ if TYPE_CHECKING:
     from bob_opt.kinematics.forward import Frames, forward_kinematics, frames, tool_pitch
     from bob_opt.kinematics.planar import PlanarArm, planar_arm
 
-__getattr__, __dir__, __all__ = attach(__name__, {
-    "Frames": "bob_opt.kinematics.forward",
-    "forward_kinematics": "bob_opt.kinematics.forward",
-    "frames": "bob_opt.kinematics.forward",
-    "tool_pitch": "bob_opt.kinematics.forward",
-    "PlanarArm": "bob_opt.kinematics.planar",
-    "planar_arm": "bob_opt.kinematics.planar",
-})
+#: The public names: those imported for type checkers above, each loaded on first use.
+__getattr__, __dir__, __all__ = attach(__name__)

@@ -9,8 +9,5 @@ from bob_opt._lazy import attach
 if TYPE_CHECKING:
     from bob_opt.scene.library import Holder, pick_and_place_scene, pose
 
-__getattr__, __dir__, __all__ = attach(__name__, {
-    "Holder": "bob_opt.scene.library",
-    "pick_and_place_scene": "bob_opt.scene.library",
-    "pose": "bob_opt.scene.library",
-})
+#: The public names: those imported for type checkers above, each loaded on first use.
+__getattr__, __dir__, __all__ = attach(__name__)

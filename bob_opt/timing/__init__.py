@@ -20,17 +20,8 @@ if TYPE_CHECKING:
     from bob_opt.timing.quintic import quintic_spline
     from bob_opt.timing.trajectory import Trajectory, TrajectorySample
 
-__getattr__, __dir__, _lazy = attach(__name__, {
-    "ALLOCATIONS": "bob_opt.timing.heuristics",
-    "quintic_timing": "bob_opt.timing.heuristics",
-    "via_times": "bob_opt.timing.heuristics",
-    "JointLimits": "bob_opt.timing.limits",
-    "MotionMetrics": "bob_opt.timing.metrics",
-    "motion_metrics": "bob_opt.timing.metrics",
-    "quintic_spline": "bob_opt.timing.quintic",
-    "Trajectory": "bob_opt.timing.trajectory",
-    "TrajectorySample": "bob_opt.timing.trajectory",
-})
+#: The public names: those imported for type checkers above, each loaded on first use.
+__getattr__, __dir__, _names = attach(__name__)
 
 
 def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -> Trajectory:
@@ -80,4 +71,4 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None) -
                                f"{', '.join(METHODS)}")
 
 
-__all__ = sorted([*_lazy, "METHODS", "RUN_TIMINGS", "time_path"])
+__all__ = sorted([*_names, "METHODS", "RUN_TIMINGS", "time_path"])

@@ -10,7 +10,5 @@ from bob_opt._lazy import attach
 if TYPE_CHECKING:
     from bob_opt.verify.checks import Verification, verify_trajectory
 
-__getattr__, __dir__, __all__ = attach(__name__, {
-    "Verification": "bob_opt.verify.checks",
-    "verify_trajectory": "bob_opt.verify.checks",
-})
+#: The public names: those imported for type checkers above, each loaded on first use.
+__getattr__, __dir__, __all__ = attach(__name__)
