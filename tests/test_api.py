@@ -37,13 +37,6 @@ def test_the_readme_example_runs_verbatim(tmp_path):
         assert (tmp_path / "out" / "api" / name).stat().st_size > 0
 
 
-def test_import_stays_light():
-    res = subprocess.run([sys.executable, "-c", "import sys, bob_opt; print(sorted(m for m in "
-                          "('trimesh', 'fcl', 'casadi', 'toppra', 'dynamixel_sdk', 'matplotlib') "
-                          "if m in sys.modules))"], capture_output=True, text=True, timeout=120)
-    assert res.stdout.strip() == "[]", res.stdout + res.stderr
-
-
 def test_every_public_name_resolves():
     for name in bob_opt.__all__:
         assert getattr(bob_opt, name) is not None

@@ -12,3 +12,6 @@ if TYPE_CHECKING:
 
 #: The public names: those imported for type checkers above, each loaded on first use.
 __getattr__, __dir__, __all__ = attach(__name__)
+
+#: The closed form's two branches (light: a task file names one without loading IK).
+ELBOWS = ("up", "down")

@@ -32,10 +32,9 @@ import numpy as np
 
 from bob_opt._validate import finite_array
 from bob_opt.errors import InputError, UnreachableError
+from bob_opt.ik import ELBOWS
 from bob_opt.kinematics.planar import planar_arm
 from bob_opt.model.arm_model import ArmModel, Tool, default_model
-
-ELBOWS = ("up", "down")
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bob_opt.errors import UnreachableError
+from bob_opt.ik import ELBOWS
 from bob_opt.model.arm_model import ArmModel, default_model
 from bob_opt.tasks.schema import Table, load_toml
 
@@ -66,7 +67,7 @@ def parse_square_task(root: Table, model: ArmModel | None = None) -> SquareTask:
     """Read a ``kind = "square"`` task table."""
     model = model or default_model()
     tool = root.string("tool", "standard", choices=model.tool_names)
-    elbow = root.string("elbow", "up", choices=("up", "down"))  # ik.closed_form.ELBOWS
+    elbow = root.string("elbow", "up", choices=ELBOWS)
     squares = []
     for t in root.tables("squares", min_count=1):
         squares.append(
