@@ -251,21 +251,23 @@ def serve_realtime(arm: EmulatedArm, fd: int, conn=None, stop_after: float | Non
                 except OSError:
                     return
                 now = last_reply = clock() - t0
-            if arm.sim_time + step <= now:
-                if now - arm.sim_time > max_lag and not take_in(0.0):
-                    return  # away for a while: what arrived meanwhile counts first
-                while arm.sim_time + step <= now:
-                    if now - arm.sim_time < max_lag:
-                        if not pending:
-                            break  # keep watching the port
-                        if pending[0][0] - now < room:
-                            break  # no room before the next reply
-                    began = clock()
-                    arm.step_physics()
-                    took = clock() - began
-                    step_cost = 0.9 * step_cost + 0.1 * took if took < 4 * step_cost else step_cost
-                    room = 1.5 * step_cost + 5e-5
-                    now = clock() - t0
+            while arm.sim_time + step <= now:
+                if now - arm.sim_time < max_lag:
+                    if not pending:
+                        break  # keep watching the port
+                    if pending[0][0] - now < room:
+                        break  # no room before the next reply
+                elif not take_in(0.0):
+                    # away for a while (descheduled, or a long catch-up): what
+                    # arrived meanwhile counts first, before each step, so that
+                    # catching up never outruns the host's packets into a watchdog
+                    return
+                began = clock()
+                arm.step_physics()
+                took = clock() - began
+                step_cost = 0.9 * step_cost + 0.1 * took if took < 4 * step_cost else step_cost
+                room = 1.5 * step_cost + 5e-5
+                now = clock() - t0
             if arm.vanished:
                 log.info("emulator: the port vanishes at t = %.3f s", arm.sim_time)
                 return
