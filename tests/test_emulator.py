@@ -86,3 +86,23 @@ def test_realtime_emulator_stall_invents_no_faults():
         assert state["watchdog"][11] == 10  # armed, not tripped (255)
         assert state["v"][0] == pytest.approx(0.5, rel=0.2)
         bus.close()
+
+
+def test_realtime_emulator_too_slow_for_its_physics_still_answers():
+    """Each physics step made to cost 1.5 ms of wall time per 1 ms simulated, as on a
+    machine too busy for the emulator: its physics falls further and further behind,
+    but every read is still answered (from that older state), never left unanswered
+    until the physics catches up -- which it never would."""
+    with EmulatorProcess(EmulatorConfig(realtime=True)) as emu:
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003)).open()
+        bus.read_state()
+        emu.command("burden", 0.0015)
+        t0, t_sim0 = time.perf_counter(), emu.command("state")["t"]
+        for _ in range(60):
+            state = bus.read_state()  # raises BusError once replies stop for the hold window
+            assert not state.stale
+            time.sleep(0.01)
+        behind = (time.perf_counter() - t0) - (emu.command("state")["t"] - t_sim0)
+        emu.command("burden", 0.0)
+        bus.close()
+    assert behind > 0.1  # it did fall behind: the case is the one meant

@@ -33,12 +33,15 @@ from bob_opt.hardware.clock import DONE, RECORD, REPLY, SENT
 log = logging.getLogger(__name__)
 
 
-def _command(arm: EmulatedArm, conn, lateness: deque | None = None) -> bool:
+def _command(arm: EmulatedArm, conn, lateness: deque | None = None,
+             burden: list[float] | None = None) -> bool:
     """Answer one control command; False to stop serving.
 
-    Real time only (given ``lateness``, the replies' write time minus their due time):
-    ``("lateness",)`` gives its median, p95 and count; ``("stall", seconds)`` makes the
-    emulator sleep as if descheduled (for tests of what it does when it resumes)."""
+    Real time only (given ``lateness``, the replies' write time minus their due time, and
+    ``burden``, the extra wall time each physics step costs): ``("lateness",)`` gives its
+    median, p95 and count; ``("stall", seconds)`` makes the emulator sleep as if
+    descheduled, and ``("burden", seconds)`` makes every physics step that much slower, as
+    on a machine too busy to keep up (both for tests of what it does then)."""
     try:
         cmd = conn.recv()
     except (EOFError, OSError):
@@ -49,6 +52,10 @@ def _command(arm: EmulatedArm, conn, lateness: deque | None = None) -> bool:
     if lateness is not None and cmd[0] == "stall":
         conn.send(True)
         time.sleep(float(cmd[1]))
+        return True
+    if burden is not None and cmd[0] == "burden":
+        burden[0] = float(cmd[1])
+        conn.send(True)
         return True
     if lateness is not None and cmd[0] == "lateness":
         late = sorted(lateness) or [0.0]
@@ -214,6 +221,7 @@ def serve_realtime(arm: EmulatedArm, fd: int, conn=None, stop_after: float | Non
     room = 1.5 * step_cost + 5e-5  # time before a reply's due time that a step needs
     last_reply = -1.0
     lateness: deque[float] = deque(maxlen=20_000)  # reply write - when it was due [s]
+    burden = [0.0]  # extra wall time per physics step [s] (a test's busy machine)
 
     def take_in(timeout: float) -> bool:
         before = clock() - t0
@@ -251,19 +259,27 @@ def serve_realtime(arm: EmulatedArm, fd: int, conn=None, stop_after: float | Non
                 except OSError:
                     return
                 now = last_reply = clock() - t0
+            steps = 0
             while arm.sim_time + step <= now:
                 if now - arm.sim_time < max_lag:
                     if not pending:
                         break  # keep watching the port
                     if pending[0][0] - now < room:
                         break  # no room before the next reply
-                elif not take_in(0.0):
-                    # away for a while (descheduled, or a long catch-up): what
-                    # arrived meanwhile counts first, before each step, so that
-                    # catching up never outruns the host's packets into a watchdog
-                    return
+                else:
+                    # away for a while (descheduled, or a machine too busy to keep up):
+                    # what arrived meanwhile counts first, before each step, so that
+                    # catching up never outruns the host's packets into a watchdog,
+                    # and replies still go out on time, from a state that is behind
+                    if not take_in(0.0):
+                        return
+                    if (pending and pending[0][0] - now < spin) or steps == 20:
+                        break  # and the owner's commands are looked at every 20 steps
+                steps += 1
                 began = clock()
                 arm.step_physics()
+                while clock() - began < burden[0]:
+                    pass
                 took = clock() - began
                 step_cost = 0.9 * step_cost + 0.1 * took if took < 4 * step_cost else step_cost
                 room = 1.5 * step_cost + 5e-5
@@ -271,7 +287,7 @@ def serve_realtime(arm: EmulatedArm, fd: int, conn=None, stop_after: float | Non
             if arm.vanished:
                 log.info("emulator: the port vanishes at t = %.3f s", arm.sim_time)
                 return
-            if conn is not None and conn.poll() and not _command(arm, conn, lateness):
+            if conn is not None and conn.poll() and not _command(arm, conn, lateness, burden):
                 return
             if stop_after is not None and now > stop_after:
                 return
