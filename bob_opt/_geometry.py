@@ -12,10 +12,25 @@ def distance_to_polyline(points, line) -> np.ndarray:
     line = np.atleast_2d(np.asarray(line, dtype=float))
     if len(line) == 1:
         return np.linalg.norm(points - line[0], axis=1)
-    a, ab = line[:-1], np.diff(line, axis=0)
+    return distance_to_segments(points, *polyline_segments(line))
+
+
+def polyline_segments(line: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The segments of the polyline through ``line`` (m, d), m >= 2, for
+    :func:`distance_to_segments`: starts (m - 1, d), directions (m - 1, d) and their
+    squared lengths (m - 1,), at least 1e-18 (a slice of each is the segments of a
+    piece of the line)."""
+    ab = np.diff(line, axis=0)
+    return line[:-1], ab, np.maximum(np.einsum("md,md->m", ab, ab), 1e-18)
+
+
+def distance_to_segments(points: np.ndarray, a: np.ndarray, ab: np.ndarray,
+                         length2: np.ndarray) -> np.ndarray:
+    """The distance from each of ``points`` (k, d) to the nearest of the segments from
+    ``a`` along ``ab`` (squared lengths ``length2``, at least 1e-18), as
+    :func:`polyline_segments` gives them."""
     rel = points[:, None, :] - a[None, :, :]  # (k, m - 1, d)
-    t = np.clip(np.einsum("kmd,md->km", rel, ab) / np.maximum(np.einsum("md,md->m", ab, ab), 1e-18),
-                0.0, 1.0)
+    t = np.clip(np.einsum("kmd,md->km", rel, ab) / length2, 0.0, 1.0)
     return np.linalg.norm(rel - t[..., None] * ab, axis=2).min(axis=1)
 
 

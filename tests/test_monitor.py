@@ -94,3 +94,19 @@ def test_the_monitor_queries_often_enough_never_to_skip_a_clearance():
     step = np.abs(np.diff(path, axis=0)) @ motion_radii(world)  # bound per sample
     for (ka, found), (kb, _) in zip(queries, queries[1:]):
         assert kb == ka + 1 or step[ka:kb].sum() <= found - monitor.margin
+
+
+def test_the_path_window_is_the_polyline_distance_bit_for_bit():
+    """The monitor precomputes the planned path's segments once and takes a window of
+    them each cycle: the same distance, to the bit, as the window's own polyline."""
+    from bob_opt._geometry import distance_to_polyline, distance_to_segments, polyline_segments
+
+    rng = np.random.default_rng(4)
+    line = np.cumsum(rng.normal(size=(900, 3)) * 1e-3, axis=0)
+    segments = polyline_segments(line)
+    for _ in range(200):
+        lo = int(rng.integers(0, 897))
+        hi = int(rng.integers(lo + 2, 901))
+        tip = line[int(rng.integers(0, 900))] + rng.normal(size=3) * 1e-3
+        window = [s[lo:hi - 1] for s in segments]
+        assert distance_to_segments(tip[None], *window)[0] == distance_to_polyline(tip, line[lo:hi])[0]

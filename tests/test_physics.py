@@ -102,3 +102,38 @@ def test_servo_register_access_matches_the_table_bytes():
         raw = bytes(s.table[item.address:item.address + item.size])
         assert raw == p.le(value, item.size)
         assert s.get(item.name) == p.from_le(raw, item.signed) == value
+
+
+def test_the_firmware_reads_its_registers_where_the_table_has_them():
+    """The firmware step reads its registers in two blocks and writes the present values
+    in one: each field of those blocks is the control table's item, bytes and sign."""
+    from bob_opt.emulator import servo as firmware
+
+    s = Servo(12, default_model().servo)
+    rng = np.random.default_rng(1)
+    for start, block, names in ((firmware._EEPROM_START, firmware._EEPROM_BLOCK, firmware._EEPROM_NAMES),
+                                (firmware._RAM_START, firmware._RAM_BLOCK, firmware._RAM_NAMES)):
+        for _ in range(20):
+            for name in names:
+                item = ct.BY_NAME[name]
+                lo, hi = ((-(2 ** (8 * item.size - 1)), 2 ** (8 * item.size - 1)) if item.signed
+                          else (0, 2 ** (8 * item.size)))
+                s.set(name, int(rng.integers(lo, hi)))
+            assert block.unpack_from(s.table, start) == tuple(s.get(n) for n in names)
+    s.show_present(True, -300, -12, -45, 70_000)
+    assert [s.get(n) for n in ("moving", "present_pwm", "present_current", "present_velocity",
+                               "present_position")] == [1, -300, -12, -45, 70_000]
+
+
+def test_a_write_that_covers_half_an_item_checks_the_whole_item():
+    """Servo.write stages only the items the write touches: a write into the middle of
+    Goal Velocity is checked against Velocity Limit as the whole value it makes."""
+    s = Servo(12, default_model().servo)
+    s.set("velocity_limit", 200)
+    s.set("goal_velocity", 0)
+    assert s.write(105, b"\x01") == p.ERR_DATA_LIMIT  # 256 > 200: refused, nothing written
+    assert s.get("goal_velocity") == 0
+    assert s.write(104, b"\xc8") == 0 and s.get("goal_velocity") == 200
+    assert s.write(64, b"\x01") == 0 and s.torque_on
+    assert s.write(63, b"\x00\x01") == p.ERR_ACCESS  # an EEPROM item, with torque on
+    assert s.write(64, b"\x00\x01") == 0 and not s.torque_on and s.get("led") == 1

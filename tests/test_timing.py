@@ -310,3 +310,21 @@ def test_close_vias_merge_into_the_last_kept_one_however_many_follow():
     for method in ("toppra", "ruckig", "topp3"):
         traj = time_path(chain, method)
         assert np.abs(traj.position(traj.via_times) - chain).max() <= SAME_VIA + 1e-12, method
+
+
+@pytest.mark.parametrize("name", ["reach_2", "grid_path_40"])
+@pytest.mark.parametrize("method", ["quintic-scaled", "toppra", "ruckig"])
+def test_one_time_gives_what_a_vector_of_times_gives_bit_for_bit(name, method):
+    """The control loop evaluates the plan one time at a time (Trajectory._scalar): it
+    must give exactly the vectorised (scipy) values, derivatives, breakpoints, the ends
+    and beyond them included -- the executed record depends on it."""
+    traj = time_path(via_set(name), method)
+    rng = np.random.default_rng(3)
+    t = np.concatenate([rng.uniform(-0.2, traj.duration + 0.2, 400), traj.pp.x,
+                        [0.0, traj.duration, -0.0]])
+    for f in (traj.position, traj.velocity, traj.acceleration, traj.jerk):
+        many = f(t)
+        one = np.array([f(float(x)) for x in t])
+        np.testing.assert_array_equal(one, many)
+    assert traj.position(np.float64(0.5)).shape == (4,) and traj.velocity(1).shape == (4,)
+    assert np.isnan(traj.velocity(float("nan"))).all()

@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-from bob_opt._geometry import distance_to_polyline
+from bob_opt._geometry import distance_to_segments, polyline_segments
 from bob_opt.collision.swept import motion_radii
 from bob_opt.errors import CollisionRisk
 from bob_opt.kinematics.forward import FrameEvaluator
@@ -87,6 +87,7 @@ class ClearanceMonitor:
         n = int(math.ceil(trajectory.duration / self._dt)) + 1
         self._planned = self._tip(trajectory.position(np.minimum(np.arange(n) * self._dt,
                                                                  trajectory.duration)))[:, 0, :3, 3]
+        self._segments = polyline_segments(self._planned) if n > 1 else None
 
     def planned_tip(self, t: float) -> np.ndarray:
         """The planned tip [m] at time ``t`` [s] (held at the ends)."""
@@ -102,9 +103,12 @@ class ClearanceMonitor:
         n = len(self._planned)
         lo = max(0, int((t - WINDOW) / self._dt))
         hi = min(n, int((t + WINDOW) / self._dt) + 2)
-        if hi - lo < 1:
-            return float(np.linalg.norm(tip - self.planned_tip(t)))
-        return float(distance_to_polyline(tip, self._planned[lo:hi])[0])
+        if hi - lo < 2:  # no segment in the window: the point
+            near = self._planned[lo:hi] if hi > lo else self.planned_tip(t)[None]
+            return float(np.linalg.norm(tip - near[0]))
+        a, ab, length2 = self._segments
+        return float(distance_to_segments(tip[None], a[lo:hi - 1], ab[lo:hi - 1],
+                                          length2[lo:hi - 1])[0])
 
     def __call__(self, t: float, q: np.ndarray) -> None:
         world = self.world

@@ -84,26 +84,20 @@ class EmulatedArm:
         torque = [False] * 5
         limit = [units.stall_torque] * 5
         for k, s in enumerate(self._servo_list):
-            s.watchdog(now)
-            torque[k] = s.torque_on
-            if torque[k]:
-                u[k] = s.pwm(q[k] / rad_per_tick + zero, v[k] / per_unit, dt) / PWM_MAX
-                mode = s.get("operating_mode")
-                if mode == ct.MODE_CURRENT_POSITION:
-                    current = min(s.get("current_limit"), abs(s.get("goal_current")))
-                    limit[k] = current * self._amps_per_unit * self._kt
-                elif mode == ct.MODE_CURRENT:
-                    limit[k] = s.get("current_limit") * self._amps_per_unit * self._kt
+            on, pwm, cap = s.step(q[k] / rad_per_tick + zero, v[k] / per_unit, dt, now)
+            if on:
+                torque[k] = True
+                u[k] = pwm / PWM_MAX
+                if cap is not None:
+                    limit[k] = cap * self._amps_per_unit * self._kt
         self.physics.step(dt, u, torque, limit, now)
         self.steps += 1
         q, v = self.physics.q.tolist(), self.physics.v.tolist()
         tau = self.physics.motor_torque
         for k, s in enumerate(self._servo_list):
-            s.set("present_position", round(q[k] / rad_per_tick + zero))
-            s.set("present_velocity", round(v[k] / per_unit))
-            s.set("present_pwm", round(u[k] * PWM_MAX))
-            s.set("present_current", round(tau[k] / self._kt / self._amps_per_unit))
-            s.set("moving", abs(v[k]) > per_unit * s.get("moving_threshold"))
+            s.show_present(abs(v[k]) > per_unit * s.moving_threshold, round(u[k] * PWM_MAX),
+                           round(tau[k] / self._kt / self._amps_per_unit), round(v[k] / per_unit),
+                           round(q[k] / rad_per_tick + zero))
         now = self.sim_time
         if self.overload_at:
             for i, t in list(self.overload_at.items()):

@@ -30,6 +30,13 @@ from bob_opt.model.arm_model import ArmModel
 WIRE_SAMPLE = 0.0004
 
 
+def _selector(indices: list[int]):
+    """``indices`` as a slice when they are consecutive (a view, no gather), else as is."""
+    if indices == list(range(indices[0], indices[0] + len(indices))):
+        return slice(indices[0], indices[0] + len(indices))
+    return np.asarray(indices, dtype=np.intp)
+
+
 class ArmPhysics:
     """The arm (and its scene) in MuJoCo. ``q``, ``v`` (5,): the four joints [rad, rad/s]
     and the gripper servo's angle and rate; ``motor_torque`` (5,) [N m] the last step's."""
@@ -78,6 +85,14 @@ class ArmPhysics:
         self.q = np.zeros(5)
         self.v = np.zeros(5)
         self.motor_torque = [0.0] * 5
+        # MuJoCo's arrays, looked up once (each attribute access builds a new view)
+        self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
+        self._qfrc_applied, self._frictionloss = self.data.qfrc_applied, self.mj.dof_frictionloss
+        self._qsel = _selector(self._qadr)
+        self._dsel = _selector(self._dadr)
+        self._ctrl_values = [0.0] * len(self._ctrl)
+        self._held = [True] * 4  # each joint's friction is its torque-on one (the model's)
+        self._applied = False  # qfrc_applied holds a push
         self._push = None
         self.data.qpos[self._qadr] = np.asarray(q0, dtype=float)[:4]
         if drive is not None:
@@ -94,12 +109,12 @@ class ArmPhysics:
     # ------------------------------------------------------------------ state
 
     def _read(self) -> None:
-        d = self.data
-        self.q[:4] = d.qpos[self._qadr]
-        self.v[:4] = d.qvel[self._dadr]
+        qpos, qvel = self._qpos, self._qvel
+        self.q[:4] = qpos[self._qsel]
+        self.v[:4] = qvel[self._dsel]
         if self._drive is not None:
-            self.q[4] = (d.qpos[self._gq] - self._offset) / self._ratio
-            self.v[4] = d.qvel[self._gd] / self._ratio
+            self.q[4] = (float(qpos[self._gq]) - self._offset) / self._ratio
+            self.v[4] = float(qvel[self._gd]) / self._ratio
 
     def set_joints(self, q) -> None:
         """Put the arm at ``q`` (4,) [rad], at rest."""
@@ -140,14 +155,19 @@ class ArmPhysics:
         emulator's time, for a push."""
         stall, no_load = self.stall_torque, self.no_load_speed
         d, mj = self.data, self.mj
-        d.qfrc_applied[:] = 0.0
+        if self._applied:
+            self._qfrc_applied[:] = 0.0
+            self._applied = False
         if self._push is not None and now is not None:
             force, start, end = self._push
             if start <= now < end:  # the force at the tip, as joint torques
                 site = self.mj.site("tip").id
                 self._mj.mj_applyFT(mj, d, force, np.zeros(3), d.site_xpos[site],
-                                    int(self.mj.site_bodyid[site]), d.qfrc_applied)
-        v = self.v
+                                    int(self.mj.site_bodyid[site]), self._qfrc_applied)
+                self._applied = True
+        v = self.v.tolist()
+        ctrl = self._ctrl_values
+        held = self._held
         for k in range(5):
             on = bool(torque_on[k])
             if on:
@@ -158,14 +178,18 @@ class ArmPhysics:
                 tau = 0.0
             self.motor_torque[k] = tau
             if k < 4:
-                d.ctrl[k] = tau
-                mj.dof_frictionloss[self._dadr[k]] = (self._friction_on[k] if on
-                                                      else self.motor.backdrive_stiction)
+                ctrl[k] = tau
+                if held[k] != on:  # the joint's friction: its gear train's when torque is off
+                    held[k] = on
+                    self._frictionloss[self._dadr[k]] = (self._friction_on[k] if on
+                                                         else self.motor.backdrive_stiction)
             elif self._drive is not None:
-                d.ctrl[4] = tau / self._ratio  # the servo's torque, through its transmission
-        n = max(1, int(round(dt / mj.opt.timestep)))
+                ctrl[4] = tau / self._ratio  # the servo's torque, through its transmission
+        self._ctrl[:] = ctrl
+        n = self._substeps if dt == 0.001 else max(1, int(round(dt / mj.opt.timestep)))
+        step = self._mj.mj_step
         for _ in range(n):
-            self._mj.mj_step(mj, d)
+            step(mj, d)
         self._read()
         self._look_at_contacts()
 

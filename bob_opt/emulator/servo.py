@@ -38,6 +38,20 @@ _ACCESS = {
     for item in ct.ITEMS
 }
 _TORQUE = ct.BY_NAME["torque_enable"].address
+_WATCHDOG = ct.BY_NAME["bus_watchdog"].address
+_MODE = ct.BY_NAME["operating_mode"].address
+#: The firmware loop's registers in two reads: Operating Mode to Current Limit (EEPROM),
+#: and Velocity I Gain to Goal Position (RAM); their layout is checked against the table.
+_EEPROM_START, _EEPROM_BLOCK = 11, struct.Struct("<B12xI8xHH")
+_EEPROM_NAMES = ("operating_mode", "moving_threshold", "pwm_limit", "current_limit")
+_RAM_START, _RAM_BLOCK = 76, struct.Struct("<HHHHH12xB3xhiIIi")
+_RAM_NAMES = ("velocity_i_gain", "velocity_p_gain", "position_d_gain", "position_i_gain",
+              "position_p_gain", "bus_watchdog", "goal_current", "goal_velocity",
+              "profile_acceleration", "profile_velocity", "goal_position")
+_GOAL_CURRENT = struct.Struct("<h").unpack_from
+_MOVING = struct.Struct("<B").pack_into
+#: Present PWM, Present Current, Present Velocity, Present Position (unsigned, masked)
+_PRESENT_BLOCK = struct.Struct("<HHII").pack_into
 
 
 class Servo:
@@ -61,6 +75,7 @@ class Servo:
         self._profile_v = units.velocity_unit_rpm * units.ticks_per_rev / 60.0  # ticks/s
         self._profile_a = units.profile_acceleration_unit_rpm2 * units.ticks_per_rev / 3600.0
         self.integral = 0.0
+        self.moving_threshold = self.get("moving_threshold")
         self.profile_pos: float | None = None
         self.profile_vel = 0.0
         self.last_packet = 0.0
@@ -94,26 +109,29 @@ class Servo:
         """Apply a write; returns the status error code (0 = success)."""
         if address < 0 or address + len(data) > ct.TABLE_SIZE or not data:
             return p.ERR_DATA_LENGTH
-        items = ct.item_at(address, len(data))
+        items = ct.items_at(address, len(data))
         if not items:
             return p.ERR_ACCESS
+        torque_on = self.table[_TORQUE] == 1
         for item in items:
             if not item.writable:
                 return p.ERR_ACCESS
-            if item.eeprom and self.torque_on:
+            if item.eeprom and torque_on:
                 return p.ERR_ACCESS
-        staged = bytearray(self.table)
-        staged[address:address + len(data)] = data
+        # the items' bytes as they would be after the write (an item may be half-covered)
+        lo, hi = items[0].address, items[-1].address + items[-1].size
+        staged = bytearray(self.table[lo:hi])
+        staged[address - lo:address - lo + len(data)] = data
         for item in items:
-            value = p.from_le(staged[item.address:item.address + item.size], item.signed)
+            value = int.from_bytes(staged[item.address - lo:item.address - lo + item.size],
+                                   "little", signed=item.signed)
             code = self._check(item, value)
             if code:
                 return code
-        if (address <= _TORQUE < address + len(data) and staged[_TORQUE] == 1
-                and self.get("hardware_error_status")):
+        if lo <= _TORQUE < hi and staged[_TORQUE - lo] == 1 and self.get("hardware_error_status"):
             return p.ERR_RESULT_FAIL  # torque cannot come on with a hardware error latched
-        self.table[:] = staged
-        if any(item.name == "torque_enable" for item in items) and staged[_TORQUE] == 0:
+        self.table[lo:hi] = staged
+        if lo <= _TORQUE < hi and staged[_TORQUE - lo] == 0:
             self.integral = 0.0
         return 0
 
@@ -153,51 +171,84 @@ class Servo:
 
     def watchdog(self, now: float) -> None:
         """The Bus Watchdog at emulator time ``now`` [s]."""
-        wd = self.get("bus_watchdog")
+        wd = self.table[_WATCHDOG]
         if 0 < wd < 255 and self.torque_on and now - self.last_packet > wd * ct.WATCHDOG_UNIT:
             self.set("goal_velocity", 0)
-            if self.get("operating_mode") == ct.MODE_CURRENT:
+            if self.table[_MODE] == ct.MODE_CURRENT:
                 self.set("goal_current", 0)  # it stops driving
             self.set("bus_watchdog", 255)
 
-    def pwm(self, position_ticks: float, velocity_units: float, dt: float) -> float:
-        """The firmware controller's PWM [-PWM Limit, PWM Limit] for one step of ``dt``
-        [s], from the present position [ticks] and velocity [velocity units]."""
-        mode = self.get("operating_mode")
-        limit = self.get("pwm_limit")
+    def step(self, position_ticks: float, velocity_units: float, dt: float, now: float):
+        """One firmware step of ``dt`` [s] at emulator time ``now`` [s], from the present
+        position [ticks] and velocity [velocity units]: the Bus Watchdog, then the loop.
+
+        Returns:
+            (torque on, PWM [-PWM Limit, PWM Limit], current cap [current units] or None):
+            the cap is what the current loop allows (current and current-based position
+            modes). :attr:`moving_threshold` is Moving Threshold's value, read here too.
+        """
+        table = self.table
+        wd = table[_WATCHDOG]
+        if 0 < wd < 255 and table[_TORQUE] == 1 and now - self.last_packet > wd * ct.WATCHDOG_UNIT:
+            self.watchdog(now)
+        mode, self.moving_threshold, pwm_limit, current_limit = _EEPROM_BLOCK.unpack_from(
+            table, _EEPROM_START)
+        if table[_TORQUE] != 1:
+            return False, 0.0, None
+        out = self._loop(mode, pwm_limit, current_limit, _RAM_BLOCK.unpack_from(table, _RAM_START),
+                         position_ticks, velocity_units, dt)
+        if mode == ct.MODE_CURRENT_POSITION:
+            return True, out, min(current_limit, abs(_GOAL_CURRENT(table, 102)[0]))
+        if mode == ct.MODE_CURRENT:
+            return True, out, current_limit
+        return True, out, None
+
+    def _loop(self, mode: int, limit: int, current_limit: int, ram: tuple,
+              position_ticks: float, velocity_units: float, dt: float) -> float:
+        """The operating mode's loop, from the EEPROM items given and the RAM block."""
+        ki_v, kp_v, kd_p, ki_p, kp_p, _, goal_current, goal_velocity, accel, speed, goal_position = ram
         if mode == ct.MODE_VELOCITY:
-            err = self.get("goal_velocity") - velocity_units
+            err = goal_velocity - velocity_units
             # The integral accumulates once per firmware tick: with the default gains
             # that gives the ~25 ms velocity step response of a real servo.
             self.integral += err * dt * FIRMWARE_TICKS_PER_S
-            ki = self.get("velocity_i_gain") / 65536.0
+            ki = ki_v / 65536.0
             i_max = limit / max(ki, 1e-9)
             self.integral = max(-i_max, min(i_max, self.integral))
-            out = self.get("velocity_p_gain") / 128.0 * err + ki * self.integral
+            out = kp_v / 128.0 * err + ki * self.integral
         elif mode in (ct.MODE_POSITION, ct.MODE_CURRENT_POSITION, ct.MODE_EXTENDED_POSITION):
-            target = self._profile(float(self.get("goal_position")), position_ticks, dt)
+            target = self._profile(float(goal_position), speed, accel, dt)
             err = target - position_ticks
             self.integral += err * dt * 1000.0
-            out = (self.get("position_p_gain") / 128.0 * err
-                   + self.get("position_i_gain") / 65536.0 * self.integral
-                   - self.get("position_d_gain") / 16.0 * velocity_units)
+            out = (kp_p / 128.0 * err
+                   + ki_p / 65536.0 * self.integral
+                   - kd_p / 16.0 * velocity_units)
         elif mode == ct.MODE_CURRENT:
             # The current loop: the PWM that makes the motor give Goal Current (within
             # Current Limit) at the present speed, as far as the supply allows.
-            amps = self.get("goal_current") * self.units.current_unit_ma / 1000.0
-            cap = self.get("current_limit") * self.units.current_unit_ma / 1000.0
+            amps = goal_current * self.units.current_unit_ma / 1000.0
+            cap = current_limit * self.units.current_unit_ma / 1000.0
             amps = max(-cap, min(cap, amps))
-            speed = velocity_units * self.units.rad_s_per_velocity_unit
-            u = amps * self.units.torque_constant / self.units.stall_torque + speed / self.units.no_load_speed
+            w = velocity_units * self.units.rad_s_per_velocity_unit
+            u = amps * self.units.torque_constant / self.units.stall_torque + w / self.units.no_load_speed
             out = u * PWM_MAX
         else:
             out = 0.0
         return max(-limit, min(limit, out))
 
-    def _profile(self, goal: float, position_ticks: float, dt: float) -> float:
-        """The trapezoidal profile's point [ticks] towards ``goal`` (0 = a step)."""
-        v_max = self.get("profile_velocity") * self._profile_v  # ticks/s
-        a_max = self.get("profile_acceleration") * self._profile_a  # ticks/s^2
+    def show_present(self, moving: bool, pwm: int, current: int, velocity: int,
+                     position: int) -> None:
+        """Write the present-value registers (Moving to Present Position) at once."""
+        _MOVING(self.table, 122, int(moving))
+        _PRESENT_BLOCK(self.table, 124, pwm & 0xFFFF, current & 0xFFFF,
+                       velocity & 0xFFFFFFFF, position & 0xFFFFFFFF)
+
+    def _profile(self, goal: float, profile_velocity: int, profile_acceleration: int,
+                 dt: float) -> float:
+        """The trapezoidal profile's point [ticks] towards ``goal`` (0 = a step), with
+        Profile Velocity and Profile Acceleration in their register units."""
+        v_max = profile_velocity * self._profile_v  # ticks/s
+        a_max = profile_acceleration * self._profile_a  # ticks/s^2
         if self.profile_pos is None:
             self.profile_pos = float(self.get("present_position"))
         if v_max <= 0:

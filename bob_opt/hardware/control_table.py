@@ -8,6 +8,7 @@ The model number a servo answers with is the arm model's (``model.servo.model_nu
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,7 @@ def hardware_error_text(bits: int) -> str:
     return ", ".join(names) if names else "no error bits"
 
 
-def item_at(address: int, size: int) -> list[Item]:
-    """The items overlapping [address, address + size)."""
-    return [it for it in ITEMS if it.address < address + size and address < it.address + it.size]
+@lru_cache(maxsize=1024)
+def items_at(address: int, size: int) -> tuple[Item, ...]:
+    """The items overlapping [address, address + size), by address."""
+    return tuple(it for it in ITEMS if it.address < address + size and address < it.address + it.size)

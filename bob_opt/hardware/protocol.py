@@ -41,8 +41,13 @@ def crc16(data: bytes | bytearray) -> int:
     return crc
 
 
+_STUFF = bytes([0xFF, 0xFF, 0xFD])
+
+
 def stuff(body: bytes) -> bytes:
     """Insert 0xFD after every FF FF FD in ``body`` (instruction and parameters)."""
+    if _STUFF not in body:
+        return bytes(body)  # the usual case, found in C
     out = bytearray()
     for i, b in enumerate(body):
         out.append(b)
@@ -53,6 +58,8 @@ def stuff(body: bytes) -> bytes:
 
 def unstuff(body: bytes) -> bytes:
     """Remove the stuffing :func:`stuff` inserted."""
+    if _STUFF not in body:
+        return bytes(body)
     out = bytearray()
     i = 0
     while i < len(body):
