@@ -4,6 +4,10 @@ read that keeps every servo's result and error byte (Fast Sync Read too)."""
 
 from __future__ import annotations
 
+from bob_opt.hardware.protocol import _CRC_TABLE
+
+_STUFF, _STUFFED = b"\xff\xff\xfd", b"\xff\xff\xfd\xfd"
+
 
 def _sdk():
     """dynamixel-sdk, imported when first needed."""
@@ -78,6 +82,28 @@ def make_classes():
         its length fits the question; one that does not is a corrupt reply, and the
         line must be quiet before the next transaction (it may be a late answer to an
         earlier one)."""
+
+        # The SDK's CRC and stuffing, unchanged in what they compute, without their
+        # per-call costs: updateCRC builds its 256-entry table on every call, and the
+        # stuffing passes loop over every byte (and addStuffing allocates 1 KiB) even
+        # when, as almost always, there is nothing to stuff.
+        def updateCRC(self, crc_accum, data_blk_ptr, data_blk_size):  # noqa: N802 (SDK name)
+            table = _CRC_TABLE
+            for j in range(data_blk_size):
+                crc_accum = ((crc_accum << 8) ^ table[((crc_accum >> 8) ^ data_blk_ptr[j]) & 0xFF]) & 0xFFFF
+            return crc_accum
+
+        def addStuffing(self, packet):  # noqa: N802 (SDK name)
+            length = packet[5] | (packet[6] << 8)
+            if _STUFF not in bytes(packet[5:5 + length]):  # no FF FF FD before a body byte
+                return packet
+            return super().addStuffing(packet)
+
+        def removeStuffing(self, packet):  # noqa: N802 (SDK name)
+            length = packet[5] | (packet[6] << 8)
+            if _STUFFED not in bytes(packet[5:6 + length]):
+                return packet
+            return super().removeStuffing(packet)
 
         def _fits(self, port, rxpacket, expected: int) -> bool:
             # the length field: the SDK's removeStuffing corrects it but leaves the

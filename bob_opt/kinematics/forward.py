@@ -22,6 +22,10 @@ from bob_opt._validate import finite_array
 from bob_opt.model.arm_model import ArmModel, DHRow, Tool, default_model
 
 
+_EYE = np.eye(4)
+_EYE.flags.writeable = False
+
+
 @lru_cache(maxsize=256)
 def row_constant(row: DHRow) -> np.ndarray:
     """The joint-independent left factor ``Rx(alpha) Tx(a)`` of a row, shape (4, 4).
@@ -171,6 +175,8 @@ class FrameEvaluator:
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """Frames, shape (..., len(names), 4, 4), for q of shape (..., n)."""
         q = np.asarray(q, dtype=float)
+        if q.ndim == 1:
+            return self._one(q)
         batch = q.shape[:-1]
         stages = [np.broadcast_to(np.eye(4), batch + (4, 4))]
         T = stages[0]
@@ -181,6 +187,19 @@ class FrameEvaluator:
         for k, (stage, offset) in enumerate(self._tail):
             out[..., k, :, :] = stages[stage] @ offset
         return out
+
+    def _one(self, q: np.ndarray) -> np.ndarray:
+        """One configuration: the same products as the batched path (the same values,
+        bit for bit), without its broadcasting: the control loop's tip, every cycle."""
+        stages = [_EYE]
+        T = _EYE
+        for const, joint in self._steps:
+            theta = q[..., joint]
+            c, s = np.cos(theta), np.sin(theta)
+            T = T @ const @ np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0],
+                                      [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+            stages.append(T)
+        return np.array([stages[stage] @ offset for stage, offset in self._tail])
 
     def placed(self, frames, offsets: np.ndarray) -> "PlacedFrames":
         """A compiled evaluator of ``frame(frames[k]) @ offsets[k]`` for each k: the
