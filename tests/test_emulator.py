@@ -106,3 +106,26 @@ def test_realtime_emulator_too_slow_for_its_physics_still_answers():
         emu.command("burden", 0.0)
         bus.close()
     assert behind > 0.1  # it did fall behind: the case is the one meant
+
+
+def test_a_write_without_reply_reaches_the_arm_before_the_next_command_or_read():
+    """In simulated time a transmit that needs no answer (a sync write) is queued and goes
+    out with the next one, sharing its wake-up of the emulator; anything that looks at
+    the arm -- a command, a read, a sleep -- sends it first, at its own time."""
+    from bob_opt.hardware import control_table as ct
+
+    goal = ct.BY_NAME["goal_velocity"].address
+    with EmulatorProcess() as emu:
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        bus.read_state()
+        bus.write_velocities([0.5, 0.0, 0.0, 0.0])
+        t_write = bus.clock.now()
+        regs = emu.command("state")["register"]
+        assert int.from_bytes(regs[11][goal:goal + 4], "little", signed=True) > 0
+        writes = emu.command("sync_writes")
+        # in at its own time: the host's time of the write plus the wire, not later
+        assert t_write < writes[-1][0] < t_write + 0.001
+        bus.write_velocities([0.0, 0.0, 0.0, 0.0])
+        bus.clock.sleep(0.01)
+        assert emu.command("sync_writes")[-1][3][11] == 0
+        bus.close()

@@ -154,6 +154,9 @@ class SimulatedClock:
         self._stale = False
         self._clear_at: float | None = None  # a clear of the input at this time, pending
         self._records = bytearray()
+        self._records_out = bytearray()  # SENT records not yet on the link
+        self._out = bytearray()  # host bytes not yet on the port
+        self._out_fd = -1
 
     def now(self) -> float:
         return self._t
@@ -165,7 +168,8 @@ class SimulatedClock:
 
     def mark(self) -> None:
         """Tell the emulator the host's time (before a command on its control socket)."""
-        self._send(SENT, self._tx, self._tx, self._t)
+        self._records_out += RECORD.pack(SENT, self._tx, self._tx, self._t)
+        self._flush()
 
     # ------------------------------------------------------------------ port hooks
 
@@ -197,16 +201,13 @@ class SimulatedClock:
         return self._take(n)
 
     def write(self, port, data: bytes) -> int:
-        self._send(SENT, self._tx, self._tx + len(data), self._t)
-        fd = port.ser.fileno()
-        written = 0
-        while written < len(data):
-            try:
-                written += os.write(fd, data[written:])
-            except BlockingIOError:
-                select.select([], [fd], [], 0.01)
-        self._tx += written
-        return written
+        """Queue ``data`` at the host's present time; it goes to the port, with its
+        ``SENT`` record, before anything waits on the emulator (:meth:`_flush`)."""
+        self._records_out += RECORD.pack(SENT, self._tx, self._tx + len(data), self._t)
+        self._out += data
+        self._out_fd = port.ser.fileno()
+        self._tx += len(data)
+        return len(data)
 
     def clear(self, port) -> None:
         """Drop the input that has arrived by now: at the next sync, exactly, so a
@@ -242,14 +243,29 @@ class SimulatedClock:
             self._segments.popleft()
         return out
 
-    def _send(self, kind: int, a: int, b: int, t: float) -> None:
+    def _flush(self) -> None:
+        """Send the queued records, then the queued bytes (the emulator reads the link
+        after the port, so every packet it parses has its time). A transmit that needs
+        no answer (a sync write) thus shares one wake-up of the emulator with the
+        instruction after it, and the outcome is the same: time is in the records."""
         try:
-            self._link.sendall(RECORD.pack(kind, a, b, t))
+            if self._records_out:
+                self._link.sendall(bytes(self._records_out))
+                self._records_out.clear()
+            out, fd = self._out, self._out_fd
+            written = 0
+            while written < len(out):
+                try:
+                    written += os.write(fd, out[written:])
+                except BlockingIOError:
+                    select.select([], [fd], [], 0.01)
+            out.clear()
         except OSError as exc:
             raise OSError(f"the emulated arm is gone ({exc})") from None
 
     def _sync(self, port) -> None:
         """Wait until the emulator has answered everything sent and its bytes are read."""
+        self._flush()
         wall_deadline = time.monotonic() + self._wall_timeout
         while self._consumed < self._tx:
             self._receive_records(wall_deadline)
