@@ -71,3 +71,51 @@ def _keeping(shadowed: set[str]) -> type:
             super().__setattr__(name, value)
 
     return LazyPackage
+
+
+class _Deferred(types.ModuleType):
+    """A stand-in for a module not yet imported: the first attribute read imports the
+    real module (taking the stand-in's place in ``sys.modules``) and is answered by it,
+    as is every read after. Unlike :class:`importlib.util.LazyLoader`'s modules, an
+    ``import`` statement of the name does not count as a use (it reads ``__spec__``,
+    which the stand-in has)."""
+
+    def __getattr__(self, attr: str) -> Any:
+        real = self.__dict__.get("_real")
+        if real is None:
+            if sys.modules.get(self.__name__) is self:
+                del sys.modules[self.__name__]
+            real = importlib.import_module(self.__name__)
+            self.__dict__["_real"] = real
+        return getattr(real, attr)
+
+
+def defer_module(name: str) -> None:
+    """Put a stand-in for ``name`` in ``sys.modules`` (:class:`_Deferred`) that imports
+    the module when it is first used, so that a library importing it at module level for
+    an optional feature does not pay for it. Nothing happens when it is already
+    imported or cannot be found."""
+    import importlib.util
+
+    if name in sys.modules:
+        return
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        return
+    if spec is None:
+        return
+    stand_in = _Deferred(name)
+    stand_in.__spec__ = spec
+    sys.modules[name] = stand_in
+
+
+def import_toppra():
+    """toppra, without the ~0.5 s of ``matplotlib.pyplot`` that its algorithm and
+    parametrizer modules import at module level only for their plotting helpers:
+    pyplot is deferred (:func:`defer_module`) and loads if anything uses it."""
+    if "toppra" not in sys.modules:
+        defer_module("matplotlib.pyplot")
+    import toppra
+
+    return toppra

@@ -56,3 +56,25 @@ def test_off_or_unwritable_only_means_making_it_again(tmp_path, monkeypatch, mod
     monkeypatch.setattr(_cache, "_MEMORY", {})
     monkeypatch.setenv("BOB_OPT_CACHE", str(blocked / "cache"))
     assert _cache.cached_text("t", "k", lambda: "made again") == "made again"
+
+
+def test_a_generated_sphere_cover_is_kept_exactly_and_read_back(cache, monkeypatch):
+    """A cover not in spheres.json (a held cube's) is made once per machine: the cached
+    one is the computed one to the last bit, and a second process only reads it."""
+    import numpy as np
+
+    from bob_opt.collision import geometry, spheres
+
+    monkeypatch.setattr(spheres, "_MEMO", {})
+    mesh = geometry.cube(0.021)
+    made = spheres.cover(mesh, *spheres.settings_for(None))
+    first = spheres.spheres_for(mesh)
+    np.testing.assert_array_equal(first.centres, made.centres)
+    np.testing.assert_array_equal(first.radii, made.radii)
+    (entry,) = (cache / "spheres").iterdir()
+    monkeypatch.setattr(_cache, "_MEMORY", {})
+    monkeypatch.setattr(spheres, "_MEMO", {})
+    monkeypatch.setattr(spheres, "cover", lambda *a: pytest.fail("covered again"))
+    again = spheres.spheres_for(mesh)
+    np.testing.assert_array_equal(again.centres, made.centres)
+    np.testing.assert_array_equal(again.radii, made.radii)

@@ -83,3 +83,17 @@ def test_every_packages_public_names_resolve_and_are_listed():
         for name in module.__all__:
             assert getattr(module, name) is not None, (package, name)
             assert name in dir(module), (package, name)
+
+
+def test_toppra_times_a_path_without_loading_pyplot_until_a_plot_is_drawn():
+    """toppra imports matplotlib.pyplot at module level for its plotting helpers (half a
+    second): it is deferred until used, and still works once it is."""
+    loaded, err = _loaded_after(
+        "import numpy as np\n"
+        "from bob_opt.timing import time_path\n"
+        "traj = time_path(np.array([[0.0, 0, 0, 0], [0.5, 0.2, 0.1, 0.3]]), 'toppra')\n"
+        "assert 'matplotlib.axes' not in sys.modules\n"
+        "import toppra.parametrizer\n"
+        "assert toppra.parametrizer.plt.figure is sys.modules['matplotlib.pyplot'].figure\n"
+        "assert 'matplotlib.axes' in sys.modules\n")
+    assert "toppra" in loaded, err

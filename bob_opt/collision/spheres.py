@@ -267,5 +267,24 @@ def spheres_for(mesh: trimesh.Trimesh, digest: str | None = None,
                                     + np.asarray(mesh.faces, np.int64).tobytes()).hexdigest(),
            slack, leaf)
     if key not in _MEMO:
-        _MEMO[key] = cover(mesh, slack, leaf)
+        _MEMO[key] = _cached_cover(mesh, key)
     return _MEMO[key]
+
+
+def _cached_cover(mesh: trimesh.Trimesh, key: tuple) -> SphereSet:
+    """:func:`cover`, kept on disk (:mod:`bob_opt._cache`) by the mesh's digest, the
+    settings and this package's source: a held cube's cover is made once per machine,
+    not once per run. Exact floats (repr), so a cached cover is the one computed."""
+    from bob_opt._cache import cached_text, source_digest
+
+    digest, slack, leaf = key
+
+    def make() -> str:
+        made = cover(mesh, slack, leaf)
+        return json.dumps({"centres": made.centres.tolist(), "radii": made.radii.tolist()})
+
+    text = cached_text("spheres", f"{digest}\0{slack!r}\0{leaf!r}\0{source_digest('collision')}",
+                       make)
+    data = json.loads(text)
+    return SphereSet(np.asarray(data["centres"], dtype=float).reshape(-1, 3),
+                     np.asarray(data["radii"], dtype=float), float(slack))

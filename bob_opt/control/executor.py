@@ -131,6 +131,11 @@ class CycleSink(Protocol):
     def flush(self) -> None: ...
 
 
+def _clip(x: np.ndarray, lo, hi) -> np.ndarray:
+    """np.clip's values (NaN stays NaN) at a fifth of its per-call cost, every cycle."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 class _Recorder:
     def __init__(self, sink: CycleSink | None = None) -> None:
         self.rows: list[tuple] = []
@@ -257,12 +262,12 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             elif state.stale:
                 # The bus is holding the last good state in for a failed read: feedback
                 # on it would only wind up. Follow the plan open-loop until data returns.
-                v_cmd = np.clip(v_ff, -v_lim, v_lim)
+                v_cmd = _clip(v_ff, -v_lim, v_lim)
                 bus.write_velocities(v_cmd)
             else:
-                integral = np.clip(integral + e * dt, -i_lim, i_lim)
+                integral = _clip(integral + e * dt, -i_lim, i_lim)
                 v_cmd = v_ff + kp * e + ki * integral + kd * (e - e_prev) / dt
-                v_cmd = np.clip(v_cmd, -v_lim, v_lim)
+                v_cmd = _clip(v_cmd, -v_lim, v_lim)
                 bus.write_velocities(v_cmd)
             g_pos = np.nan
             if gripper is not None:

@@ -32,6 +32,11 @@ from bob_opt.hardware.clock import DONE, RECORD, REPLY, SENT
 
 log = logging.getLogger(__name__)
 
+#: [s] The shortest reply timeout dynamixel-sdk uses (2 ms plus wire time and latency):
+#: replies that end within this of their instruction are read by the host before it
+#: times out, so the physics may run ahead to their end (_SimulatedServer.look_ahead).
+LOOKAHEAD_WINDOW = 0.002
+
 
 def _command(arm: EmulatedArm, conn, lateness: deque | None = None,
              burden: list[float] | None = None) -> bool:
@@ -154,7 +159,25 @@ class _SimulatedServer:
             self.link.sendall(bytes(records))
         except OSError:
             return False
+        if replies:
+            self.look_ahead()
         return True
+
+    def look_ahead(self) -> None:
+        """While the host reads the replies and works out its next command, step the
+        physics up to where the replies end on the bus (``bus_free``): no instruction
+        can be in before that, and a host that has read its replies is at that time or
+        later, so these steps are the ones the next packet or command would have taken
+        -- the same steps, taken while the host computes. Not after a reply slower than
+        any reply timeout (a late-servo fault: the host may have given up before it), nor
+        into the port's vanishing."""
+        arm = self.arm
+        until = self.bus.bus_free
+        if until - self.t_in > LOOKAHEAD_WINDOW:
+            return
+        if arm.vanish_at is not None:
+            until = min(until, arm.vanish_at - 2e-12)
+        arm.advance_to(until)
 
     def catch_up(self) -> bool:
         """Take in everything the host has said it sent, then run the physics to the

@@ -27,6 +27,7 @@ control loop stops the arm as for any fault, and the run exits non-zero.
 from __future__ import annotations
 
 import json
+from functools import lru_cache
 import os
 import time
 from pathlib import Path
@@ -53,8 +54,17 @@ def executed_row(t_bus: float, phase: int, row) -> str:
     """One line of executed.csv: ``row`` is a cycle as the executor records it,
     (t, q_des, q, v_ff, v_cmd, e, stale, gripper)."""
     t, q_des, q, v_ff, v_cmd, e, stale = row[:7]
-    values = [t, *q_des, *q, *v_ff, *v_cmd, *e]
-    return f"{t_bus:.6f},{phase}," + ",".join(f"{v:.6f}" for v in values) + f",{int(stale)}\n"
+    values = [float(t_bus), int(phase), float(t)]
+    for column in (q_des, q, v_ff, v_cmd, e):
+        values += column.tolist() if isinstance(column, np.ndarray) else map(float, column)
+    values.append(int(stale))
+    return _row_format(len(values) - 4) % tuple(values)
+
+
+@lru_cache(maxsize=8)
+def _row_format(n: int) -> str:
+    """executed.csv's line for ``n`` float columns after t: one %-format, in C."""
+    return "%.6f,%d," + ",".join(["%.6f"] * (n + 1)) + ",%d\n"
 
 
 def write_json_atomic(path: Path, data: dict) -> None:

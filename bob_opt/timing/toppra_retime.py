@@ -118,7 +118,9 @@ def toppra_profile(vias, limits: JointLimits, spacing: float = GRID_SPACING,
                    refine: Callable[[np.ndarray], np.ndarray] | None = None) -> PathProfile:
     """Solve TOPP-RA on ``vias`` under ``limits``' velocity and acceleration, on
     :func:`gridpoints_for` (passed through ``refine``, if given)."""
-    import toppra as ta
+    from bob_opt._lazy import import_toppra
+
+    ta = import_toppra()
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 

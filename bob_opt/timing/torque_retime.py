@@ -104,7 +104,9 @@ def toppra_torque_retime(vias, dyn, limits: JointLimits | None = None) -> Trajec
     """Time-optimal rest-to-rest trajectory through ``vias`` [rad] (k, 4) under the
     speed-torque limit of ``dyn`` (an :class:`~bob_opt.model.dynamics.ArmDynamics`) and
     the servos' velocity limit."""
-    import toppra as ta
+    from bob_opt._lazy import import_toppra
+
+    ta = import_toppra()
     import toppra.constraint as constraint
 
     t_start = time.perf_counter()
