@@ -62,3 +62,24 @@ def test_model_edit_changes_kinematics(tmp_path):
     longer = load_arm_model(path)
     tip = forward_kinematics(np.zeros(4), model=longer)[:3, 3]
     np.testing.assert_allclose(tip, [0.300, 0.0, 0.205], atol=1e-12)
+
+
+@pytest.mark.parametrize("edit, key, says", [
+    (("trajectory_velocity = 3.6", "trajectory_velocty = 3.6"), r"joints\[0\]\.trajectory_velocty",
+     "unknown key"),
+    (("stall_torque = 4.1", "stall_torque = 4.1\nstall_torq = 4.0"), r"servo\.stall_torq", "unknown key"),
+    (("rack = ", "rakc = "), r"gripper\.rack", "missing required key"),
+    (("zero_tick = 2048", 'zero_tick = "2048"'), r"servo\.zero_tick", "expected an integer"),
+    (('name = "OpenMANIPULATOR-X"', 'name = "OpenMANIPULATOR-X"\nlenght = 1'), r"lenght", "unknown key"),
+])
+def test_a_misspelt_or_mistyped_model_key_is_an_error_naming_file_and_key(tmp_path, edit, key, says):
+    """The arm model file is read with the task files' checker: a typo does not load
+    silently (a misspelt trajectory_velocity used to time joint 1 to 4.8 rad/s)."""
+    text = DEFAULT_MODEL_PATH.read_text()
+    assert edit[0] in text
+    path = tmp_path / "m.toml"
+    path.write_text(text.replace(edit[0], edit[1], 1))
+    with pytest.raises(ModelError, match=key) as exc:
+        load_arm_model(path)
+    message = str(exc.value)
+    assert says in message and str(path) in message and "\n" not in message

@@ -1,182 +1,134 @@
-"""Reading the arm model's TOML file: every key checked, every error naming the file and
-the key (:class:`ModelError`)."""
+"""Reading the arm model's TOML file with the task files' checker (:mod:`bob_opt._toml`):
+every key checked for type and range, every table's unknown keys refused (a misspelt
+key is an error, not a silently ignored setting), every error a :class:`ModelError`
+naming the file and the key."""
 
 from __future__ import annotations
 
-import math
-import tomllib
 from pathlib import Path
-from typing import Any, Mapping
 
+from bob_opt._toml import Table, load_toml
 from bob_opt.errors import ModelError
 from bob_opt.model.arm_model import (ArmModel, DHRow, Gripper, Joint, LinkMass, ServoUnits,
                                      Tool)
 
+#: The servo table's numbers that must be > 0 (the others may be 0: friction).
+_POSITIVE = ("velocity_unit_rpm", "current_unit_ma", "stall_torque", "stall_current",
+             "no_load_speed_rpm", "gear_ratio", "profile_acceleration_unit_rpm2",
+             "rotor_inertia")
+
 
 def load(path: Path) -> ArmModel:
     """Load and validate the arm model TOML file at ``path``."""
-    src = str(path)
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise ModelError("path", "arm model file not found", src) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError("file", f"not valid TOML ({exc})", src) from None
-    return _parse_model(data, src)
+    root = load_toml(path, ModelError, "an arm model file")
+    model = _parse_model(root)
+    root.done()
+    return model
 
 
-def _parse_model(data: Mapping[str, Any], src: str) -> ArmModel:
-    def num(table: Mapping[str, Any], key: str, where: str, positive: bool = False) -> float:
-        if key not in table:
-            raise ModelError(f"{where}.{key}", "missing", src)
-        value = table[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ModelError(f"{where}.{key}", f"expected a number, got {value!r}", src)
-        if not math.isfinite(value):
-            raise ModelError(f"{where}.{key}", "must be finite", src)
-        if positive and value <= 0:
-            raise ModelError(f"{where}.{key}", f"must be > 0, got {value}", src)
-        return float(value)
+def _parse_model(root: Table) -> ArmModel:
+    src = root.source
+    name = root.string("name", "arm")
 
-    def integer(table: Mapping[str, Any], key: str, where: str) -> int:
-        value = table.get(key)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ModelError(f"{where}.{key}", f"expected an integer, got {value!r}", src)
-        return value
-
-    def table(key: str) -> Any:
-        if key not in data:
-            raise ModelError(key, "missing", src)
-        return data[key]
-
-    servo_t = table("servo")
+    st = root.table("servo")
     servo = ServoUnits(
-        model_number=integer(servo_t, "model_number", "servo"),
-        ticks_per_rev=integer(servo_t, "ticks_per_rev", "servo"),
-        zero_tick=integer(servo_t, "zero_tick", "servo"),
-        velocity_unit_rpm=num(servo_t, "velocity_unit_rpm", "servo", positive=True),
-        current_unit_ma=num(servo_t, "current_unit_ma", "servo", positive=True),
-        stall_torque=num(servo_t, "stall_torque", "servo", positive=True),
-        stall_current=num(servo_t, "stall_current", "servo", positive=True),
-        no_load_speed_rpm=num(servo_t, "no_load_speed_rpm", "servo", positive=True),
-        gear_ratio=num(servo_t, "gear_ratio", "servo", positive=True),
-        profile_acceleration_unit_rpm2=num(servo_t, "profile_acceleration_unit_rpm2", "servo", positive=True),
-        rotor_inertia=num(servo_t, "rotor_inertia", "servo", positive=True),
-        coulomb_friction=num(servo_t, "coulomb_friction", "servo"),
-        viscous_friction=num(servo_t, "viscous_friction", "servo"),
-        backdrive_stiction=num(servo_t, "backdrive_stiction", "servo"),
+        model_number=st.integer("model_number"),
+        ticks_per_rev=st.integer("ticks_per_rev", min=1),
+        zero_tick=st.integer("zero_tick"),
+        **{key: st.number(key, positive=True) for key in _POSITIVE},
+        coulomb_friction=st.number("coulomb_friction", min=0.0),
+        viscous_friction=st.number("viscous_friction", min=0.0),
+        backdrive_stiction=st.number("backdrive_stiction", min=0.0),
     )
+    st.done()
 
-    joints_t = table("joints")
     joints = []
-    for i, jt in enumerate(joints_t):
-        where = f"joints[{i}]"
+    for i, jt in enumerate(root.tables("joints", min_count=1)):
         joint = Joint(
-            name=str(jt.get("name", f"joint{i + 1}")),
-            servo_id=integer(jt, "servo_id", where),
-            lower=num(jt, "lower", where),
-            upper=num(jt, "upper", where),
-            velocity_limit=num(jt, "velocity_limit", where, positive=True),
-            acceleration_limit=num(jt, "acceleration_limit", where, positive=True),
-            jerk_limit=num(jt, "jerk_limit", where, positive=True),
-            trajectory_velocity=(num(jt, "trajectory_velocity", where, positive=True)
-                                 if "trajectory_velocity" in jt else 0.0),
+            name=jt.string("name", f"joint{i + 1}"),
+            servo_id=jt.integer("servo_id", min=0, max=252),
+            lower=jt.number("lower"),
+            upper=jt.number("upper"),
+            velocity_limit=jt.number("velocity_limit", positive=True),
+            acceleration_limit=jt.number("acceleration_limit", positive=True),
+            jerk_limit=jt.number("jerk_limit", positive=True),
+            trajectory_velocity=(jt.number("trajectory_velocity", positive=True)
+                                 if jt.has("trajectory_velocity") else 0.0),
         )
+        jt.done()
         if joint.trajectory_velocity > joint.velocity_limit:
-            raise ModelError(f"{where}.trajectory_velocity", "must not exceed velocity_limit", src)
+            raise jt.error("trajectory_velocity", "must not exceed velocity_limit")
         if joint.lower >= joint.upper:
-            raise ModelError(f"{where}", f"lower {joint.lower} >= upper {joint.upper}", src)
+            raise ModelError(jt.path, f"lower {joint.lower} >= upper {joint.upper}", src)
         joints.append(joint)
-    if not joints:
-        raise ModelError("joints", "no joints defined", src)
 
     chain = []
-    used = set()
-    for i, row in enumerate(table("chain")):
-        where = f"chain[{i}]"
-        joint_no = row.get("joint")
+    used: set[int] = set()
+    for i, row in enumerate(root.tables("chain", min_count=1)):
+        joint_no = row.integer("joint", min=1, max=len(joints)) if row.has("joint") else None
         if joint_no is not None:
-            if isinstance(joint_no, bool) or not isinstance(joint_no, int):
-                raise ModelError(f"{where}.joint", f"expected an integer, got {joint_no!r}", src)
-            if not 1 <= joint_no <= len(joints):
-                raise ModelError(f"{where}.joint", f"must be 1..{len(joints)}", src)
             if joint_no in used:
-                raise ModelError(f"{where}.joint", f"joint {joint_no} used twice", src)
+                raise row.error("joint", f"joint {joint_no} used twice")
             used.add(joint_no)
-        chain.append(
-            DHRow(
-                frame=str(row.get("frame", f"frame{i + 1}")),
-                alpha=num(row, "alpha", where),
-                a=num(row, "a", where),
-                theta=num(row, "theta", where),
-                d=num(row, "d", where),
-                joint=None if joint_no is None else joint_no - 1,
-            )
-        )
+        chain.append(DHRow(frame=row.string("frame", f"frame{i + 1}"), alpha=row.number("alpha"),
+                           a=row.number("a"), theta=row.number("theta"), d=row.number("d"),
+                           joint=None if joint_no is None else joint_no - 1))
+        row.done()
     if used != set(range(1, len(joints) + 1)):
         missing = sorted(set(range(1, len(joints) + 1)) - used)
         raise ModelError("chain", f"joints {missing} appear in no chain row", src)
 
-    g = table("gripper")
+    g = root.table("gripper")
     gripper = Gripper(
-        name=str(g.get("name", "gripper")),
-        servo_id=integer(g, "servo_id", "gripper"),
-        closed_position=num(g, "closed_position", "gripper"),
-        open_position=num(g, "open_position", "gripper"),
-        closed_opening=num(g, "closed_opening", "gripper"),
-        open_opening=num(g, "open_opening", "gripper", positive=True),
-        current_limit=num(g, "current_limit", "gripper", positive=True),
-        inertia=num(g, "inertia", "gripper", positive=True),
-        finger_mass=num(g, "finger_mass", "gripper", positive=True),
-        rack=num(g, "rack", "gripper", positive=True),
+        name=g.string("name", "gripper"),
+        servo_id=g.integer("servo_id", min=0, max=252),
+        closed_position=g.number("closed_position"),
+        open_position=g.number("open_position"),
+        closed_opening=g.number("closed_opening"),
+        open_opening=g.number("open_opening", positive=True),
+        current_limit=g.number("current_limit", positive=True),
+        inertia=g.number("inertia", positive=True),
+        finger_mass=g.number("finger_mass", positive=True),
+        rack=g.number("rack", positive=True),
     )
+    g.done()
     if gripper.open_position == gripper.closed_position:
         raise ModelError("gripper.open_position", "equals closed_position", src)
 
+    tools_t = root.table("tools")
     tools = {}
-    for name, tt in table("tools").items():
-        where = f"tools.{name}"
-        tools[name] = Tool(
-            name=name,
-            L4=num(tt, "L4", where),
-            L5=num(tt, "L5", where),
-            description=str(tt.get("description", "")),
-        )
+    for tool_name in [key for key, _ in tools_t.items()]:
+        tt = tools_t.table(tool_name)
+        tools[tool_name] = Tool(name=tool_name, L4=tt.number("L4"), L5=tt.number("L5"),
+                                description=tt.string("description", ""))
+        tt.done()
     if not tools:
         raise ModelError("tools", "no tools defined", src)
+    tools_t.done()
 
     ids = [j.servo_id for j in joints] + [gripper.servo_id]
     if len(set(ids)) != len(ids):
         raise ModelError("servo_id", f"servo IDs are not unique: {ids}", src)
 
-    rest = data.get("rest_pose")
-    if (not isinstance(rest, list) or len(rest) != len(joints)
-            or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in rest)):
-        raise ModelError("rest_pose", f"expected {len(joints)} joint angles [rad], got {rest!r}", src)
+    rest = root.vector("rest_pose", len(joints))
     masses = []
     frame_names = {row.frame for row in chain}
-    for i, mt in enumerate(data.get("masses", [])):
-        where = f"masses[{i}]"
-        frame = str(mt.get("frame", ""))
+    for mt in root.tables("masses"):
+        frame = mt.string("frame")
         if frame not in frame_names:
-            raise ModelError(f"{where}.frame", f"unknown frame {frame!r}", src)
-        com = mt.get("com")
-        if not isinstance(com, list) or len(com) != 3:
-            raise ModelError(f"{where}.com", "expected [x, y, z] in metres", src)
-        inertia = mt.get("inertia", [])
-        if inertia and (not isinstance(inertia, list) or len(inertia) != 6):
-            raise ModelError(f"{where}.inertia", "expected [ixx, iyy, izz, ixy, ixz, iyz]", src)
-        masses.append(LinkMass(frame, num(mt, "mass", where, positive=True), tuple(float(v) for v in com),
-                               tuple(float(v) for v in inertia)))
+            raise mt.error("frame", f"unknown frame {frame!r}; frames: {', '.join(sorted(frame_names))}")
+        com = mt.vector("com", 3)
+        inertia = mt.vector("inertia", 6) if mt.raw("inertia", []) != [] else ()
+        masses.append(LinkMass(frame, mt.number("mass", positive=True), com, inertia))
+        mt.done()
     return ArmModel(
-        name=str(data.get("name", "arm")),
+        name=name,
         chain=tuple(chain),
         joints=tuple(joints),
         gripper=gripper,
         tools=tools,
         servo=servo,
-        rest_pose=tuple(float(v) for v in rest),
+        rest_pose=rest,
         masses=tuple(masses),
         source=src,
     )
