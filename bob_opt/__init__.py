@@ -23,8 +23,13 @@ from __future__ import annotations
 import logging
 from typing import TYPE_CHECKING
 
+from bob_opt import errors as _errors
 from bob_opt._lazy import attach
-from bob_opt.errors import BobError, PlanningError, UnreachableError
+from bob_opt.errors import (BobError, BusError, CollisionRisk, ExecutionError, GoalInCollision,
+                            GraspError, HardwareError, InputError, Interrupted, ModelError,
+                            PlanningError, RecordError, ServoSettingError, StartInCollision,
+                            TimingError, TrackingError, UnknownToolError, UnreachableError,
+                            WatchdogTripped)
 
 if TYPE_CHECKING:
     from bob_opt.control.run import Run
@@ -47,4 +52,10 @@ __version__ = "0.1.0"
 #: The public names: those imported for type checkers above, each loaded on first use.
 __getattr__, __dir__, _names = attach(__name__)
 
-__all__ = sorted([*_names, "BobError", "PlanningError", "UnreachableError"])
+#: Every error class (bob_opt.errors, the standard library only) is exported as well.
+#: ``Path`` (the tip-path step) is left out of ``__all__`` so that ``from bob_opt import *``
+#: does not rebind pathlib's; ``bob_opt.Path`` is unchanged.
+_ERRORS = [name for name, value in vars(_errors).items()
+           if isinstance(value, type) and issubclass(value, BaseException)
+           and value.__module__ == _errors.__name__]
+__all__ = sorted({*_names, *_ERRORS} - {"Path"})

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Sequence
 
 from bob_opt import __version__
+from bob_opt.hardware.control_table import DEFAULT_BAUD
 from bob_opt.errors import (EXIT_EXECUTION, EXIT_INTERRUPTED, EXIT_OUT_OF_TOLERANCE, BobError,
                             InputError)
 
@@ -27,13 +28,14 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="plan, verify, execute and report a task file (tasks/*.toml)")
-    run.add_argument("task", type=Path)
+    run.add_argument("task", type=Path, help="the task file (TOML), e.g. tasks/pick_and_place.toml")
     run.add_argument("--timing", default=None, help="quintic-linear | quintic-velocity | "
                      "quintic-acceleration | toppra | toppra-torque | toppra-jerk | topp3 | ruckig "
                      "(default: the file's, else toppra)")
     run.add_argument("--port", default=None, help="serial device of the real arm "
                      "(default: the emulated arm)")
-    run.add_argument("--baud", type=int, default=1_000_000)
+    run.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+                     help=f"bus rate [bit/s] with --port (default {DEFAULT_BAUD})")
     run.add_argument("--realtime", action="store_true", help="run the emulated arm against "
                      "the wall clock instead of its simulated clock (to measure the loop)")
     run.add_argument("--plan-only", action="store_true", help="plan and verify, do not move")
@@ -51,8 +53,9 @@ def _parser() -> argparse.ArgumentParser:
                            "waypoints by hand: Enter records one, q and Enter (or Ctrl-C) ends")
     teach.add_argument("--port", default=None, help="serial device of the real arm (default: "
                        "the emulated arm, in real time)")
-    teach.add_argument("--baud", type=int, default=1_000_000)
-    teach.add_argument("--tool", default="standard")
+    teach.add_argument("--baud", type=int, default=DEFAULT_BAUD,
+                       help=f"bus rate [bit/s] with --port (default {DEFAULT_BAUD})")
+    teach.add_argument("--tool", default="standard", help="the tool on the arm (default standard)")
     teach.add_argument("--out", type=Path, default=Path("out/taught.toml"),
                        help="the task-file fragment to write")
 
@@ -73,8 +76,8 @@ def _parser() -> argparse.ArgumentParser:
     arm = plot_sub.add_parser("arm", help="the arm and every frame, like the BOB report's Figure 2")
     arm.add_argument("--q", type=float, nargs=4, default=[0.0, 0.0, 0.0, 0.0],
                      metavar=("Q1", "Q2", "Q3", "Q4"), help="joint angles [rad]")
-    arm.add_argument("--tool", default="standard")
-    arm.add_argument("--out", type=Path, default=Path("out/arm.png"))
+    arm.add_argument("--tool", default="standard", help="the tool on the arm (default standard)")
+    arm.add_argument("--out", type=Path, default=Path("out/arm.png"), help="the picture (PNG)")
 
     emu = sub.add_parser("emulator", help="serve the emulated arm on a pseudo-terminal "
                          "(real time), with faults to inject")
@@ -87,7 +90,7 @@ def _parser() -> argparse.ArgumentParser:
 
     export = sub.add_parser("export", help="write the arm model for other tools: MuJoCo (MJCF) "
                             "or URDF (RViz, MoveIt, pinocchio)")
-    export.add_argument("format", choices=("mjcf", "urdf"))
+    export.add_argument("format", choices=("mjcf", "urdf"), help="MuJoCo MJCF or URDF")
     export.add_argument("--tool", default="standard", help="the tool on the arm (default standard)")
     export.add_argument("--task", type=Path, default=None,
                         help="mjcf: with this task file's scene and tool (default: the bare table)")
@@ -96,9 +99,9 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmarks that print measured figures")
     bench_sub = bench.add_subparsers(dest="what", required=True)
     ik = bench_sub.add_parser("ik", help="closed-form and NLP IK")
-    ik.add_argument("--tool", default="standard")
+    ik.add_argument("--tool", default="standard", help="the tool on the arm (default standard)")
     ik.add_argument("--n", type=int, default=1000, help="NLP targets")
-    ik.add_argument("--seed", type=int, default=0)
+    ik.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
     coll = bench_sub.add_parser("collision", help="collision queries on the pick-and-place scene")
     coll.add_argument("--n", type=int, default=2000, help="configurations")
     bus = bench_sub.add_parser("bus", help="loop rate and tracking on the emulated arm")
@@ -107,27 +110,29 @@ def _parser() -> argparse.ArgumentParser:
                                "velocity PID against computed torque on the emulated arm")
     dyn.add_argument("--no-tasks", action="store_true", help="skip tracking the shipped tasks' phases")
     dyn.add_argument("--random", type=int, default=100, help="random pick-and-place layouts timed")
-    dyn.add_argument("--seed", type=int, default=0)
+    dyn.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
     sim = bench_sub.add_parser("sim", help="the emulated arm's MuJoCo step and each shipped "
                                "task's real-time factor")
     sim.add_argument("--steps", type=int, default=5000, help="MuJoCo steps per step-time figure")
     plan = bench_sub.add_parser("plan", help="the planner against OMPL's RRTConnect")
     plan.add_argument("--layouts", type=int, default=50, help="random holder layouts")
-    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
     rec = bench_sub.add_parser("record", help="how soon SIGINT/SIGTERM ends bob run at each "
                                "stage, and what a SIGKILL costs the record (wall clock)")
     rec.add_argument("--tries", type=int, default=10, help="runs per stage, and kills")
     start = bench_sub.add_parser("startup", help="how fast bob answers: import, --help, a "
                                  "broken task's error, --plan-only and a full run, warm and "
                                  "cold (wall clock)")
-    start.add_argument("--task", type=Path, default=Path("tasks/pick_and_place.toml"))
+    start.add_argument("--task", type=Path, default=Path("tasks/pick_and_place.toml"),
+                       help="the task file to time (default tasks/pick_and_place.toml)")
     start.add_argument("--repeat", type=int, default=5, help="processes per quick figure")
     start.add_argument("--runs", type=int, default=3, help="processes per run figure")
     timing = bench_sub.add_parser("timing", help="timing methods across whole tasks")
     timing.add_argument("--random", type=int, default=100, help="random pick-and-place layouts")
     timing.add_argument("--jobs", type=int, default=1, help="parallel processes")
-    timing.add_argument("--seed", type=int, default=0)
-    timing.add_argument("--out", type=Path, default=Path("out/bench_timing"))
+    timing.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
+    timing.add_argument("--out", type=Path, default=Path("out/bench_timing"),
+                        help="output folder (default out/bench_timing)")
     timing.add_argument("--execute", action="store_true",
                         help="also run the shipped tasks on the emulated arm (simulated time)")
     timing.add_argument("--repeat", type=int, default=15, help="repetitions per component figure")

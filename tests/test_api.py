@@ -104,3 +104,22 @@ def test_an_unopenable_port_raises_a_bus_error_and_nothing_moves():
     verified = bob_opt.plan(scene, [bob_opt.Move([0.2, 0.0, 0.15], pitch=0.5)]).time().verify()
     with pytest.raises(bob_opt.errors.BusError, match="cannot open /dev/nope"):
         verified.execute(port="/dev/nope")
+
+
+def test_every_error_class_is_exported_and_nothing_shadows_the_standard_library():
+    import inspect
+    import sys
+
+    import bob_opt
+    from bob_opt import errors
+
+    classes = {name for name, value in inspect.getmembers(errors, inspect.isclass)
+               if issubclass(value, BaseException) and value.__module__ == errors.__name__}
+    assert len(classes) >= 19
+    assert classes <= set(bob_opt.__all__) and all(getattr(bob_opt, n) is getattr(errors, n)
+                                                   for n in classes)
+    shadowing = set(bob_opt.__all__) & set(sys.stdlib_module_names | set(dir(__builtins__)))
+    import pathlib, typing  # noqa: E401 - the names a star import would rebind
+    shadowing |= set(bob_opt.__all__) & (set(pathlib.__all__) | set(typing.__all__))
+    assert not shadowing, shadowing
+    assert bob_opt.Path.__module__ == "bob_opt.planning.steps"  # still reachable by name

@@ -63,3 +63,21 @@ def test_unreachable_exit_code(tmp_path):
     errors = [line for line in res.stderr.splitlines() if line.startswith("bob: error")]
     assert len(errors) == 1 and "out of reach" in errors[0] and str(bad) in errors[0]
     assert "Traceback" not in res.stderr
+
+
+def test_every_argument_of_every_command_has_help():
+    import argparse
+
+    from bob_opt import cli
+
+    def missing(parser, path):
+        out = []
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    out += missing(sub, f"{path} {name}")
+            elif not isinstance(action, argparse._HelpAction) and not action.help:
+                out.append(f"{path} {'/'.join(action.option_strings) or action.dest}")
+        return out
+
+    assert missing(cli._parser(), "bob") == []

@@ -18,6 +18,7 @@ import numpy as np
 
 from bob_opt.control.modes import joint_mode
 from bob_opt.errors import BobError, ExecutionError, Interrupted
+from bob_opt.hardware import control_table as ct
 from bob_opt.model.mjcf import JAW_TRAVEL
 
 #: A grasp whose fingers end closer than this [m] closed on nothing.
@@ -137,7 +138,7 @@ def _monitor(phase, traj, check, margin: float):
     return ClearanceMonitor(phase.world, traj, planned, margin=margin, loop=loop)
 
 
-def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
+def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
                  progress: Callable[[str], None] = lambda s: None, emulator_config=None,
                  realtime: bool = False, bus=None, configure: bool = False,
                  margin: float = 0.001, stop=None, controller: str = "velocity-pid",
@@ -168,7 +169,6 @@ def execute_plan(verified, port: str | None = None, baud: int = 1_000_000,
     """
     from bob_opt.control import execute
     from bob_opt.control.stop import stop_on_signals
-    from bob_opt.hardware import control_table as ct
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
     mode = joint_mode(controller)

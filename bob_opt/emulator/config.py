@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 
+from bob_opt.hardware import control_table as ct
+
 @dataclass(frozen=True)
 class EmulatorConfig:
     """Emulated arm settings. Times in seconds of the emulator's clock.
@@ -43,7 +45,7 @@ class EmulatorConfig:
     """
 
     realtime: bool = False
-    baud: int = 1_000_000
+    baud: int = ct.DEFAULT_BAUD
     host_overhead: float = 2e-4
     adapter_latency: float = 0.0
     q0: tuple[float, ...] | None = None
@@ -75,7 +77,8 @@ class EmulatorConfig:
 
 def add_fault_options(parser) -> None:
     """``bob emulator``'s options: the baud rate and the faults to inject."""
-    parser.add_argument("--baud", type=int, default=1_000_000)
+    parser.add_argument("--baud", type=int, default=ct.DEFAULT_BAUD,
+                        help=f"bus rate [bit/s] (default {ct.DEFAULT_BAUD})")
     parser.add_argument("--overload", action="append", default=[], metavar="ID@T",
                         help="servo ID raises overload T s after the emulator starts")
     parser.add_argument("--silent", action="append", default=[], metavar="ID@T",

@@ -35,7 +35,7 @@ class BusConfig:
     """
 
     port: str
-    baud: int = 1_000_000
+    baud: int = ct.DEFAULT_BAUD
     gripper_mode: int = ct.MODE_CURRENT_POSITION
     watchdog: float = 0.1
     hold_window: float = 0.1

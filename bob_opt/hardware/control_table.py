@@ -101,6 +101,10 @@ HARDWARE_ERROR_BITS = {
 BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
               6: 4_000_000, 7: 4_500_000}
 
+#: [bit/s] The bus rate the OpenMANIPULATOR-X's servos are set to (ROBOTIS ships the arm
+#: at 1 Mbps; a servo's factory default is 57 600): every default baud is this one.
+DEFAULT_BAUD = 1_000_000
+
 #: Bus Watchdog unit [s] (address 98).
 WATCHDOG_UNIT = 0.020
 #: Bus Watchdog's value once it has tripped: goals are refused until it is cleared (0).
