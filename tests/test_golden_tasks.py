@@ -2,7 +2,7 @@
 tests/golden/tasks.json, and per shipped task as ``bob run`` executes it, the baseline
 tests/golden/executed.json. Fails on a collision or a broken limit of a limit-aware
 method, when duration or jerk gets more than 5 % worse, when a planned clearance drops by
-more than 0.5 mm, or when an executed figure gets worse. Re-bless: ``bob bench timing --bless``."""
+more than 0.5 mm, or when an executed figure moves either way. Re-bless: ``bob bench timing --bless``."""
 
 import json
 from pathlib import Path
@@ -61,3 +61,8 @@ def test_executed_check_catches_worse_tracking_and_a_closer_wire():
     bad["drawing"]["status"] = "out_of_tolerance"
     assert len(executed_problems(bad, baseline)) == 3
     assert not executed_problems(baseline, baseline)
+    better = json.loads(EXECUTED.read_text())
+    better["pick_and_place"]["tracking_rms_deg"] -= 0.02  # two-sided: a change either way
+    better["buzz_wire"]["executed_wire_clearance_mm"] += 0.6
+    problems = executed_problems(better, baseline)
+    assert len(problems) == 2 and all("re-bless" in p for p in problems)

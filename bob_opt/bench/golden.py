@@ -12,7 +12,8 @@ Three committed baselines:
 when a duration or integrated squared jerk is more than 5 % worse than its baseline, when
 a planned clearance drops by more than 0.5 mm, when a limit-aware method (quintic-scaled,
 toppra, ruckig) exceeds a limit, when any trajectory ``bob run`` could execute collides,
-or when an executed figure is worse than :data:`EXECUTED_TOLERANCE` allows.
+or when an executed figure moves, either way, by more than :data:`EXECUTED_TOLERANCE`
+allows.
 """
 
 from __future__ import annotations
@@ -149,8 +150,9 @@ def compute_executed_golden() -> dict:
 
 
 def executed_problems(current: dict, baseline: dict) -> list[str]:
-    """Executed figures worse than the baseline by more than their allowed change, and
-    any status that is no longer ``ok``."""
+    """Executed figures that moved from the baseline, either way, by more than their
+    allowed change (runs in simulated time are exact: the allowance is for other
+    machines' floating point, not for behaviour), and any status no longer ``ok``."""
     found = []
     for name, old in baseline.items():
         new = current.get(name)
@@ -169,6 +171,10 @@ def executed_problems(current: dict, baseline: dict) -> list[str]:
             if worse > allowed:
                 found.append(f"{name}: {key} {new[key]:.4g} against the baseline {old[key]:.4g} "
                              f"(allowed {allowed:g} worse)")
+            elif -worse > allowed:  # two-sided: a better figure is a changed behaviour too
+                found.append(f"{name}: {key} {new[key]:.4g} against the baseline {old[key]:.4g}: "
+                             f"better by more than {allowed:g}, so the run changed; if that is "
+                             f"intended, re-bless (bob bench timing --bless)")
     return found
 
 
