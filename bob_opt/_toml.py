@@ -90,11 +90,7 @@ class Table:
         value = self._get(name, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"expected an integer, got {_kind(value)}")
-        if min is not None and value < min:
-            raise self.error(name, f"must be >= {min}, got {value}")
-        if max is not None and value > max:
-            raise self.error(name, f"must be <= {max}, got {value}")
-        return value
+        return _check_range(value, self, name, min, max)
 
     def string(self, name: str, default: Any = _MISSING, *,
                choices: Sequence[str] | None = None) -> str:
@@ -166,6 +162,10 @@ def _check_number(value: Any, table: Table, name: str, min: float | None, max: f
         raise table.error(name, f"must be finite, got {value}")
     if positive and value <= 0:
         raise table.error(name, f"must be > 0, got {value}")
+    return _check_range(value, table, name, min, max)
+
+
+def _check_range(value, table: Table, name: str, min, max):
     if min is not None and value < min:
         raise table.error(name, f"must be >= {min}, got {value}")
     if max is not None and value > max:

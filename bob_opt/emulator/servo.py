@@ -48,7 +48,7 @@ _RAM_START, _RAM_BLOCK = 76, struct.Struct("<HHHHH12xB3xhiIIi")
 _RAM_NAMES = ("velocity_i_gain", "velocity_p_gain", "position_d_gain", "position_i_gain",
               "position_p_gain", "bus_watchdog", "goal_current", "goal_velocity",
               "profile_acceleration", "profile_velocity", "goal_position")
-_GOAL_CURRENT = struct.Struct("<h").unpack_from
+_GOAL_CURRENT = _RAM_NAMES.index("goal_current")
 _MOVING = struct.Struct("<B").pack_into
 #: Present PWM, Present Current, Present Velocity, Present Position (unsigned, masked)
 _PRESENT_BLOCK = struct.Struct("<HHII").pack_into
@@ -188,17 +188,15 @@ class Servo:
             modes). :attr:`moving_threshold` is Moving Threshold's value, read here too.
         """
         table = self.table
-        wd = table[_WATCHDOG]
-        if 0 < wd < 255 and table[_TORQUE] == 1 and now - self.last_packet > wd * ct.WATCHDOG_UNIT:
-            self.watchdog(now)
+        self.watchdog(now)
         mode, self.moving_threshold, pwm_limit, current_limit = _EEPROM_BLOCK.unpack_from(
             table, _EEPROM_START)
         if table[_TORQUE] != 1:
             return False, 0.0, None
-        out = self._loop(mode, pwm_limit, current_limit, _RAM_BLOCK.unpack_from(table, _RAM_START),
-                         position_ticks, velocity_units, dt)
+        ram = _RAM_BLOCK.unpack_from(table, _RAM_START)
+        out = self._loop(mode, pwm_limit, current_limit, ram, position_ticks, velocity_units, dt)
         if mode == ct.MODE_CURRENT_POSITION:
-            return True, out, min(current_limit, abs(_GOAL_CURRENT(table, 102)[0]))
+            return True, out, min(current_limit, abs(ram[_GOAL_CURRENT]))
         if mode == ct.MODE_CURRENT:
             return True, out, current_limit
         return True, out, None

@@ -55,6 +55,17 @@ def quiet_time(latency_ms: float) -> float:
     return 0.002 + latency_ms * 1e-3
 
 
+def _write_all(fd: int, data) -> int:
+    """All of ``data`` to the descriptor ``fd`` (waiting while a non-blocking one is full)."""
+    written = 0
+    while written < len(data):
+        try:
+            written += os.write(fd, data[written:])
+        except BlockingIOError:
+            select.select([], [fd], [], 0.01)
+    return written
+
+
 class WallClock:
     """Real time: ``time.perf_counter``, and dynamixel-sdk's wall-clock reply waits.
 
@@ -101,13 +112,7 @@ class WallClock:
         fd = getattr(port.ser, "fd", None)
         if fd is None:  # not a POSIX serial port: pyserial's own write
             return port.ser.write(data)
-        written = 0
-        while written < len(data):
-            try:
-                written += os.write(fd, data[written:])
-            except BlockingIOError:
-                select.select([], [fd], [], 0.01)
-        return written
+        return _write_all(fd, data)
 
     def clear(self, port) -> None:
         """Before a transmit: drop the input, after a quiet line if a reply may be late."""
@@ -252,14 +257,9 @@ class SimulatedClock:
             if self._records_out:
                 self._link.sendall(bytes(self._records_out))
                 self._records_out.clear()
-            out, fd = self._out, self._out_fd
-            written = 0
-            while written < len(out):
-                try:
-                    written += os.write(fd, out[written:])
-                except BlockingIOError:
-                    select.select([], [fd], [], 0.01)
-            out.clear()
+            if self._out:
+                _write_all(self._out_fd, self._out)
+                self._out.clear()
         except OSError as exc:
             raise OSError(f"the emulated arm is gone ({exc})") from None
 

@@ -33,9 +33,9 @@ for _i in range(256):
     _CRC_TABLE.append(_crc & 0xFFFF)
 
 
-def crc16(data: bytes | bytearray) -> int:
-    """CRC-16 (polynomial 0x8005, as the e-Manual and dynamixel-sdk compute it)."""
-    crc = 0
+def crc16(data, crc: int = 0) -> int:
+    """CRC-16 (polynomial 0x8005, as the e-Manual and dynamixel-sdk compute it) of the
+    bytes ``data`` (bytes, or a list of ints), continuing from ``crc``."""
     for b in data:
         crc = ((crc << 8) ^ _CRC_TABLE[((crc >> 8) ^ b) & 0xFF]) & 0xFFFF
     return crc

@@ -4,9 +4,9 @@ read that keeps every servo's result and error byte (Fast Sync Read too)."""
 
 from __future__ import annotations
 
-from bob_opt.hardware.protocol import _CRC_TABLE
+from bob_opt.hardware.protocol import _STUFF, crc16
 
-_STUFF, _STUFFED = b"\xff\xff\xfd", b"\xff\xff\xfd\xfd"
+_STUFFED = _STUFF + b"\xfd"
 
 
 def _sdk():
@@ -88,10 +88,7 @@ def make_classes():
         # stuffing passes loop over every byte (and addStuffing allocates 1 KiB) even
         # when, as almost always, there is nothing to stuff.
         def updateCRC(self, crc_accum, data_blk_ptr, data_blk_size):  # noqa: N802 (SDK name)
-            table = _CRC_TABLE
-            for j in range(data_blk_size):
-                crc_accum = ((crc_accum << 8) ^ table[((crc_accum >> 8) ^ data_blk_ptr[j]) & 0xFF]) & 0xFFFF
-            return crc_accum
+            return crc16(data_blk_ptr[:data_blk_size], crc_accum)
 
         def addStuffing(self, packet):  # noqa: N802 (SDK name)
             length = packet[5] | (packet[6] << 8)

@@ -27,9 +27,9 @@ control loop stops the arm as for any fault, and the run exits non-zero.
 from __future__ import annotations
 
 import json
-from functools import lru_cache
 import os
 import time
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
