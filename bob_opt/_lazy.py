@@ -25,7 +25,9 @@ from typing import Any, Callable
 def attach(package: str) -> tuple[Callable[[str], Any], Callable[[], list[str]], list[str]]:
     """``(__getattr__, __dir__, __all__)`` for ``package``: its public names are those
     its ``if TYPE_CHECKING:`` block imports, each from the module it names there."""
-    names = _type_checking_imports(sys.modules[package].__file__)
+    file = sys.modules[package].__file__
+    assert file is not None, package
+    names = _type_checking_imports(file)
 
     def __getattr__(name: str) -> Any:
         module = names.get(name)

@@ -116,6 +116,12 @@ class Table:
             _check_number(v, self, f"{name}[{i}]", min, max, False) for i, v in enumerate(value)
         )
 
+    def vector3(self, name: str, default: Any = _MISSING, *, min: float | None = None,
+                max: float | None = None) -> tuple[float, float, float]:
+        """:meth:`vector` of length 3, typed as a point."""
+        x, y, z = self.vector(name, 3, default, min=min, max=max)
+        return x, y, z
+
     def points(self, name: str, dim: int, *, min_count: int = 1) -> list[tuple[float, ...]]:
         value = self._get(name, _MISSING)
         if not isinstance(value, list) or len(value) < min_count:

@@ -8,6 +8,7 @@ and their answers are compared (they must agree exactly).
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from bob_opt.scene.library import REPORT_HOLDERS, pick_and_place_scene
 def _reachable_configs(world: CollisionWorld, n: int, seed: int) -> np.ndarray:
     """Configurations over the scene's workspace: tips above the table near the holders."""
     rng = np.random.default_rng(seed)
-    out = []
+    out: list[np.ndarray] = []
     while sum(len(o) for o in out) < n:
         p = np.column_stack([rng.uniform(0.08, 0.30, n), rng.uniform(-0.2, 0.2, n),
                              rng.uniform(0.01, 0.20, n)])
@@ -47,11 +48,11 @@ def _per_config_us(f, qs, repeats: int = 3) -> float:
     return best / len(qs) * 1e6
 
 
-def _figures(world: CollisionWorld, qs: np.ndarray, path: np.ndarray) -> dict:
+def _figures(world: CollisionWorld, qs: np.ndarray, path: np.ndarray) -> dict[str, Any]:
     world.in_collision(qs[0])
     world.collision_free_batch(qs[:2])
     check_path(world, path[:2])
-    out = {
+    out: dict[str, Any] = {
         "in_collision_median_us": _median_us(world.in_collision, qs),
         "in_collision_batch_us": _per_config_us(world.in_collision_batch, qs),
         "free_batch_us": _per_config_us(world.collision_free_batch, qs),
@@ -78,8 +79,9 @@ def run(n: int = 2000, seed: int = 0, echo=print) -> dict:
     targets = np.array([[h[0].x, h[0].y, 0.11], [h[1].x, h[1].y, 0.11], [h[2].x, h[2].y, 0.11]])
     path = inverse_kinematics(targets, 1.2)
     path = np.vstack([path, path[::-1]])
-    figures = {"new": _figures(new, qs, path), "old": _figures(old, qs, path),
-               "colliding_fraction": colliding / n, "spheres": new.bounds.n_spheres}
+    assert new.bounds is not None  # a world with spheres
+    figures: dict[str, Any] = {"new": _figures(new, qs, path), "old": _figures(old, qs, path),
+                               "colliding_fraction": colliding / n, "spheres": new.bounds.n_spheres}
     echo(f"scene: table + {len(REPORT_HOLDERS)} holders + cubes, standard gripper; {n} "
          f"configurations over the holders ({colliding / n:.0%} colliding); both worlds "
          f"give the same answer for every one")

@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR, plan_scene
@@ -117,7 +119,9 @@ def run(tasks: bool = True, n_random: int = 100, seed: int = 0) -> dict:
     figures["totals"] = totals
     if n_random:
         rtot = {m: 0.0 for m in TIMINGS}
-        per_scene, stalls, skipped, index = [], [], 0, 0
+        per_scene: list[dict[str, float]] = []
+        stalls: list[float] = []
+        skipped, index = 0, 0
         while len(per_scene) < n_random and index < int(n_random * 1.3) + 4:
             name, phases, _ = plan_scene(("random", index, seed))
             index += 1
@@ -145,7 +149,7 @@ def run(tasks: bool = True, n_random: int = 100, seed: int = 0) -> dict:
             timed = plan.time("toppra-torque")
             out = {}
             for c in CONTROLLERS:
-                worst = {"rms_deg": 0.0, "max_deg": 0.0}
+                worst: dict[str, Any] = {"rms_deg": 0.0, "max_deg": 0.0}
                 for ph, tr in zip(plan.phases, timed.trajectories):
                     if not moves(ph):
                         continue

@@ -36,16 +36,17 @@ def run(n_batch: int = 100_000, n_nlp: int = 1000, tool: str = "standard", seed:
     solver.solve(p[0], phi[0], q[0])
     echo(f"NLP build + first solve: {(time.perf_counter() - t0) * 1e3:.1f} ms (once per tool)")
     for mode in ("warm", "cold"):
-        times, ok, err, same_branch = [], 0, 0.0, 0
+        solves: list[float] = []
+        ok, err, same_branch = 0, 0.0, 0
         for i in range(n_nlp):
             q0 = q[i] + rng.normal(0.0, warm_noise, 4) if mode == "warm" else None
             res = solver.solve(p[i], phi[i], q0)
-            times.append(res.solve_time)
+            solves.append(res.solve_time)
             if res.success:
                 ok += 1
                 same_branch += bool(np.abs(res.q - q[i]).max() < 1e-6)
                 err = max(err, float(np.abs(res.q - q[i]).max()))
-        times = np.array(times)
+        times = np.array(solves)
         figures[f"nlp_{mode}_median_ms"] = float(np.median(times) * 1e3)
         figures[f"nlp_{mode}_p95_ms"] = float(np.percentile(times, 95) * 1e3)
         figures[f"nlp_{mode}_success"] = ok / n_nlp

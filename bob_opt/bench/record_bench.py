@@ -62,6 +62,7 @@ def _await(proc: subprocess.Popen, text: str | None, out: Path | None = None) ->
                 return False
             time.sleep(0.001)
         return True
+    assert proc.stderr is not None  # _spawn pipes it
     while True:
         line = proc.stderr.readline()
         if not line:

@@ -11,6 +11,7 @@ Medians over blocks of steps, measured in one run; wall-clock figures, not for t
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,7 @@ def _per_step(step, n: int) -> tuple[float, float]:
 def run(steps: int = 5000) -> list[dict]:
     import mujoco
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     delay = ct.BY_NAME["return_delay_time"].default * ct.RETURN_DELAY_UNIT
     print(f"{'task':16} {'bodies':>6} {'geoms':>5} {'mj_step':>9} {'emulator step':>14} "
           f"{'of 1 ms':>7} {'p95':>8} {'run':>14} {'real-time factor':>17}")

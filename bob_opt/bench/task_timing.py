@@ -157,6 +157,7 @@ def evaluate(phases: list[Phase], method: str, with_clearance: bool = True) -> d
         for ph, tr in timed:
             loop = via_schedule(tr, ph.loop) if ph.loop is not None else None
             res = verify_trajectory(tr, model, limits, ph.world, loop_angle=loop, dt=2e-3).swept
+            assert res is not None  # a world was given
             clear = min(clear, res.min_clearance)
             collisions += not res.ok
         out["min_clearance"] = clear

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 import trimesh
@@ -326,7 +326,7 @@ def buzz_wire(bends_2d=((0.0, 0.0), (0.04, 0.03), (0.08, 0.0), (0.12, 0.03)),
 
 
 #: The default props written into meshes/props/.
-DEFAULT_PROPS = {
+DEFAULT_PROPS: dict[str, Callable[[], trimesh.Trimesh]] = {
     "cube": cube,
     "cube_holder": cube_holder,
     "pen": pen,

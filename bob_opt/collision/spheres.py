@@ -39,6 +39,7 @@ import heapq
 import json
 import logging
 import math
+from typing import TypeGuard
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -194,7 +195,7 @@ def _read_bodies(path: Path) -> dict:
         return {}
 
 
-def _fresh(entry: dict | None, rel: str, digest: str) -> bool:
+def _fresh(entry: dict | None, rel: str, digest: str) -> TypeGuard[dict]:
     """Whether a file's ``entry`` covers the bytes with SHA-256 ``digest``, made with
     the settings its kind has now."""
     return (entry is not None and entry.get("sha256") == digest

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bob_opt._validate import finite_array
+from bob_opt.collision.bodies import Clearance
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import InputError
 
@@ -81,6 +82,13 @@ class SweptResult:
     checks: int
     resolution: float
     bounded: int = 0
+
+    @property
+    def contact(self) -> str:
+        """The contact in words, ``"a meets b"`` ("" when the path is clear)."""
+        if self.contact_pair is None:
+            return ""
+        return f"{self.contact_pair[0]} meets {self.contact_pair[1]}"
 
 
 def motion_radii(world: CollisionWorld) -> np.ndarray:
@@ -180,9 +188,9 @@ def _check_bounded(world: CollisionWorld, q_grid: np.ndarray, pos: np.ndarray,
     # by at most the motion, so an exact value c at one point bounds every other point
     # by c - |motion between them|.
     limit = min(max(resolution, exact_below), cutoff)
-    exact: dict[int, object] = {}
+    exact: dict[int, Clearance] = {}
 
-    def query(j: int):
+    def query(j: int) -> Clearance:
         i = int(seen[j])
         exact[i] = c = world.clearance_of(T_seen[j], limit, world.split_pairs(D[j]))
         np.maximum(values, c.distance - np.abs(at - at[j]), out=values)
@@ -192,10 +200,11 @@ def _check_bounded(world: CollisionWorld, q_grid: np.ndarray, pos: np.ndarray,
     candidates = np.flatnonzero(values < resolution)  # possible contacts, in path order
     if not first_contact:
         candidates = candidates[np.argsort(values[candidates], kind="stable")]
-    for j in candidates:
+    for jj in candidates:
+        j = int(jj)
         if values[j] >= resolution:
             continue
-        c = query(int(j))
+        c = query(j)
         if c.distance < resolution:
             i = int(seen[j])
             return SweptResult(False, float(values[: j + 1].min() if first_contact else c.distance),

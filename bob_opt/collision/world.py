@@ -150,14 +150,14 @@ class CollisionWorld:
         self._pair_names: list[tuple[str, str]] | None = None
         self.bounds: SphereBounds | None = None
         if spheres:
-            have_dir = mesh_dir is not None and Path(mesh_dir).is_dir()
+            folder = Path(mesh_dir) if mesh_dir is not None and Path(mesh_dir).is_dir() else None
             covers = []
             for body, rel in zip(bodies, robot.sources):
                 if rel is None:
                     covers.append(spheres_for(body.mesh))
                     continue
-                digest = file_digest(Path(mesh_dir) / rel) if have_dir else mesh_digest(body.mesh)
-                covers.append(spheres_for(body.mesh, digest, mesh_dir if have_dir else None, rel))
+                digest = file_digest(folder / rel) if folder is not None else mesh_digest(body.mesh)
+                covers.append(spheres_for(body.mesh, digest, folder, rel))
             boxes = [_mesh_box(obs.mesh, np.asarray(obs.pose, float)) for obs in self.obstacles]
             # the base never moves: its box, in the world
             fixed = {i: _mesh_box(b.mesh, b.offset) for i, b in enumerate(bodies) if b.frame == 0}
@@ -236,7 +236,8 @@ class CollisionWorld:
             # joint i's axis passes through frame i+1's origin (link_{i+1}).
             for i in range(min(f, n)):
                 radii[i] = max(radii[i], hops[i + 1:f].sum() + r_body)
-        if self.n_dof > n:  # the buzzer loop turning about the tool axis
+        if self._loop_index is not None:  # the buzzer loop turning about the tool axis
+            assert self._loop_tip is not None
             loop = self._robot[self._loop_index]
             local = loop.corners[:, :3] - self._loop_tip
             radii[n] = float(np.linalg.norm(local[:, 1:], axis=1).max())
@@ -251,6 +252,7 @@ class CollisionWorld:
         return self.model.n_joints + (1 if self._loop_index is not None else 0)
 
     def _loop_offset(self, angle: np.ndarray) -> np.ndarray:
+        assert self._loop_tip is not None, "a tool without a buzzer loop"
         return loop_offset(angle, self._loop_tip)
 
     def body_transforms(self, q) -> np.ndarray:
@@ -309,6 +311,7 @@ class CollisionWorld:
         """For body transforms T (n, nr, 4, 4): (configuration index, robot-obstacle
         pairs, robot-robot pairs) for each configuration with pairs that the sphere
         bounds cannot clear."""
+        assert self.bounds is not None, "called only on a world with sphere bounds"
         d_rs, d_rr = self.bounds.pair_bounds(T, refine_below=1e-9)
         near_rs, near_rr = d_rs <= 0.0, d_rr <= 0.0
         return [(int(k), self._rs_pairs[near_rs[k]], self._rr_pairs[near_rr[k]])

@@ -289,7 +289,7 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
         rec.finished()
     except BaseException as exc:
         try:
-            exc.record = rec.build(duration, n, t0)  # KeyboardInterrupt's too
+            setattr(exc, "record", rec.build(duration, n, t0))  # KeyboardInterrupt's too
         except AttributeError:  # an exception type that takes no attributes
             pass
         try:

@@ -103,7 +103,7 @@ class ClearanceMonitor:
         n = len(self._planned)
         lo = max(0, int((t - WINDOW) / self._dt))
         hi = min(n, int((t + WINDOW) / self._dt) + 2)
-        if hi - lo < 2:  # no segment in the window: the point
+        if hi - lo < 2 or self._segments is None:  # no segment in the window: the point
             near = self._planned[lo:hi] if hi > lo else self.planned_tip(t)[None]
             return float(np.linalg.norm(tip - near[0]))
         a, ab, length2 = self._segments

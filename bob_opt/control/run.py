@@ -124,7 +124,8 @@ def gripper_schedule(phase, traj) -> Callable[[float], float]:
 
     servo = phase.info.get("servo")
     if servo is None:
-        return lambda t, g=phase.gripper: g
+        goal = float(phase.gripper)
+        return lambda t: goal
     return via_schedule(traj, servo)
 
 

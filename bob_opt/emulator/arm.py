@@ -142,7 +142,7 @@ class EmulatedArm:
             return {"t": self.sim_time, "objects": ph.object_poses(),
                     "pen_contacts": list(ph.pen_contacts), "buzzes": ph.buzzes,
                     "loop_wire_min_distance": ph.loop_wire_min, "contacts": ph.contacts(),
-                    "wire_points": (None if ph.wire_threaded is None else ph.wire_points.tolist()),
+                    "wire_points": (None if ph.wire_points is None else ph.wire_points.tolist()),
                     "wire_threaded": (None if ph.wire_threaded is None else ph.wire_threaded.tolist())}
         if kind == "overload":
             self.overload_at[cmd[1]] = self.sim_time + cmd[2]

@@ -93,7 +93,7 @@ class ArmPhysics:
         self._ctrl_values = [0.0] * len(self._ctrl)
         self._held = [True] * 4  # each joint's friction is its torque-on one (the model's)
         self._applied = False  # qfrc_applied holds a push
-        self._push = None
+        self._push: tuple[np.ndarray, float, float] | None = None
         self.data.qpos[self._qadr] = np.asarray(q0, dtype=float)[:4]
         if drive is not None:
             lo, hi = self.mj.jnt_range[self.mj.joint(drive).id]
@@ -269,7 +269,8 @@ class ArmPhysics:
             if self._pen and not marked and dist < 1e-4 and (
                     (a in self._pen and b in self._board) or (b in self._pen and a in self._board)):
                 marked = True  # the mark's centre: the tip's axis on the board
-                self.pen_contacts.append(tuple(float(x) for x in d.body(self._pen_tip).xpos))
+                x, y, z = (float(v) for v in d.body(self._pen_tip).xpos)
+                self.pen_contacts.append((x, y, z))
             if self._loop and ((a in self._loop and b in self._wire) or (b in self._loop and a in self._wire)):
                 touching = touching or dist <= 0.0
         if touching and not self._touching:

@@ -91,6 +91,7 @@ class EmulatorProcess:
         self._conn = Connection(ours.detach())
         self._link = link_ours
         self.clock = SimulatedClock(link_ours) if link_ours is not None else WallClock()
+        assert self._proc.stdout is not None  # piped above
         line = self._proc.stdout.readline().strip()
         if not line.startswith("/"):
             self._proc.kill()

@@ -164,7 +164,7 @@ class Servo:
     def reboot(self) -> None:
         """RAM back to its defaults, EEPROM kept, faults cleared."""
         keep = bytes(self.table[:ct.EEPROM_END])
-        self.__init__(self.id, self.units)
+        Servo.__init__(self, self.id, self.units)
         self.table[:ct.EEPROM_END] = keep
 
     # ------------------------------------------------------------------ firmware loops

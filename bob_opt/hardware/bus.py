@@ -224,7 +224,7 @@ class DynamixelBus:
         self.latency_measured = True
         return self.latency
 
-    def arm_watchdog(self, present: dict[int, int] | None = None, stream: bool = True) -> None:
+    def arm_watchdog(self, present: dict[int, int | None] | None = None, stream: bool = True) -> None:
         """Make every servo's Bus Watchdog its configured value and read it back before
         anything streams. ``present``: the values if known, else they are read (one sync
         read; where all match, that read is the read-back and nothing is written).
@@ -466,19 +466,24 @@ class DynamixelBus:
             if not attempt(to_velocity_mode):
                 attempt(to_velocity_mode)
         velocity_mode = self.joint_mode == ct.MODE_VELOCITY
-        if velocity_mode:
-            rest = lambda: self.write_velocities(np.zeros(n))  # noqa: E731
-        else:
-            rest = lambda: self._last_good is not None and self.write_positions(self._last_good.q)  # noqa: E731
+
+        def rest() -> None:
+            if velocity_mode:
+                self.write_velocities(np.zeros(n))
+            elif self._last_good is not None:
+                self.write_positions(self._last_good.q)
+
         writes = sum(attempt(rest) for _ in range(2))
-        goal = {}
+        goal: dict[int, int | None] = {}
         if velocity_mode:
             for dxl_id in self.joint_ids:
                 out = []
                 attempt(lambda i=dxl_id: out.append(self.packet.read4ByteTxRx(self.port, i, A["goal_velocity"])))
-                value, result = (out[0][0], out[0][1]) if out else (None, -1)
-                goal[dxl_id] = (value - (1 << 32) if value >= 1 << 31 else value) \
-                    if result == self._sdk.COMM_SUCCESS else None
+                if out and out[0][1] == self._sdk.COMM_SUCCESS:
+                    value = out[0][0]
+                    goal[dxl_id] = value - (1 << 32) if value >= 1 << 31 else value
+                else:
+                    goal[dxl_id] = None
         report = StopReport(writes, goal)
         if velocity_mode and not report.verified:
             log.warning("stop: goal velocities read back as %s (%d of 2 zero writes went out)",

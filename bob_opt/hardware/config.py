@@ -64,7 +64,7 @@ class StopReport:
     each joint's Goal Velocity read back [velocity units] (None: the read failed)."""
 
     writes: int
-    goal_velocity: dict = field(default_factory=dict)
+    goal_velocity: dict[int, int | None] = field(default_factory=dict)
 
     @property
     def verified(self) -> bool:

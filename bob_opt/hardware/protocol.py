@@ -140,7 +140,7 @@ class PacketParser:
     def packets(self, data: bytes) -> list[Packet]:
         """The :class:`Packet` s completed by ``data``, in stream order."""
         self._buf += data
-        out = []
+        out: list[Packet] = []
         while True:
             start = self._buf.find(HEADER)
             if start < 0:

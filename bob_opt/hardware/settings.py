@@ -60,7 +60,8 @@ def read_settings(bus, dxl_id: int) -> dict[str, int]:
             for item in ct.ITEMS if start <= item.address and item.address + item.size <= start + length}
 
 
-def wanted_settings(bus, dxl_id: int, found: dict[str, int]) -> tuple[dict[str, int], list[tuple]]:
+def wanted_settings(bus, dxl_id: int, found: dict[str, int]
+                    ) -> tuple[dict[str, int], list[tuple[str, int, object, int]]]:
     """(the bus's own settings that differ: {register: value}; the model's joint
     convention broken: [(register, found, needed, value to write)])."""
     gripper = dxl_id == bus.gripper_id
@@ -69,7 +70,7 @@ def wanted_settings(bus, dxl_id: int, found: dict[str, int]) -> tuple[dict[str, 
     if gripper:
         own["current_limit"] = bus.units.current_units_from_amps(bus.model.gripper.current_limit)
     differs = {k: v for k, v in own.items() if found[k] != v}
-    broken = []
+    broken: list[tuple[str, int, object, int]] = []
     if not gripper and found["velocity_limit"] < bus.velocity_limit_units:
         broken.append(("velocity_limit", found["velocity_limit"], f">= {bus.velocity_limit_units}",
                        bus.velocity_limit_units))

@@ -188,20 +188,21 @@ class NlpIK:
                     return IKResult(q, True, res, iterations, time.perf_counter() - t0, status)
         # No exact solution from any initial guess: the closest configuration in the limits,
         # and if that turns out exact after all (the SQP stalled), polish it.
-        best = (math.inf, None, None)
+        best: tuple[float, np.ndarray, np.ndarray] | None = None
         for params, guess in tries:
             q_fb, _, _, its = self._run(self._fallback, guess, params, constrained=False)
             iterations += its
             res_fb = self._residual_norm(q_fb, params)
-            if res_fb < best[0]:
+            if best is None or res_fb < best[0]:
                 best = (res_fb, q_fb, params)
+        assert best is not None  # there is always a try
         res, q, params = best
         status = "least_squares"
         if res < 1e-4:
-            q2, res2, status2, its = self._run(self._solver, q, params, constrained=True)
+            q_pol, res_pol, status_pol, its = self._run(self._solver, q, params, constrained=True)
             iterations += its
-            if res2 < res:
-                q, res, status = q2, res2, status2
+            if res_pol < res:
+                q, res, status = q_pol, res_pol, status_pol
         success = res < SUCCESS_TOLERANCE
         return IKResult(q, success, res, iterations, time.perf_counter() - t0, status)
 

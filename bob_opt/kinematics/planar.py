@@ -91,5 +91,10 @@ def planar_arm(model: ArmModel) -> PlanarArm:
         L2=float(upper[0]),
         L3=float(forearm[0]),
     )
-    _MEASURED[id(model)] = (weakref.ref(model, lambda _, key=id(model): _MEASURED.pop(key, None)), result)
+    key = id(model)
+
+    def forget(_: object) -> None:
+        _MEASURED.pop(key, None)
+
+    _MEASURED[key] = (weakref.ref(model, forget), result)
     return result

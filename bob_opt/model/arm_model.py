@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+import numpy.typing as npt
 
 from bob_opt.errors import UnknownToolError
 
@@ -168,17 +169,17 @@ class ServoUnits:
     def rad_s_per_velocity_unit(self) -> float:
         return self.velocity_unit_rpm * 2.0 * math.pi / 60.0
 
-    def ticks_from_rad(self, q: np.ndarray | float) -> np.ndarray:
+    def ticks_from_rad(self, q: npt.ArrayLike) -> np.ndarray:
         """Position ticks for angles [rad]; 0 rad is ``zero_tick``."""
         return np.rint(np.asarray(q) / self.rad_per_tick + self.zero_tick).astype(np.int64)
 
-    def rad_from_ticks(self, ticks: np.ndarray | int) -> np.ndarray:
+    def rad_from_ticks(self, ticks: npt.ArrayLike) -> np.ndarray:
         return (np.asarray(ticks, dtype=float) - self.zero_tick) * self.rad_per_tick
 
-    def velocity_units_from_rad_s(self, v: np.ndarray | float) -> np.ndarray:
+    def velocity_units_from_rad_s(self, v: npt.ArrayLike) -> np.ndarray:
         return np.rint(np.asarray(v) / self.rad_s_per_velocity_unit).astype(np.int64)
 
-    def rad_s_from_velocity_units(self, units: np.ndarray | int) -> np.ndarray:
+    def rad_s_from_velocity_units(self, units: npt.ArrayLike) -> np.ndarray:
         return np.asarray(units, dtype=float) * self.rad_s_per_velocity_unit
 
 

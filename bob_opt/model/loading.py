@@ -117,7 +117,7 @@ def _parse_model(root: Table) -> ArmModel:
         frame = mt.string("frame")
         if frame not in frame_names:
             raise mt.error("frame", f"unknown frame {frame!r}; frames: {', '.join(sorted(frame_names))}")
-        com = mt.vector("com", 3)
+        com = mt.vector3("com")
         inertia = mt.vector("inertia", 6) if mt.raw("inertia", []) != [] else ()
         masses.append(LinkMass(frame, mt.number("mass", positive=True), com, inertia))
         mt.done()

@@ -64,8 +64,8 @@ def _geom_xml(prim, origin, cls: str, name: str) -> list[str]:
     """MJCF geoms for one primitive, relative to ``origin`` (3,)."""
     o = np.asarray(origin, dtype=float)
     kind = prim[0]
-    a = np.asarray(prim[1], dtype=float) if len(prim[1]) else None
-    b = np.asarray(prim[2], dtype=float) if len(prim[2]) else None
+    a = np.asarray(prim[1], dtype=float)  # (0,) where the primitive has no such point
+    b = np.asarray(prim[2], dtype=float)
     r = float(prim[3])
     common = f'class="{cls}" name={quoteattr(name)}'
     if kind == "box":

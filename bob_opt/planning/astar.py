@@ -59,7 +59,8 @@ def snap_to_free(grid: OccupancyGrid, cell: tuple[int, int, int], max_radius: in
         raise PlanningError(f"no free grid cell within {max_radius} cells of the {label}")
     d = np.linalg.norm((free + lo - np.array(cell)) * scale, axis=1)
     best = int(np.argmin(d))
-    return tuple(int(v) for v in free[best] + lo), float(d[best])
+    i, j, k = (int(v) for v in free[best] + lo)
+    return (i, j, k), float(d[best])
 
 
 def _h_py(dx: float, dy: float, dz: float) -> float:
@@ -276,4 +277,5 @@ def _layout(grid: OccupancyGrid) -> _Layout:
     s1, s2 = (n1 + 2) * (n2 + 2), n2 + 2
     scale = grid.spec.scale
     return _Layout(s1, s2, (_OFFSETS @ np.array([s1, s2, 1])).astype(np.int64),
-                   np.linalg.norm(_OFFSETS * scale, axis=1), tuple(float(v) for v in scale))
+                   np.linalg.norm(_OFFSETS * scale, axis=1),
+                   (float(scale[0]), float(scale[1]), float(scale[2])))

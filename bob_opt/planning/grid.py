@@ -98,7 +98,7 @@ class GridSpec:
     def theta(self, k) -> np.ndarray:
         return self.theta_min + np.asarray(k) * self.dtheta
 
-    def index_of(self, r: float, h: float, theta: float) -> tuple[int, int, int]:
+    def index_of(self, r: float, h: float, theta: float) -> tuple[int, int, int] | None:
         """The nearest cell, or None when outside the grid."""
         i = int(round((r - self.r_min) / self.dr))
         j = int(round((h - self.h_min) / self.dh))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from bob_opt.planning import steps as st
 from bob_opt.planning.planner import PlannerConfig
 from bob_opt.planning.sequence import Phase, Sequence
 from bob_opt.scene.scene import Scene, SceneState
+
+if TYPE_CHECKING:  # the next stage's value, for the chain's types only
+    from bob_opt.timing.plan import TimedPlan
 
 @dataclass
 class Plan:
@@ -55,7 +59,7 @@ class Plan:
     def tool(self) -> str:
         return self.scene.tool
 
-    def time(self, method: str = "toppra"):
+    def time(self, method: str = "toppra") -> TimedPlan:
         """This plan timed by ``method``: a :class:`~bob_opt.timing.plan.TimedPlan`."""
         from bob_opt.timing.plan import time_plan
 
@@ -165,8 +169,9 @@ class _Builder:
                              loop=loop, drawing=step.drawing, step=getattr(step, "step", st.LINE_STEP))
             if loop is not None:
                 self.loop = float(np.asarray(loop)[-1])
-            if getattr(step, "servo", None) is not None:
-                phase.info["servo"] = np.asarray(step.servo, dtype=float)
+            servo = getattr(step, "servo", None)
+            if servo is not None:
+                phase.info["servo"] = np.asarray(servo, dtype=float)
         elif isinstance(step, st.Gripper):
             if step.loop is not None:
                 self.loop = float(step.loop)
@@ -226,6 +231,7 @@ class _Builder:
         if any(s == step.on for n, s in state.support_of.items() if n != state.held):
             raise InputError(f"steps[{k - 1}].on", f"{step.on!r} is occupied")
         obj, dst = scene.objects[state.held], scene.supports[step.on]
+        assert self.pick is not None and state.tip_to_held is not None  # set by its pick
         label = f"{step.name or f'place {obj.name}'}: "
         pitch = self.pick.pitch if step.pitch is None else step.pitch
         approach = self.pick.approach if step.approach is None else step.approach

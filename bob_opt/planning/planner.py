@@ -153,7 +153,7 @@ class Planner:
         zs = self.arm.shoulder_height
         start_g, goal_g = tip_to_grid(start_tip, zs), tip_to_grid(goal_position, zs)
         spec = self.grid
-        cells = []
+        cells: list[tuple[int, int, int]] = []
         for label, (r, h, th) in ((start_label, start_g), (goal_label, goal_g)):
             cell = spec.index_of(r, h, th)
             if cell is None:
@@ -300,6 +300,8 @@ class Planner:
             if chosen is None:
                 # adjacent nodes passed the swept check but not the margin: keep them
                 chosen = self._segment(nodes[i], nodes[i + 1])
+                if chosen is None:
+                    raise PlanningError("the grid path passes a point the IK cannot reach")
                 chosen[0] = pieces[-1][-1] if pieces else start_q
                 j = i + 1
             pieces.append(chosen)

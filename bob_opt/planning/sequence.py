@@ -127,8 +127,7 @@ class Sequence:
         full = q if loop_arr is None else np.column_stack([q, loop_arr])
         check = check_path(world, full)
         if not check.ok:
-            raise PlanningError(f"{name}: {check.contact_pair[0]} meets {check.contact_pair[1]} "
-                                f"on the way")
+            raise PlanningError(f"{name}: {check.contact} on the way")
         phase = Phase(name, "line" if len(points) == 2 else "path", q, world, self.gripper,
                       loop=loop_arr, drawing=drawing, planning_time=time.perf_counter() - t0,
                       ideal=points)

@@ -125,6 +125,8 @@ class Place:
 
 
 STEPS = (Move, Line, Path, Arc, Gripper, Pick, Place)
+#: Any one step of a task.
+Step = Move | Line | Path | Arc | Gripper | Pick | Place
 
 
 def arc_points(centre, start, sweep: float, samples: int) -> np.ndarray:

@@ -35,7 +35,7 @@ def executed(plan, trajectories, records) -> dict:
                 res = check_path(ph.world, np.column_stack([rec.q, loop]))
                 worst = min(worst, res.min_clearance)
                 if not res.ok:
-                    out["executed_wire_contact"] = f"{res.contact_pair[0]} meets {res.contact_pair[1]}"
+                    out["executed_wire_contact"] = res.contact
         if np.isfinite(worst):
             out["executed_wire_clearance_mm"] = float(worst * 1000)
     return out

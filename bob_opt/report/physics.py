@@ -87,9 +87,9 @@ def judge_objects(plan, observed: list, physics: dict, records=None) -> dict:
     if not physics or not plan.scene.objects:
         return {}
     names = sorted(plan.scene.objects)
-    trouble = {n: None for n in names}
-    released = {}
-    in_hand = {}  # each held object's pose in the tip's frame when first held
+    trouble: dict[str, str | None] = {n: None for n in names}
+    released: dict[str, np.ndarray] = {}
+    in_hand: dict[str, np.ndarray] = {}  # each held object's pose in the tip's frame when first held
     for k, poses in observed:
         phase = plan.phases[k]
         held = phase.info.get("held")
@@ -159,7 +159,7 @@ def judge_drawing(plan, physics: dict) -> dict:
     touches = touches @ to_board[:3, :3].T + to_board[:3, 3]
     strokes = [s @ to_board[:3, :3].T + to_board[:3, 3] for s in strokes]
     samples = np.vstack([_resample(s) for s in strokes])
-    out = {"drawing_touches": int(len(touches))}
+    out: dict[str, float] = {"drawing_touches": int(len(touches))}
     if len(touches):
         dev = np.min([distance_to_polyline(touches[:, :2], s[:, :2]) for s in strokes], axis=0)
         out["drawing_max_deviation_mm"] = float(dev.max() * 1000)

@@ -78,8 +78,8 @@ def run_plots(out: Path, timed, samples: dict, records) -> list[Path]:
     for obs in world.obstacles:
         if obs.name != "table":
             points.append((obs.pose[:3, :3] @ np.asarray(obs.mesh.bounds).T).T + obs.pose[:3, 3])
-    points = np.vstack(points)
-    lo, hi = points.min(axis=0), points.max(axis=0)
+    corners = np.vstack(points)
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
     c, half = (lo + hi) / 2, max((hi - lo).max() / 2 * 1.05, 0.1)
     ax.set_xlim(c[0] - half, c[0] + half)
     ax.set_ylim(c[1] - half, c[1] + half)

@@ -111,7 +111,7 @@ class FlightRecorder:
         self._last_flush = wall()
         self._phase = -1
         self._origin: float | None = None
-        self._start = 0.0
+        self._offset = 0.0  # the phase's t0 on the run's clock (from the first phase's t0)
         self._failed: RecordError | None = None
         self.streamed = False  # whether executed.csv holds the run's cycles
         #: The final report's figures once computed: kept by a report of a writing that
@@ -176,9 +176,9 @@ class FlightRecorder:
 
     def start(self, t0: float) -> None:
         """The phase's trajectory time 0 is ``t0`` on the bus clock."""
-        self._start = t0
         if self._origin is None:
             self._origin = t0
+        self._offset = t0 - self._origin
 
     def cycle(self, row) -> None:
         """One control cycle (the executor's row); flushed every :data:`FLUSH_EVERY`."""
@@ -188,7 +188,7 @@ class FlightRecorder:
             self._csv = self._guard(lambda: _open(self.out / "executed.csv", "w"), "executed.csv")
             self._buffer.append(EXECUTED_HEADER)
             self.streamed = True
-        self._buffer.append(executed_row(self._start - self._origin + row[0], self._phase, row))
+        self._buffer.append(executed_row(self._offset + row[0], self._phase, row))
         if self._wall() - self._last_flush >= FLUSH_EVERY:
             self.flush()
 

@@ -24,11 +24,15 @@ import io
 import socket
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from bob_opt._geometry import quaternion_wxyz
 from bob_opt.kinematics.forward import forward_kinematics
+
+if TYPE_CHECKING:
+    from bob_opt.collision.world import CollisionWorld
 
 FPS = 25  # frames per second of motion
 GHOST = 0.35  # opacity of the executed arm and of the objects where the physics put them
@@ -129,8 +133,8 @@ class _Scene:
             if observed is not None:
                 self.ghost_objects[name] = self._mesh(f"/physics/{name}", obj.mesh, _colour(name, obj.kind),
                                                       obj.pose, GHOST)
-        self.planned, self.executed = {}, {}  # per world: body name -> handle
-        self._worlds = {}
+        # per robot body set: (planned, executed) handles by body name
+        self._worlds: dict[tuple[str, ...], tuple[dict[str, Any], dict[str, Any]]] = {}
         self.label = None
         self.phase = -1
 
@@ -141,7 +145,7 @@ class _Scene:
                                       receive_shadow=False, wxyz=quaternion_wxyz(pose),
                                       position=np.asarray(pose)[:3, 3])
 
-    def _arm(self, world):
+    def _arm(self, world: CollisionWorld):
         """The robot bodies of ``world`` (links, tool, fingers at its opening, the held
         object), planned and ghost; made on first use, hidden when another world is on."""
         names = world.robot_names
@@ -149,7 +153,8 @@ class _Scene:
         key = tuple(n for n in names if n != held)  # the fingers' opening is in their poses
         if key not in self._worlds:
             meshes = world.robot_meshes()
-            planned, ghost = {}, {}
+            planned: dict[str, Any] = {}
+            ghost: dict[str, Any] = {}
             for name, mesh in zip(names, meshes):
                 if name == held:
                     continue
@@ -226,8 +231,8 @@ class _Scene:
             pts = [forward_kinematics(pick(f)[:4], plan.tool, plan.model)[:3, 3] for f in frames
                    if pick(f) is not None]
             if len(pts) > 1:
-                pts = np.asarray(pts, dtype=np.float32)
-                self.s.add_line_segments(f"/paths/{key}", np.stack([pts[:-1], pts[1:]], axis=1),
+                p32 = np.asarray(pts, dtype=np.float32)
+                self.s.add_line_segments(f"/paths/{key}", np.stack([p32[:-1], p32[1:]], axis=1),
                                          colors=colour, thickness=0.0012)
 
 

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import trimesh
 
 from bob_opt.collision import geometry
 from bob_opt.collision.world import Attachment, CollisionWorld, Obstacle
@@ -74,7 +75,7 @@ class SceneObject:
 
     name: str
     kind: str
-    mesh: object
+    mesh: trimesh.Trimesh
     pose: np.ndarray
     mass: float
     support: str | None
@@ -155,7 +156,7 @@ class Scene:
                 raise InputError(f"box {name!r}.{key}", f"expected 3 numbers [m], got {values!r}")
         self._sizes(f"box {name!r}", yaw=yaw, **{f"size[{i}]": v for i, v in enumerate(size)},
                     **{f"center[{i}]": v for i, v in enumerate(center)})
-        return self.add_obstacle(name, geometry.box(size), pose(*center, yaw))
+        return self.add_obstacle(name, geometry.box(size), pose(float(center[0]), float(center[1]), float(center[2]), yaw))
 
     def add_holder(self, name: str, x: float, y: float, angle: float | None = None,
                    height: float = 0.03, width: float = 0.035, cube: str | bool | None = None,

@@ -58,7 +58,7 @@ class BuzzWireTask:
 def parse(root: Table, model: ArmModel) -> BuzzWireTask:
     tool = root.string("tool", "buzzer", choices=("buzzer",))
     w = root.table("wire")
-    origin = w.vector("origin", 3, min=-0.5, max=0.5)
+    origin = w.vector3("origin", min=-0.5, max=0.5)
     angle = math.radians(w.number("angle_deg", min=-360.0, max=360.0))
     bends = np.array(w.points("bends", 2, min_count=2))
     if np.abs(bends).max() > 0.3:
@@ -77,7 +77,7 @@ def parse(root: Table, model: ArmModel) -> BuzzWireTask:
     standoff = b.number("standoff", 0.04, min=0.01, max=0.2)
     b.done()
     max_buzzes = root.integer("max_buzzes", 0, min=0, max=1000)
-    return BuzzWireTask(root.source, tool, tuple(origin), angle, bends, radius, pps, lookahead,
+    return BuzzWireTask(root.source, tool, origin, angle, bends, radius, pps, lookahead,
                         width, neutral, rng, standoff, max_buzzes)
 
 

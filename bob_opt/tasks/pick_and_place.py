@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from bob_opt.errors import InputError
 from bob_opt.model.arm_model import ArmModel
-from bob_opt.planning.steps import Gripper, Pick, Place
+from bob_opt.planning.steps import Gripper, Pick, Place, Step
 from bob_opt.tasks.schema import Table
 from bob_opt.tasks.tolerance import Tolerance
 
@@ -148,7 +148,7 @@ def describe(task: PickAndPlaceTask, model: ArmModel):
     for h in task.holders:
         scene.add_holder(h.name, h.x, h.y, h.angle, h.height, h.width, cube=h.cube,
                          cube_edge=task.cube_edge, cube_mass=task.cube_mass)
-    steps = [Gripper.open("open the gripper")]
+    steps: list[Step] = [Gripper.open("open the gripper")]
     location = {h.cube: h.name for h in task.holders if h.cube}
     for k, step in enumerate(task.steps, start=1):
         label = f"step {k} ({step.cube}: {location[step.cube]} -> {step.to})"

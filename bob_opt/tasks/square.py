@@ -73,7 +73,7 @@ def parse_square_task(root: Table, model: ArmModel | None = None) -> SquareTask:
         squares.append(
             Square(
                 plane=t.string("plane", choices=PLANES),
-                centre=t.vector("centre", 3),
+                centre=t.vector3("centre"),
                 side=t.number("side", positive=True, max=0.5),
                 points_per_side=t.integer("points_per_side", 10, min=1, max=10_000),
                 pitch=math.radians(t.number("pitch_deg", 0.0, min=-180.0, max=180.0)),

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -13,6 +13,9 @@ from bob_opt.errors import InputError
 from bob_opt.timing.heuristics import quintic_timing
 from bob_opt.timing.limits import JointLimits
 from bob_opt.timing.trajectory import Trajectory, hold
+
+if TYPE_CHECKING:  # the next stage's value, for the chain's types only
+    from bob_opt.verify.plan import VerifiedPlan
 
 #: The duration [s] of a phase that does not move and is not a hold.
 STILL = 0.05
@@ -36,7 +39,7 @@ class TimedPlan:
     def duration(self) -> float:
         return float(sum(tr.duration for tr in self.trajectories))
 
-    def verify(self):
+    def verify(self) -> VerifiedPlan:
         """Check every trajectory before anything moves: a
         :class:`~bob_opt.verify.plan.VerifiedPlan`, or :class:`PlanningError`."""
         from bob_opt.verify.plan import verify_plan

@@ -43,6 +43,7 @@ from __future__ import annotations
 import functools
 import logging
 import time
+from typing import Any
 
 import numpy as np
 
@@ -55,7 +56,7 @@ from bob_opt.timing.trajectory import Trajectory
 _START_SLOWDOWNS = (1.5, 1.2, 2.0, 3.0)
 _END_CUTS = 4  # the first and last grid intervals are each cut into this many
 _MARGIN = 0.999
-_IPOPT = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
+_IPOPT: dict[str, Any] = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
           "ipopt.max_iter": 300, "ipopt.tol": 1e-8, "ipopt.mu_init": 1e-3}
 _OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 

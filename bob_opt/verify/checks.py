@@ -58,8 +58,8 @@ def verify_trajectory(traj: Trajectory, model: ArmModel, limits: JointLimits,
     m = motion_metrics(traj, limits)
     for name, ratio in (("velocity", m.velocity_ratio), ("acceleration", m.acceleration_ratio)):
         if ratio.max() > 1.0 + _TOL:
-            j = int(np.argmax(ratio))
-            problems.append(f"joint {j + 1} {name} reaches {ratio[j]:.2f} x its limit")
+            worst = int(np.argmax(ratio))
+            problems.append(f"joint {worst + 1} {name} reaches {ratio[worst]:.2f} x its limit")
     peak_load = None
     if dynamics is not None and traj.duration > 0:
         s = traj.sample(t)
@@ -79,7 +79,7 @@ def verify_trajectory(traj: Trajectory, model: ArmModel, limits: JointLimits,
             path = np.column_stack([q, loop_angle(t)])
         swept = check_path(world, path, resolution)
         if not swept.ok:
-            k = int(swept.contact_index)
-            problems.append(f"collision: {swept.contact_pair[0]} meets {swept.contact_pair[1]} "
-                            f"at t = {t[min(k, len(t) - 1)]:.3f} s")
+            assert swept.contact_index is not None
+            at = int(swept.contact_index)
+            problems.append(f"collision: {swept.contact} at t = {t[min(at, len(t) - 1)]:.3f} s")
     return Verification(m, swept, tuple(problems), peak_load)

@@ -4,9 +4,13 @@ with the buzzer loop's schedule where the tool has one. Nothing moves unless all
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from bob_opt.errors import PlanningError
 from bob_opt.verify.checks import Verification, verify_trajectory
+
+if TYPE_CHECKING:  # the next stage's value, for the chain's types only
+    from bob_opt.control.run import Run
 
 
 @dataclass
@@ -30,7 +34,7 @@ class VerifiedPlan:
         found = [c.swept.min_clearance for c in self.checks if c.swept is not None]
         return float(min(found)) if found else None
 
-    def execute(self, port: str | None = None, **options):
+    def execute(self, port: str | None = None, **options) -> Run:
         """Run it: on the emulated arm (simulated time) by default, on the real arm at
         ``port``. Options as :func:`bob_opt.control.run.execute_plan`."""
         from bob_opt.control.run import execute_plan
