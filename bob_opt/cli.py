@@ -39,6 +39,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--realtime", action="store_true", help="run the emulated arm against "
                      "the wall clock instead of its simulated clock (to measure the loop)")
     run.add_argument("--plan-only", action="store_true", help="plan and verify, do not move")
+    run.add_argument("--plant", type=int, default=None, metavar="SEED",
+                     help="run on an emulated arm whose masses, friction, motors and encoders "
+                     "are drawn around the arm model's from SEED (an integer >= 0; the plan and "
+                     "the controller keep the model; the drawn values go into report.json)")
     run.add_argument("--configure", action="store_true", help="real arm: write Velocity Limit, "
                      "Drive Mode and Homing Offset where they do not match the arm model "
                      "(default: refuse to start)")
@@ -186,6 +190,9 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
     if args.timing is not None and args.timing not in RUN_TIMINGS:
         raise InputError("--timing", f"unknown timing method {args.timing!r}; expected one of "
                                      f"{', '.join(RUN_TIMINGS)}")
+    if args.plant is not None and (args.port is not None or args.plant < 0):
+        raise InputError("--plant", "a plant seed is an integer >= 0" if args.plant < 0 else
+                         "a plant is the emulated arm's: not with --port")
     with contextlib.ExitStack() as stack:
         start_q, bus = None, None
         task = load_task(args.task)
@@ -222,7 +229,7 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
             recorder.stage("start-up" if bus is None else "moving")
             run = execute_plan(verified, args.port, args.baud, progress=progress,
                                realtime=args.realtime, bus=bus, margin=args.margin / 1000.0,
-                               controller=args.controller, sink=recorder)
+                               controller=args.controller, sink=recorder, plant=args.plant)
             if bus is not None:
                 bus.close()  # the real arm at rest, its stop read back, before the writing
                 run.stop = bus.last_stop.as_dict() if bus.last_stop is not None else run.stop

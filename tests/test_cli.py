@@ -41,6 +41,8 @@ def test_plot_arm(tmp_path):
 @pytest.mark.parametrize("args, code, text", [
     (("plot", "arm", "--tool", "laser"), 2, "known tools"),
     (("run", "missing.toml"), 2, "not found"),
+    (("run", "tasks/square.toml", "--plant", "-1"), 2, "--plant"),
+    (("run", "tasks/square.toml", "--plant", "4", "--port", "/dev/null"), 2, "emulated arm's"),
 ])
 def test_errors_are_one_line(args, code, text):
     res = bob(*args)

@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from bob_opt.control.modes import joint_mode
-from bob_opt.errors import BobError, ExecutionError, Interrupted
+from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted
 from bob_opt.hardware import control_table as ct
 from bob_opt.model.mjcf import JAW_TRAVEL
 
@@ -61,6 +61,8 @@ class Run:
         stop: The last stop's read-back (:class:`~bob_opt.hardware.config.StopReport`
             as a dict: zero writes sent, each joint's Goal Velocity read back, whether
             all read 0), or None if no stop was sent.
+        plant: On the emulated arm, the physics it ran on where that was not the arm
+            model's (:meth:`bob_opt.emulator.plant.Plant.to_dict`), else None.
     """
 
     verified: object
@@ -78,6 +80,7 @@ class Run:
     physics: dict | None = None
     stage: str = ""
     stop: dict | None = None
+    plant: dict | None = None
     _figures: dict | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -143,7 +146,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
                  progress: Callable[[str], None] = lambda s: None, emulator_config=None,
                  realtime: bool = False, bus=None, configure: bool = False,
                  margin: float = 0.001, stop=None, controller: str = "velocity-pid",
-                 sink=None) -> Run:
+                 sink=None, plant=None) -> Run:
     """Run the phases of ``verified`` (a :class:`~bob_opt.verify.plan.VerifiedPlan`) on
     ``bus`` (an open bus, left open), else on the real arm at ``port``, else on the
     emulated arm (started here; in simulated time unless ``realtime``). SIGINT and
@@ -167,6 +170,9 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
         sink: The run's record as it happens (the flight recorder): ``phase(index,
             name)`` at each phase's start, ``event(kind, **fields)`` for the fault and the
             stop, and each cycle (:class:`~bob_opt.control.executor.CycleSink`).
+        plant: The emulated arm's physics where it is not the arm model
+            (:mod:`bob_opt.emulator.plant`): a seed to draw one, a ``Plant``, or None.
+            The plan and the controller keep the model. Not with ``port`` or ``bus``.
     """
     from bob_opt.control import execute
     from bob_opt.control.stop import stop_on_signals
@@ -175,6 +181,15 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
     mode = joint_mode(controller)
     plan = verified.plan
     model = plan.model
+    plant_dict = None
+    if plant is not None:
+        from bob_opt.emulator.plant import plant_for
+
+        if port is not None or bus is not None or emulator_config is not None:
+            raise InputError("plant", "a plant is the emulated arm's: not with a port, a bus "
+                             "or an emulator_config")
+        drawn = plant_for(plant, model)
+        plant_dict = None if drawn is None or drawn.is_nominal else drawn.to_dict()
     emu = None
     own_bus = bus is None
     records, faults, grasps, monitors, observed = [], [], [], [], []
@@ -195,7 +210,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
 
                     config = emulator_config or EmulatorConfig(
                         baud=baud, q0=tuple(plan.phases[0].vias[0]), realtime=realtime,
-                        scene=plan.scene.spec())
+                        scene=plan.scene.spec(), plant=plant_dict)
                     emu = EmulatorProcess(config)
                     clock_kind = "real" if config.realtime else "simulated"
                     bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003,
@@ -294,7 +309,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
         raise start_error
     return Run(verified, records, faults, status, True, clock_kind, motion_time, wall_time,
                fault_phase, grasps, monitors, observed if emu is not None else None, physics,
-               stage, stop_report)
+               stage, stop_report, plant_dict)
 
 
 def _controller(plan, phase):

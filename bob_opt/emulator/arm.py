@@ -14,8 +14,11 @@ import logging
 import random
 from collections import deque
 
+import numpy as np
+
 from bob_opt.emulator.config import EmulatorConfig
 from bob_opt.emulator.physics import ArmPhysics
+from bob_opt.emulator.plant import plant_for
 from bob_opt.emulator.servo import PWM_MAX, Servo
 from bob_opt.hardware import control_table as ct
 from bob_opt.model.arm_model import ArmModel, default_model
@@ -35,13 +38,20 @@ class EmulatedArm:
         self._servo_list = [self.servos[i] for i in self.ids]  # in physics order
         g = self.model.gripper
         q0 = list(self.model.rest_pose if self.config.q0 is None else self.config.q0) + [g.open_position]
+        self.plant = plant_for(self.config.plant, self.model)
         self.physics = ArmPhysics(self.model, q0, self.config.scene, gravity=self.config.gravity,
-                                  friction=self.config.friction)
+                                  friction=self.config.friction, plant=self.plant)
         for k, s in enumerate(self._servo_list):
             s.set("present_position", int(units.ticks_from_rad(q0[k])))
             s.set("goal_position", int(units.ticks_from_rad(q0[k])))
-        self._kt = units.torque_constant  # [N m / A]
+        # [N m / A] per servo: the true constant (the model's, or the plant's)
+        self._kt = [units.torque_constant * s for s in
+                    (self.plant.torque_scale if self.plant is not None else (1.0,) * 5)]
         self._amps_per_unit = units.current_unit_ma / 1000.0
+        self._noise, self._noise_rng = 0.0, None
+        if self.plant is not None and self.plant.encoder_noise > 0:  # its own seeded stream
+            self._noise = self.plant.encoder_noise
+            self._noise_rng = np.random.default_rng([0x454E43, self.plant.seed or 0])
         self.rng = random.Random(self.config.seed)
         self.steps = 0
         # (t, address, length, {id: value}), the last 100 000 sync writes
@@ -82,22 +92,25 @@ class EmulatedArm:
         q, v = self.physics.q.tolist(), self.physics.v.tolist()
         u = [0.0] * 5
         torque = [False] * 5
-        limit = [units.stall_torque] * 5
+        limit = list(self.physics.stall)
+        kt = self._kt
         for k, s in enumerate(self._servo_list):
             on, pwm, cap = s.step(q[k] / rad_per_tick + zero, v[k] / per_unit, dt, now)
             if on:
                 torque[k] = True
                 u[k] = pwm / PWM_MAX
                 if cap is not None:
-                    limit[k] = cap * self._amps_per_unit * self._kt
+                    limit[k] = cap * self._amps_per_unit * kt[k]
         self.physics.step(dt, u, torque, limit, now)
         self.steps += 1
         q, v = self.physics.q.tolist(), self.physics.v.tolist()
         tau = self.physics.motor_torque
+        noise = ([0.0] * 5 if self._noise_rng is None
+                 else (self._noise_rng.standard_normal(5) * self._noise).tolist())
         for k, s in enumerate(self._servo_list):
             s.show_present(abs(v[k]) > per_unit * s.moving_threshold, round(u[k] * PWM_MAX),
-                           round(tau[k] / self._kt / self._amps_per_unit), round(v[k] / per_unit),
-                           round(q[k] / rad_per_tick + zero))
+                           round(tau[k] / kt[k] / self._amps_per_unit), round(v[k] / per_unit),
+                           round(q[k] / rad_per_tick + zero + noise[k]))
         now = self.sim_time
         if self.overload_at:
             for i, t in list(self.overload_at.items()):

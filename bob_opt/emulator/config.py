@@ -42,6 +42,8 @@ class EmulatorConfig:
         seed: Random seed for the fault draws.
         scene: What stands around the arm, for its physics: a
             :meth:`bob_opt.scene.scene.Scene.spec` (None: the bare table).
+        plant: How the arm's physics differs from the arm model: a
+            :meth:`bob_opt.emulator.plant.Plant.to_dict` (None: the model itself).
     """
 
     realtime: bool = False
@@ -59,6 +61,7 @@ class EmulatorConfig:
     vanish_at: float | None = None
     seed: int = 0
     scene: dict | None = None
+    plant: dict | None = None
 
     def to_json(self) -> str:
         d = asdict(self)

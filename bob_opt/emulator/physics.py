@@ -19,12 +19,16 @@ the whiteboard, and when and how close the buzzer loop came to the wire.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bob_opt.collision.dimensions import LOOP_RADIUS, LOOP_WIRE
 from bob_opt.model import mjcf
 from bob_opt.model.arm_model import ArmModel
+
+if TYPE_CHECKING:
+    from bob_opt.emulator.plant import Plant
 
 #: [m] spacing of the points along the wire for the loop's clearance
 WIRE_SAMPLE = 0.0004
@@ -42,7 +46,7 @@ class ArmPhysics:
     and the gripper servo's angle and rate; ``motor_torque`` (5,) [N m] the last step's."""
 
     def __init__(self, model: ArmModel, q0, scene: dict | None = None, gravity: bool = True,
-                 friction: bool = True) -> None:
+                 friction: bool = True, plant: Plant | None = None) -> None:
         import mujoco
 
         self._mj = mujoco
@@ -61,6 +65,14 @@ class ArmPhysics:
         if not friction:
             self.mj.dof_frictionloss[:] = 0.0
             self.mj.dof_damping[:] = 0.0
+        #: Per servo: the true stall torque [N m] (the model's, or a plant's)
+        self.stall = [self.stall_torque] * 5
+        #: Per joint: static friction above Coulomb [N m] (Stribeck), or None: none
+        self._stribeck: list[float] | None = None
+        self._stribeck_speed = 1.0
+        self.plant = plant if plant is not None and not plant.is_nominal else None
+        if self.plant is not None:
+            self._perturb(self.plant)
         self._friction_on = self.mj.dof_frictionloss[self._dadr].copy()
         g = model.gripper
         self._g = g
@@ -105,6 +117,34 @@ class ArmPhysics:
         self._substeps = max(1, int(round(0.001 / self.mj.opt.timestep)))
         self._watch_contacts()
         self._read()
+
+    def _perturb(self, plant: Plant) -> None:
+        """The compiled model made ``plant``'s (see :mod:`bob_opt.emulator.plant`)."""
+        mj = self.mj
+        if plant.link_mass and len(plant.link_mass) != len(self.model.masses):
+            raise ValueError(f"the plant has {len(plant.link_mass)} link masses, the model "
+                             f"{len(self.model.masses)}")
+        for mass, factor, shift in zip(self.model.masses, plant.link_mass, plant.com_shift):
+            b = mj.body(mass.frame).id
+            mj.body_mass[b] *= factor
+            mj.body_inertia[b] *= factor
+            mj.body_ipos[b] += np.asarray(shift, dtype=float)
+        free = self._mj.mjtJoint.mjJNT_FREE
+        for b in range(mj.nbody):  # the payload: every free object (cube, pen)
+            if mj.body_jntnum[b] and mj.jnt_type[mj.body_jntadr[b]] == free:
+                mj.body_mass[b] *= plant.payload
+                mj.body_inertia[b] *= plant.payload
+        drop = []
+        for k, d in enumerate(self._dadr):
+            mj.dof_armature[d] *= plant.armature[k]
+            mj.dof_damping[d] *= plant.viscous[k]
+            coulomb = mj.dof_frictionloss[d] * plant.coulomb[k]
+            mj.dof_frictionloss[d] = coulomb * plant.stiction[k]  # at rest: static
+            drop.append(coulomb * (plant.stiction[k] - 1.0))
+        if any(drop):
+            self._stribeck, self._stribeck_speed = drop, plant.stribeck_speed
+        self.stall = [self.stall_torque * s for s in plant.torque_scale]
+        self._mj.mj_setConst(mj, self.data)  # (resets the data: before the start pose)
 
     # ------------------------------------------------------------------ state
 
@@ -153,7 +193,7 @@ class ArmPhysics:
         torque-off motors are free but for their gear trains' friction; ``torque_limit``
         (5,) [N m] caps each motor (a servo's current limit), or None. ``now``: the
         emulator's time, for a push."""
-        stall, no_load = self.stall_torque, self.no_load_speed
+        no_load = self.no_load_speed
         d, mj = self.data, self.mj
         if self._applied:
             self._qfrc_applied[:] = 0.0
@@ -168,9 +208,17 @@ class ArmPhysics:
         v = self.v.tolist()
         ctrl = self._ctrl_values
         held = self._held
+        if self._stribeck is not None:  # dry friction falls from static to Coulomb
+            vs = self._stribeck_speed
+            for k, drop in enumerate(self._stribeck):
+                if held[k] and v[k] != 0.0:
+                    self._qfrc_applied[self._dadr[k]] += math.copysign(
+                        drop * (1.0 - math.exp(-(v[k] / vs) ** 2)), v[k])
+            self._applied = True
         for k in range(5):
             on = bool(torque_on[k])
             if on:
+                stall = self.stall[k]
                 uk = min(1.0, max(-1.0, float(u[k])))
                 cap = stall if torque_limit is None else min(stall, torque_limit[k])
                 tau = min(cap, max(-cap, stall * (uk - v[k] / no_load)))

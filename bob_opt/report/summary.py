@@ -61,7 +61,7 @@ def summary(run) -> dict:
     out = {
         "task": plan.source, "kind": plan.kind, "tool": plan.tool, "timing": timed.method,
         "status": status, "stage": run.stage or ("planned" if run.outcome == "planned" else ""),
-        "executed": run.executed, "clock": run.clock,
+        "executed": run.executed, "clock": run.clock, "plant": run.plant,
         "phases": len(plan.phases),
         "moves": sum(1 for ph in plan.phases if ph.kind == "move"),
         "duration_s": timed.duration,

@@ -1,0 +1,186 @@
+"""A plant that is not the model: drawn plants, what they change in the emulated arm's
+physics, and that the nominal plant changes nothing."""
+
+import math
+
+import numpy as np
+import pytest
+
+from bob_opt.emulator import EmulatorConfig
+from bob_opt.emulator.arm import EmulatedArm
+from bob_opt.emulator.physics import ArmPhysics
+from bob_opt.emulator.plant import RANGES, Plant, draw, plant_for
+from bob_opt.errors import InputError
+from bob_opt.model.arm_model import default_model
+from bob_opt.model.mjcf import JOINTS
+
+Q0 = np.array([0.0, -1.0, 0.3, 0.7, 0.0])
+
+
+def test_a_seed_draws_one_plant_within_its_ranges():
+    model = default_model()
+    a, b, c = draw(7, model), draw(7, model), draw(8, model)
+    assert a == b and a != c
+    assert a.seed == 7 and len(a.link_mass) == len(model.masses) == len(a.com_shift)
+    assert all(abs(f - 1) <= RANGES["link_mass"][0] for f in a.link_mass)
+    assert all(abs(x) <= RANGES["com_shift"][0] for s in a.com_shift for x in s)
+    assert all(0.5 <= f <= 2.0 for f in a.viscous + a.coulomb)
+    assert all(1.0 <= f <= 2.0 for f in a.stiction)
+    assert all(abs(f - 1) <= RANGES["torque_constant"][0] for f in a.torque_scale)
+    assert not a.is_nominal and Plant.nominal().is_nominal
+    assert Plant.from_dict(a.to_dict()) == a  # report.json's values make the same plant
+
+
+def test_bad_plants_are_refused_in_the_users_terms():
+    model = default_model()
+    with pytest.raises(InputError, match="seed"):
+        draw(-1, model)
+    with pytest.raises(InputError, match="torque_scale"):
+        Plant(torque_scale=(1.0, 1.0, 0.0, 1.0, 1.0))
+    with pytest.raises(InputError, match="stiction"):
+        Plant(stiction=(0.5, 1.0, 1.0, 1.0))
+    with pytest.raises(InputError, match="unknown keys"):
+        Plant.from_dict({"payloads": 1.2})
+    assert plant_for(None, model) is None and plant_for(3, model) == draw(3, model)
+
+
+def test_the_nominal_plant_is_the_model_exactly():
+    model = default_model()
+    runs = []
+    for plant in (None, Plant.nominal().to_dict()):
+        arm = EmulatedArm(EmulatorConfig(q0=tuple(Q0[:4]), plant=plant), model)
+        servo = arm.servos[11]
+        servo.set("operating_mode", 1)  # velocity mode, joint 1 driven
+        servo.set("torque_enable", 1)
+        servo.set("goal_velocity", 40)
+        for _ in range(200):
+            arm.step_physics()
+        runs.append((arm.physics.q.tolist(), arm.physics.v.tolist(),
+                     [arm.servos[i].get("present_position") for i in arm.ids]))
+    assert runs[0] == runs[1]
+
+
+def test_a_plant_changes_the_compiled_physics_as_drawn():
+    model = default_model()
+    plant = draw(5, model)
+    nominal = ArmPhysics(model, Q0)
+    perturbed = ArmPhysics(model, Q0, plant=plant)
+    for mass, f, shift in zip(model.masses, plant.link_mass, plant.com_shift):
+        b = nominal.mj.body(mass.frame).id
+        assert perturbed.mj.body_mass[b] == pytest.approx(f * nominal.mj.body_mass[b], rel=1e-12)
+        np.testing.assert_allclose(perturbed.mj.body_inertia[b], f * nominal.mj.body_inertia[b])
+        np.testing.assert_allclose(perturbed.mj.body_ipos[b] - nominal.mj.body_ipos[b], shift,
+                                   atol=1e-15)
+    for k, name in enumerate(JOINTS):
+        d = int(nominal.mj.joint(name).dofadr[0])
+        assert perturbed.mj.dof_armature[d] == pytest.approx(plant.armature[k] * nominal.mj.dof_armature[d])
+        assert perturbed.mj.dof_damping[d] == pytest.approx(plant.viscous[k] * nominal.mj.dof_damping[d])
+        static = nominal.mj.dof_frictionloss[d] * plant.coulomb[k] * plant.stiction[k]
+        assert perturbed.mj.dof_frictionloss[d] == pytest.approx(static)
+    # the start pose is kept (the model's constants recomputed before it is set)
+    np.testing.assert_allclose(perturbed.q[:4], Q0[:4], atol=1e-12)
+
+
+def test_the_payload_factor_scales_every_free_object():
+    model = default_model()
+    scene = {"tool": "standard", "obstacles": [], "objects": [{
+        "name": "cube_A", "kind": "cube", "mass": 0.02, "pose": np.eye(4).tolist(),
+        "primitives": [["box", [-0.0125] * 3, [0.0125] * 3, 0.0]]}]}
+    scene["objects"][0]["pose"][2][3] = 0.3
+    nominal = ArmPhysics(model, Q0, scene)
+    heavy = ArmPhysics(model, Q0, scene, plant=Plant(payload=1.3))
+    b = nominal.mj.body("cube_A").id
+    assert heavy.mj.body_mass[b] == pytest.approx(1.3 * nominal.mj.body_mass[b])
+    assert nominal.mj.body_mass[b] == pytest.approx(0.02)
+
+
+def test_a_servo_with_a_stronger_motor_gives_more_torque_for_the_same_pwm():
+    model = default_model()
+    on = np.ones(5, dtype=bool)
+    scale = (1.2, 0.9, 1.0, 1.0, 1.0)
+    nominal = ArmPhysics(model, Q0, gravity=False, friction=False)
+    strong = ArmPhysics(model, Q0, gravity=False, friction=False, plant=Plant(torque_scale=scale))
+    for physics in (nominal, strong):
+        physics.step(0.001, [0.5, 0.5, 0.0, 0.0, 0.0], on)
+    for k in (0, 1):
+        assert strong.motor_torque[k] == pytest.approx(scale[k] * nominal.motor_torque[k], rel=1e-12)
+
+
+def test_the_emulated_servo_gives_its_current_and_its_true_torque_for_it():
+    """The servo's current loop gives the current asked for and reads it back; a motor
+    stronger than the model says turns it into more torque."""
+    model = default_model()
+    plant = Plant(torque_scale=(1.25, 1.0, 1.0, 1.0, 1.0))
+    arm = EmulatedArm(EmulatorConfig(q0=tuple(Q0[:4]), gravity=False, friction=False, plant=plant.to_dict()),
+                      model)
+    s = arm.servos[11]
+    s.set("operating_mode", 0)  # current control
+    s.set("torque_enable", 1)
+    s.set("goal_current", 300)
+    arm.step_physics()
+    tau = arm.physics.motor_torque[0]
+    amps = 300 * model.servo.current_unit_ma / 1000.0
+    shown = s.get("present_current")
+    assert shown == 300
+    assert tau == pytest.approx(1.25 * model.servo.torque_constant * amps, rel=1e-3)
+
+
+def test_stiction_falls_to_coulomb_friction_with_speed():
+    """At rest the joint's dry friction is the static one; moving well above the Stribeck
+    speed, an assisting force takes it down to Coulomb's."""
+    model = default_model()
+    plant = Plant(stiction=(1.8, 1.0, 1.0, 1.0), stribeck_speed=0.05)
+    physics = ArmPhysics(model, Q0, gravity=False, plant=plant)
+    d = physics._dadr[0]
+    coulomb = model.servo.coulomb_friction
+    assert physics.mj.dof_frictionloss[d] == pytest.approx(1.8 * coulomb)
+    on = np.ones(5, dtype=bool)
+    for v, share in ((0.5, 1.0 - math.exp(-100.0)), (0.05, 1.0 - math.exp(-1.0))):
+        physics.data.qvel[d] = v
+        physics._read()
+        physics.step(0.001, np.zeros(5), on)
+        assert physics.data.qfrc_applied[d] == pytest.approx(0.8 * coulomb * share, rel=1e-9)
+
+
+def test_encoder_noise_is_seeded_and_only_in_what_the_host_reads():
+    model = default_model()
+    plant = Plant(seed=3, encoder_noise=2.0)
+    seen = []
+    for _ in range(2):
+        arm = EmulatedArm(EmulatorConfig(q0=tuple(Q0[:4]), plant=plant.to_dict()), model)
+        ticks = []
+        for _ in range(50):
+            arm.step_physics()
+            ticks.append([arm.servos[i].get("present_position") for i in arm.ids[:4]])
+        true = model.servo.ticks_from_rad(arm.physics.q[:4])
+        seen.append(ticks)
+    assert seen[0] == seen[1]  # the same seed, the same noise
+    spread = np.asarray(seen[0]) - np.asarray(seen[0]).mean(axis=0)
+    assert 0.5 < spread.std() < 4.0  # about its 2-tick deviation, the arm itself at rest
+    assert np.abs(np.asarray(seen[0][-1]) - true).max() <= 12
+
+
+@pytest.mark.slow
+def test_a_run_on_a_drawn_plant_reports_it_and_repeats_exactly(tmp_path):
+    """`bob run --plant SEED`: the plant drawn from the seed is in report.json, the plan
+    is the model's, and the same seed gives the same run, cycle for cycle."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    outs = []
+    for name, extra in (("a", ["--plant", "11"]), ("b", ["--plant", "11"]), ("nominal", [])):
+        out = tmp_path / name
+        res = subprocess.run([sys.executable, "-m", "bob_opt.cli", "run", root / "tasks" / "buzz_wire.toml",
+                              "--out", out, "--no-plots", "--no-replay", *extra],
+                             capture_output=True, text=True, cwd=root, timeout=600)
+        assert res.returncode in (0, 3), res.stderr
+        outs.append(out)
+    reports = [json.loads((o / "report.json").read_text()) for o in outs]
+    assert reports[0]["plant"] == draw(11, default_model()).to_dict()
+    assert reports[2]["plant"] is None
+    assert (outs[0] / "executed.csv").read_bytes() == (outs[1] / "executed.csv").read_bytes()
+    assert (outs[0] / "trajectory.csv").read_bytes() == (outs[2] / "trajectory.csv").read_bytes()
+    assert (outs[0] / "executed.csv").read_bytes() != (outs[2] / "executed.csv").read_bytes()
