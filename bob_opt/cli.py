@@ -131,6 +131,20 @@ def _parser() -> argparse.ArgumentParser:
                        help="the task file to time (default tasks/pick_and_place.toml)")
     start.add_argument("--repeat", type=int, default=5, help="processes per quick figure")
     start.add_argument("--runs", type=int, default=3, help="processes per run figure")
+    rob = bench_sub.add_parser("robustness", help="the shipped tasks x controllers x timings on "
+                               "perturbed emulated arms (bob run --plant), simulated time")
+    rob.add_argument("--plants", type=int, default=5, help="perturbed plants (default 5)")
+    rob.add_argument("--seed", type=int, default=0, help="the first plant's seed (default 0)")
+    rob.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    rob.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
+                     help="shipped tasks to run (default: all four)")
+    rob.add_argument("--timings", nargs="+", default=None, metavar="METHOD",
+                     help="timing methods (default: toppra toppra-torque toppra-jerk)")
+    rob.add_argument("--controllers", nargs="+", default=None, metavar="CONTROLLER",
+                     help="controllers (default: velocity-pid computed-torque)")
+    rob.add_argument("--out", type=Path, default=Path("out/bench_robustness"),
+                     help="output folder (default out/bench_robustness); its cases.jsonl "
+                     "keeps every finished case, and a rerun computes only the missing ones")
     timing = bench_sub.add_parser("timing", help="timing methods across whole tasks")
     timing.add_argument("--random", type=int, default=100, help="random pick-and-place layouts")
     timing.add_argument("--jobs", type=int, default=1, help="parallel processes")
@@ -494,6 +508,25 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.layouts < 0:
             raise InputError("--layouts", "must be >= 0")
         plan_bench.run(n_layouts=args.layouts, seed=args.seed)
+    elif args.what == "robustness":
+        from bob_opt.bench import robustness_bench as rb
+        from bob_opt.timing.methods import RUN_TIMINGS
+
+        for name, value, low in (("--plants", args.plants, 0), ("--seed", args.seed, 0),
+                                 ("--jobs", args.jobs, 1)):
+            if value < low:
+                raise InputError(name, f"must be >= {low}")
+        chosen = {}
+        for name, given, known in (("--tasks", args.tasks, rb.SHIPPED),
+                                   ("--timings", args.timings, RUN_TIMINGS),
+                                   ("--controllers", args.controllers, rb.CONTROLLERS)):
+            bad = [v for v in given or () if v not in known]
+            if bad:
+                raise InputError(name, f"unknown {bad[0]!r}; expected one of {', '.join(known)}")
+            chosen[name] = tuple(given) if given else None
+        rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
+               tasks=chosen["--tasks"] or rb.SHIPPED, timings=chosen["--timings"] or rb.TIMINGS,
+               controllers=chosen["--controllers"] or rb.CONTROLLERS)
     elif args.what == "timing":
         if args.bless:
             from bob_opt.bench.golden import write_golden

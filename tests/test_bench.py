@@ -2,6 +2,7 @@
 measured with the full commands, not asserted here)."""
 
 import io
+import json
 from contextlib import redirect_stderr, redirect_stdout
 
 import pytest
@@ -50,10 +51,64 @@ def test_bench_timing_writes_tables_and_plots(tmp_path):
 
 
 @pytest.mark.parametrize("args", [("bench", "timing", "--jobs", 0), ("bench", "ik", "--n", 0),
-                                  ("bench", "record", "--tries", 0)])
+                                  ("bench", "record", "--tries", 0),
+                                  ("bench", "robustness", "--plants", -1)])
 def test_bench_bad_options(args):
     code, _, err = _bob(*args)
     assert code == 2 and "must be >=" in err
+
+
+def test_bench_robustness_names_an_unknown_task_or_controller():
+    for args, text in ((("--tasks", "juggling"), "--tasks: unknown 'juggling'"),
+                       (("--controllers", "bang-bang"), "--controllers: unknown 'bang-bang'")):
+        code, _, err = _bob("bench", "robustness", *args)
+        assert code == 2 and text in err and len(err.strip().splitlines()) == 1
+
+
+def test_robustness_cases_and_their_summary():
+    from bob_opt.bench import robustness_bench as rb
+
+    todo = rb.cases(3, seed=10, tasks=("square",), timings=("toppra",))
+    assert len(todo) == 2 * 4 and len({c.key for c in todo}) == 8
+    assert [c.plant for c in todo[:4]] == [None, 10, 11, 12]
+    records = [{"key": c.key, "task": c.task, "timing": c.timing, "controller": c.controller,
+                "plant": c.plant, "status": s, "fault_kind": k, "tracking_rms_deg": 0.1,
+                "out_of_tolerance": ["tip_path_max_deviation_mm is 3, the task allows at most 2"]
+                if s == "out_of_tolerance" else []}
+               for c, s, k in zip(todo, ["ok", "ok", "fault", "out_of_tolerance"] * 2,
+                                  [None, None, "TrackingError:goal", None] * 2)]
+    table = rb.summarize(records)
+    assert "| velocity-pid | toppra | 33% | 33% | 33% | 0 | 0.100 | 1/1 |" in table
+    assert "| TrackingError:goal | 2 |" in table
+    assert "| tip_path_max_deviation_mm | 2 |" in table
+
+
+@pytest.mark.slow
+def test_bench_robustness_stores_each_case_and_a_rerun_computes_only_the_missing(tmp_path):
+    from bob_opt.bench import robustness_bench as rb
+
+    args = dict(plants=1, seed=4, out=tmp_path, tasks=("square",), timings=("toppra",),
+                controllers=("velocity-pid",), echo=lambda s: None)
+    rb.run(**args)
+    store = tmp_path / "cases.jsonl"
+    lines = store.read_text().splitlines()
+    assert len(lines) == 2 and (tmp_path / "robustness.png").stat().st_size > 0
+    first = [json.loads(line) for line in lines]
+    assert [r["plant"] for r in first] == [None, 4]
+    assert all(r["status"] in ("ok", "out_of_tolerance", "fault") for r in first)
+    said = []
+    rb.run(**{**args, "echo": said.append})  # nothing to run
+    assert "2 cases: 2 stored" in said[0] and "0 to run" in said[0]
+    assert store.read_text().splitlines() == lines
+    store.write_text(lines[0] + "\n" + lines[1][:40])  # a sweep killed mid-write
+    said.clear()
+    rb.run(**{**args, "echo": said.append})
+    assert "1 to run" in said[0]
+    now = store.read_text().splitlines()
+    assert len(now) == 2 and now[0] == lines[0]  # the torn line cut, the case stored again
+    redone = json.loads(now[1])
+    for key in ("status", "tracking_rms_deg", "figures", "motion_s"):
+        assert redone[key] == first[1][key]  # simulated time: the same case, the same result
 
 
 @pytest.mark.slow

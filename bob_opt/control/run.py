@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from bob_opt.control.modes import joint_mode
-from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted
+from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted, TrackingError
 from bob_opt.hardware import control_table as ct
 from bob_opt.model.mjcf import JAW_TRAVEL
 
@@ -63,6 +63,9 @@ class Run:
             all read 0), or None if no stop was sent.
         plant: On the emulated arm, the physics it ran on where that was not the arm
             model's (:meth:`bob_opt.emulator.plant.Plant.to_dict`), else None.
+        fault_kind: The fault's kind, for counting faults: the error's class, with a
+            :class:`~bob_opt.errors.TrackingError`'s kind (``"TrackingError:goal"``), or
+            ``"interrupted"``; None without a fault.
     """
 
     verified: object
@@ -81,6 +84,7 @@ class Run:
     stage: str = ""
     stop: dict | None = None
     plant: dict | None = None
+    fault_kind: str | None = None
     _figures: dict | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -195,6 +199,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
     records, faults, grasps, monitors, observed = [], [], [], [], []
     physics = None
     status = "ok"
+    fault_kind: str | None = None
     fault_phase = None
     clock_kind = "real"
     motion_time = wall_time = 0.0
@@ -273,17 +278,18 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
             if bus is not None and bus.is_open and bus.joint_mode == ct.MODE_CURRENT:
                 bus.stop()  # between phases: still held weightless
             faults.append(str(exc))
-            status = "interrupted"
+            status, fault_kind = "interrupted", "interrupted"
         except KeyboardInterrupt:  # outside the loop: no handler was installed yet, or any more
             if bus is not None and bus.is_open:
                 bus.stop()
             faults.append("interrupted (KeyboardInterrupt); the arm was commanded to rest")
-            status = "interrupted"
+            status, fault_kind = "interrupted", "interrupted"
         except BobError as exc:
             if not isinstance(exc, ExecutionError) and bus is not None and bus.is_open:
                 bus.stop()
             faults.append(str(exc))
             status = "fault"
+            fault_kind = type(exc).__name__ + (f":{exc.kind}" if isinstance(exc, TrackingError) else "")
             if stage == "start-up":
                 start_error = exc  # nothing moved: raised, once the emulator is closed
         finally:
@@ -309,7 +315,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
         raise start_error
     return Run(verified, records, faults, status, True, clock_kind, motion_time, wall_time,
                fault_phase, grasps, monitors, observed if emu is not None else None, physics,
-               stage, stop_report, plant_dict)
+               stage, stop_report, plant_dict, fault_kind)
 
 
 def _controller(plan, phase):

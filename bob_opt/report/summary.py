@@ -72,7 +72,7 @@ def summary(run) -> dict:
         "max_limit_ratio": float(max((max(m.velocity_ratio.max(), m.acceleration_ratio.max())
                                       for m in metrics), default=0.0)),
         "min_clearance_m": verified.min_clearance,
-        "faults": run.faults,
+        "faults": run.faults, "fault_kind": run.fault_kind,
         "stop": run.stop,
         "fault_phase": ({"index": run.fault_phase[0], "name": run.fault_phase[1]}
                         if run.fault_phase else None),

@@ -1,0 +1,237 @@
+"""``bob bench robustness``: the shipped tasks on emulated arms that are not the model.
+
+Each case is one task, timed one way, run by one controller on one perturbed plant
+(:mod:`bob_opt.emulator.plant`, drawn from its seed) in simulated time: independent,
+seeded and exactly repeatable. The plan and the controller always use the arm model
+file; only the emulated arm's physics differs. A case's outcome is judged as every run
+is (:func:`bob_opt.report.summary.summary`): ``ok``, ``out_of_tolerance`` (the motion
+ended but an object, a tip path or the task's own figure is off) or ``fault`` (the arm
+was stopped: tracking, clearance, grasp, ...), with the fault's kind.
+
+Results are stored one line per case in ``cases.jsonl`` in the output folder as each
+case finishes; a sweep run again with the same arguments computes only the cases that
+are missing. Then ``summary.md`` (tables) and ``robustness.png`` (one plot).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
+from bob_opt.control.modes import CONTROLLERS
+
+TIMINGS = ("toppra", "toppra-torque", "toppra-jerk")
+STATUSES = ("ok", "out_of_tolerance", "fault")
+#: Task figures kept per case (where the task has them).
+FIGURES = ("tip_path_max_deviation_mm", "cube_position_error_mm", "cube_rotation_error_deg",
+           "objects_not_on_target", "drawing_max_deviation_mm", "drawn_fraction", "buzzes",
+           "wire_threaded_fraction", "executed_wire_clearance_mm")
+
+
+@dataclass(frozen=True, order=True)
+class Case:
+    """One run of the sweep: ``plant`` is the plant's seed (None: the model itself)."""
+
+    task: str
+    timing: str
+    controller: str
+    plant: int | None
+
+    @property
+    def key(self) -> str:
+        return f"{self.task}/{self.timing}/{self.controller}/" + (
+            "nominal" if self.plant is None else f"plant{self.plant}")
+
+
+def cases(plants: int, seed: int = 0, tasks: Iterable[str] = SHIPPED,
+          timings: Iterable[str] = TIMINGS, controllers: Iterable[str] = CONTROLLERS,
+          nominal: bool = True) -> list[Case]:
+    """The sweep: every task x timing x controller on plants ``seed .. seed + plants - 1``
+    (and, with ``nominal``, on the model itself)."""
+    seeds: list[int | None] = ([None] if nominal else []) + list(range(seed, seed + plants))
+    return [Case(t, m, c, p) for t in tasks for m in timings for c in controllers for p in seeds]
+
+
+@lru_cache(maxsize=None)
+def _verified(task: str, timing: str):
+    from bob_opt.tasks.task import load_task
+
+    return load_task(TASKS_DIR / f"{task}.toml").plan().time(timing).verify()
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """One case's record (JSON-ready): its outcome, fault, tracking and task figures."""
+    t0 = time.perf_counter()
+    record: dict[str, Any] = {"key": case.key, **asdict(case)}
+    try:
+        verified = _verified(case.task, case.timing)
+        run = verified.execute(controller=case.controller, plant=case.plant)
+        report = run.report()
+    except Exception as exc:  # noqa: BLE001 - recorded with the case, not lost
+        record.update(status="error", error=f"{type(exc).__name__}: {exc}",
+                      wall_s=time.perf_counter() - t0)
+        return record
+    figures = report["task_figures"]
+    record.update(
+        status=report["status"], fault_kind=report["fault_kind"],
+        fault=report["faults"][0] if report["faults"] else None,
+        out_of_tolerance=report["out_of_tolerance"],
+        duration_s=report["duration_s"], motion_s=run.motion_time,
+        tracking_rms_deg=max(report["tracking_rms_deg"], default=None),
+        tracking_max_deg=max(report["tracking_max_deg"], default=None),
+        figures={k: figures[k] for k in FIGURES if k in figures},
+        wall_s=time.perf_counter() - t0)
+    return record
+
+
+def _load(path: Path) -> dict[str, dict]:
+    """The records already stored (a torn last line, from a killed sweep, is dropped)."""
+    done: dict[str, dict] = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            done[rec["key"]] = rec
+    return done
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a last line that has no end (a sweep killed while writing it), so that the
+    next record starts a line of its own."""
+    if not path.exists():
+        return
+    with path.open("rb+") as f:
+        data = f.read()
+        if data and not data.endswith(b"\n"):
+            f.truncate(data.rfind(b"\n") + 1)
+
+
+def sweep(todo: list[Case], out: Path, jobs: int = 1,
+          echo: Callable[[str], None] = print) -> list[dict]:
+    """Every case of ``todo``, each stored in ``out/cases.jsonl`` as it finishes; the
+    cases stored there already are not run again. The records, in ``todo``'s order."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "cases.jsonl"
+    done = _load(path)
+    _drop_torn_tail(path)
+    missing = [c for c in todo if c.key not in done]
+    echo(f"{len(todo)} cases: {len(todo) - len(missing)} stored in {path}, "
+         f"{len(missing)} to run")
+    t0 = time.perf_counter()
+    with path.open("a") as store:
+        def keep(k: int, rec: dict) -> None:
+            store.write(json.dumps(rec, sort_keys=True) + "\n")
+            store.flush()
+            done[rec["key"]] = rec
+            left = len(missing) - k
+            eta = (time.perf_counter() - t0) / k * left
+            echo(f"  [{k}/{len(missing)}] {rec['key']}: {rec['status']}"
+                 + (f" ({rec['fault_kind']})" if rec.get("fault_kind") else "")
+                 + (f"; {left} left, about {eta:.0f} s" if left else ""))
+
+        if jobs > 1 and len(missing) > 1:
+            import multiprocessing as mp
+
+            with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
+                for k, rec in enumerate(pool.map(run_case, missing, chunksize=1), start=1):
+                    keep(k, rec)
+        else:
+            for k, case in enumerate(missing, start=1):
+                keep(k, run_case(case))
+    return [done[c.key] for c in todo]
+
+
+def summarize(records: list[dict]) -> str:
+    """The tables (markdown): outcome per controller x timing over the perturbed plants
+    (and the nominal one beside it), per task, and the faults by kind."""
+    perturbed = [r for r in records if r["plant"] is not None]
+    nominal = {(r["task"], r["timing"], r["controller"]): r for r in records if r["plant"] is None}
+    n_plants = len({r["plant"] for r in perturbed})
+    lines = [f"{len(records)} cases: {n_plants} perturbed plants"
+             + (" and the nominal one" if nominal else ""), ""]
+    lines += ["| controller | timing | ok | out of tolerance | fault | error | median tracking "
+              "RMS [deg] | nominal ok |", "|---|---|---|---|---|---|---|---|"]
+    for controller in CONTROLLERS:
+        for timing in TIMINGS:
+            rows = [r for r in perturbed if r["controller"] == controller and r["timing"] == timing]
+            if not rows:
+                continue
+            count = Counter(r["status"] for r in rows)
+            rms = [r["tracking_rms_deg"] for r in rows if r.get("tracking_rms_deg") is not None]
+            nom = [r for k, r in nominal.items() if k[1:] == (timing, controller)]
+            nom_ok = f"{sum(r['status'] == 'ok' for r in nom)}/{len(nom)}" if nom else "-"
+            lines.append(f"| {controller} | {timing} | {count['ok'] / len(rows):.0%} | "
+                         f"{count['out_of_tolerance'] / len(rows):.0%} | "
+                         f"{count['fault'] / len(rows):.0%} | {count['error']} | "
+                         f"{np.median(rms) if rms else float('nan'):.3f} | {nom_ok} |")
+    lines += ["", "| task | cases | ok | out of tolerance | fault |", "|---|---|---|---|---|"]
+    for task in sorted({r["task"] for r in perturbed}):
+        rows = [r for r in perturbed if r["task"] == task]
+        count = Counter(r["status"] for r in rows)
+        lines.append(f"| {task} | {len(rows)} | {count['ok']} | {count['out_of_tolerance']} | "
+                     f"{count['fault']} |")
+    kinds = Counter(r.get("fault_kind") or "-" for r in perturbed if r["status"] == "fault")
+    broken = Counter(why.split(" is ")[0] for r in perturbed if r["status"] == "out_of_tolerance"
+                     for why in r.get("out_of_tolerance", []))
+    lines += ["", "| faults by kind | cases |", "|---|---|"]
+    lines += [f"| {k} | {n} |" for k, n in kinds.most_common()] or ["| none | 0 |"]
+    lines += ["", "| tolerance broken (out of tolerance) | cases |", "|---|---|"]
+    lines += [f"| {k} | {n} |" for k, n in broken.most_common()] or ["| none | 0 |"]
+    return "\n".join(lines) + "\n"
+
+
+def plot(records: list[dict], path: Path) -> None:
+    """Outcome shares per controller x timing over the perturbed plants, stacked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = [(c, m) for c in CONTROLLERS for m in TIMINGS
+              if any(r["controller"] == c and r["timing"] == m and r["plant"] is not None
+                     for r in records)]
+    colours = {"ok": "#4a9", "out_of_tolerance": "#db4", "fault": "#c44", "error": "#777"}
+    fig, ax = plt.subplots(figsize=(8, 4))
+    bottom = np.zeros(len(groups))
+    for status in (*STATUSES, "error"):
+        share = np.array([np.mean([r["status"] == status for r in records
+                                   if (r["controller"], r["timing"]) == g and r["plant"] is not None])
+                          for g in groups])
+        ax.bar(range(len(groups)), share, bottom=bottom, color=colours[status],
+               label=status.replace("_", " "))
+        bottom += share
+    ax.set_xticks(range(len(groups)), [f"{c}\n{m}" for c, m in groups], fontsize=7)
+    ax.set_ylabel("share of perturbed plants")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title("the shipped tasks on perturbed emulated arms")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(plants: int = 5, seed: int = 0, jobs: int = 1, out: str | Path = "out/bench_robustness",
+        tasks: Iterable[str] = SHIPPED, timings: Iterable[str] = TIMINGS,
+        controllers: Iterable[str] = CONTROLLERS, echo: Callable[[str], None] = print) -> str:
+    """The sweep, stored, summarised and plotted in ``out``; the summary's text."""
+    out = Path(out)
+    records = sweep(cases(plants, seed, tuple(tasks), tuple(timings), tuple(controllers)),
+                    out, jobs, echo)
+    table = summarize(records)
+    (out / "summary.md").write_text(table)
+    plot(records, out / "robustness.png")
+    echo("")
+    echo(table)
+    echo(f"wrote {out / 'cases.jsonl'}, {out / 'summary.md'} and {out / 'robustness.png'}")
+    return table
