@@ -32,6 +32,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--timing", default=None, help="quintic-linear | quintic-velocity | "
                      "quintic-acceleration | toppra | toppra-torque | toppra-jerk | topp3 | ruckig "
                      "(default: the file's, else toppra)")
+    run.add_argument("--torque-margin", type=float, default=None, metavar="SHARE",
+                     help="with --timing toppra-torque: the share of the servos' speed-torque "
+                     "line the timing may use, in (0, 1] (default 0.7)")
     run.add_argument("--port", default=None, help="serial device of the real arm "
                      "(default: the emulated arm)")
     run.add_argument("--baud", type=int, default=DEFAULT_BAUD,
@@ -142,6 +145,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="timing methods (default: toppra toppra-torque toppra-jerk)")
     rob.add_argument("--controllers", nargs="+", default=None, metavar="CONTROLLER",
                      help="controllers (default: velocity-pid computed-torque)")
+    rob.add_argument("--torque-margins", nargs="+", type=float, default=None, metavar="SHARE",
+                     help="toppra-torque at each of these margins, in (0, 1] (default: 0.7)")
     rob.add_argument("--out", type=Path, default=Path("out/bench_robustness"),
                      help="output folder (default out/bench_robustness); its cases.jsonl "
                      "keeps every finished case, and a rerun computes only the missing ones")
@@ -204,6 +209,8 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
     if args.timing is not None and args.timing not in RUN_TIMINGS:
         raise InputError("--timing", f"unknown timing method {args.timing!r}; expected one of "
                                      f"{', '.join(RUN_TIMINGS)}")
+    if args.torque_margin is not None and not 0.0 < args.torque_margin <= 1.0:
+        raise InputError("--torque-margin", f"must be in (0, 1], got {args.torque_margin}")
     if args.plant is not None and (args.port is not None or args.plant < 0):
         raise InputError("--plant", "a plant seed is an integer >= 0" if args.plant < 0 else
                          "a plant is the emulated arm's: not with --port")
@@ -229,7 +236,7 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
         timing = args.timing or task.timing
         recorder.stage("timing")
         progress(f"planned {len(plan.phases)} phases in {plan.planning_time:.2f} s; timing with {timing}")
-        timed = plan.time(timing)
+        timed = plan.time(timing, torque_margin=args.torque_margin)
         recorder.stage("verifying")
         progress("verifying limits and swept collisions of the timed trajectories")
         verified = timed.verify()
@@ -524,9 +531,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             if bad:
                 raise InputError(name, f"unknown {bad[0]!r}; expected one of {', '.join(known)}")
             chosen[name] = tuple(given) if given else None
+        margins = args.torque_margins or [None]
+        if any(m is not None and not 0.0 < m <= 1.0 for m in margins):
+            raise InputError("--torque-margins", f"each must be in (0, 1], got {margins}")
         rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
                tasks=chosen["--tasks"] or rb.SHIPPED, timings=chosen["--timings"] or rb.TIMINGS,
-               controllers=chosen["--controllers"] or rb.CONTROLLERS)
+               controllers=chosen["--controllers"] or rb.CONTROLLERS, torque_margins=margins)
     elif args.what == "timing":
         if args.bless:
             from bob_opt.bench.golden import write_golden

@@ -88,3 +88,26 @@ def test_verification_rejects_a_trajectory_over_the_servo_torque(shipped_plans):
     check = verify_trajectory(faster, plan.model, JointLimits.servo(plan.model), None, dynamics=dyn)
     assert not check.ok and check.peak_load > 1.0
     assert any("N m" in p and "its servo has" in p for p in check.problems)
+
+
+def test_a_torque_margin_times_to_that_share_of_the_line_and_is_verified_there(shipped_plans):
+    """``plan.time("toppra-torque", torque_margin=m)``: a smaller margin is slower, its
+    peak load at the default margin stays under m / 0.7 of the line; verification checks
+    the plan at the margin it was timed to."""
+    from bob_opt.errors import InputError
+    from bob_opt.model.dynamics import DEFAULT_MARGIN, for_phase
+
+    plan = shipped_plans["square"]
+    default, gentle, bold = (plan.time("toppra-torque", torque_margin=m) for m in (None, 0.4, 0.95))
+    assert gentle.duration > default.duration > bold.duration
+    assert default.torque_margin is None and gentle.torque_margin == 0.4
+    for phase, tr in zip(plan.phases, gentle.trajectories):
+        if moves(phase):
+            assert peak_load(tr, for_phase(plan.model, plan.tool, phase)) <= 0.4 / DEFAULT_MARGIN + 1e-6
+    bold.verify()  # over the default margin, within its own
+    loads = [c.peak_load for c in bold.verify().checks if c.peak_load is not None]
+    assert max(loads) > 0.9  # checked against 0.95 of the line, and it uses it
+    for method, margin, text in (("toppra", 0.5, "only toppra-torque"),
+                                 ("toppra-torque", 1.5, r"must be in \(0, 1\]")):
+        with pytest.raises(InputError, match=text):
+            plan.time(method, torque_margin=margin)

@@ -45,27 +45,33 @@ class Case:
     timing: str
     controller: str
     plant: int | None
+    torque_margin: float | None = None  # toppra-torque's (None: the default)
 
     @property
     def key(self) -> str:
-        return f"{self.task}/{self.timing}/{self.controller}/" + (
+        timing = self.timing if self.torque_margin is None else f"{self.timing}@{self.torque_margin:g}"
+        return f"{self.task}/{timing}/{self.controller}/" + (
             "nominal" if self.plant is None else f"plant{self.plant}")
 
 
 def cases(plants: int, seed: int = 0, tasks: Iterable[str] = SHIPPED,
           timings: Iterable[str] = TIMINGS, controllers: Iterable[str] = CONTROLLERS,
-          nominal: bool = True) -> list[Case]:
+          nominal: bool = True, torque_margins: Iterable[float | None] = (None,)) -> list[Case]:
     """The sweep: every task x timing x controller on plants ``seed .. seed + plants - 1``
-    (and, with ``nominal``, on the model itself)."""
+    (and, with ``nominal``, on the model itself); ``toppra-torque`` at each of
+    ``torque_margins`` (None: the default margin)."""
     seeds: list[int | None] = ([None] if nominal else []) + list(range(seed, seed + plants))
-    return [Case(t, m, c, p) for t in tasks for m in timings for c in controllers for p in seeds]
+    return [Case(t, m, c, p, tm) for t in tasks for m in timings
+            for tm in (torque_margins if m == "toppra-torque" else (None,))
+            for c in controllers for p in seeds]
 
 
 @lru_cache(maxsize=None)
-def _verified(task: str, timing: str):
+def _verified(task: str, timing: str, torque_margin: float | None):
     from bob_opt.tasks.task import load_task
 
-    return load_task(TASKS_DIR / f"{task}.toml").plan().time(timing).verify()
+    plan = load_task(TASKS_DIR / f"{task}.toml").plan()
+    return plan.time(timing, torque_margin=torque_margin).verify()
 
 
 def run_case(case: Case) -> dict[str, Any]:
@@ -73,7 +79,7 @@ def run_case(case: Case) -> dict[str, Any]:
     t0 = time.perf_counter()
     record: dict[str, Any] = {"key": case.key, **asdict(case)}
     try:
-        verified = _verified(case.task, case.timing)
+        verified = _verified(case.task, case.timing, case.torque_margin)
         run = verified.execute(controller=case.controller, plant=case.plant)
         report = run.report()
     except Exception as exc:  # noqa: BLE001 - recorded with the case, not lost
@@ -152,29 +158,41 @@ def sweep(todo: list[Case], out: Path, jobs: int = 1,
     return [done[c.key] for c in todo]
 
 
+def _timing(r: dict) -> str:
+    """A record's timing, with toppra-torque's margin where it was not the default."""
+    m = r.get("torque_margin")
+    return r["timing"] if m is None else f"{r['timing']}@{m:g}"
+
+
+def _groups(records: list[dict]) -> list[tuple[str, str]]:
+    """(controller, timing) pairs in the records, controllers in order, timings as met."""
+    timings = list(dict.fromkeys(_timing(r) for r in records))
+    present = {(r["controller"], _timing(r)) for r in records}
+    return [(c, m) for c in CONTROLLERS for m in timings if (c, m) in present]
+
+
 def summarize(records: list[dict]) -> str:
     """The tables (markdown): outcome per controller x timing over the perturbed plants
     (and the nominal one beside it), per task, and the faults by kind."""
     perturbed = [r for r in records if r["plant"] is not None]
-    nominal = {(r["task"], r["timing"], r["controller"]): r for r in records if r["plant"] is None}
+    nominal = {(r["task"], _timing(r), r["controller"]): r for r in records if r["plant"] is None}
     n_plants = len({r["plant"] for r in perturbed})
     lines = [f"{len(records)} cases: {n_plants} perturbed plants"
              + (" and the nominal one" if nominal else ""), ""]
     lines += ["| controller | timing | ok | out of tolerance | fault | error | median tracking "
               "RMS [deg] | nominal ok |", "|---|---|---|---|---|---|---|---|"]
-    for controller in CONTROLLERS:
-        for timing in TIMINGS:
-            rows = [r for r in perturbed if r["controller"] == controller and r["timing"] == timing]
-            if not rows:
-                continue
-            count = Counter(r["status"] for r in rows)
-            rms = [r["tracking_rms_deg"] for r in rows if r.get("tracking_rms_deg") is not None]
-            nom = [r for k, r in nominal.items() if k[1:] == (timing, controller)]
-            nom_ok = f"{sum(r['status'] == 'ok' for r in nom)}/{len(nom)}" if nom else "-"
-            lines.append(f"| {controller} | {timing} | {count['ok'] / len(rows):.0%} | "
-                         f"{count['out_of_tolerance'] / len(rows):.0%} | "
-                         f"{count['fault'] / len(rows):.0%} | {count['error']} | "
-                         f"{np.median(rms) if rms else float('nan'):.3f} | {nom_ok} |")
+    for controller, timing in _groups(records):
+        rows = [r for r in perturbed if (r["controller"], _timing(r)) == (controller, timing)]
+        if not rows:
+            continue
+        count = Counter(r["status"] for r in rows)
+        rms = [r["tracking_rms_deg"] for r in rows if r.get("tracking_rms_deg") is not None]
+        nom = [r for k, r in nominal.items() if k[1:] == (timing, controller)]
+        nom_ok = f"{sum(r['status'] == 'ok' for r in nom)}/{len(nom)}" if nom else "-"
+        lines.append(f"| {controller} | {timing} | {count['ok'] / len(rows):.0%} | "
+                     f"{count['out_of_tolerance'] / len(rows):.0%} | "
+                     f"{count['fault'] / len(rows):.0%} | {count['error']} | "
+                     f"{np.median(rms) if rms else float('nan'):.3f} | {nom_ok} |")
     lines += ["", "| task | cases | ok | out of tolerance | fault |", "|---|---|---|---|---|"]
     for task in sorted({r["task"] for r in perturbed}):
         rows = [r for r in perturbed if r["task"] == task]
@@ -198,15 +216,13 @@ def plot(records: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    groups = [(c, m) for c in CONTROLLERS for m in TIMINGS
-              if any(r["controller"] == c and r["timing"] == m and r["plant"] is not None
-                     for r in records)]
+    groups = _groups([r for r in records if r["plant"] is not None])
     colours = {"ok": "#4a9", "out_of_tolerance": "#db4", "fault": "#c44", "error": "#777"}
     fig, ax = plt.subplots(figsize=(8, 4))
     bottom = np.zeros(len(groups))
     for status in (*STATUSES, "error"):
         share = np.array([np.mean([r["status"] == status for r in records
-                                   if (r["controller"], r["timing"]) == g and r["plant"] is not None])
+                                   if (r["controller"], _timing(r)) == g and r["plant"] is not None])
                           for g in groups])
         ax.bar(range(len(groups)), share, bottom=bottom, color=colours[status],
                label=status.replace("_", " "))
@@ -223,11 +239,13 @@ def plot(records: list[dict], path: Path) -> None:
 
 def run(plants: int = 5, seed: int = 0, jobs: int = 1, out: str | Path = "out/bench_robustness",
         tasks: Iterable[str] = SHIPPED, timings: Iterable[str] = TIMINGS,
-        controllers: Iterable[str] = CONTROLLERS, echo: Callable[[str], None] = print) -> str:
+        controllers: Iterable[str] = CONTROLLERS, torque_margins: Iterable[float | None] = (None,),
+        echo: Callable[[str], None] = print) -> str:
     """The sweep, stored, summarised and plotted in ``out``; the summary's text."""
     out = Path(out)
-    records = sweep(cases(plants, seed, tuple(tasks), tuple(timings), tuple(controllers)),
-                    out, jobs, echo)
+    todo = cases(plants, seed, tuple(tasks), tuple(timings), tuple(controllers),
+                 torque_margins=tuple(torque_margins))
+    records = sweep(todo, out, jobs, echo)
     table = summarize(records)
     (out / "summary.md").write_text(table)
     plot(records, out / "robustness.png")

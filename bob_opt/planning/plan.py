@@ -59,11 +59,12 @@ class Plan:
     def tool(self) -> str:
         return self.scene.tool
 
-    def time(self, method: str = "toppra") -> TimedPlan:
-        """This plan timed by ``method``: a :class:`~bob_opt.timing.plan.TimedPlan`."""
+    def time(self, method: str = "toppra", *, torque_margin: float | None = None) -> TimedPlan:
+        """This plan timed by ``method``: a :class:`~bob_opt.timing.plan.TimedPlan`
+        (``torque_margin``: see :func:`~bob_opt.timing.plan.time_plan`)."""
         from bob_opt.timing.plan import time_plan
 
-        return time_plan(self, method)
+        return time_plan(self, method, torque_margin=torque_margin)
 
 
 def plan(scene: Scene, steps, start=None, config: PlannerConfig | None = None, source: str = "",

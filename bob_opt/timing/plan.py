@@ -30,6 +30,8 @@ class TimedPlan:
     trajectories: list[Trajectory]
     limits: JointLimits
     timing_time: float = 0.0
+    #: ``toppra-torque``'s margin when it was not the default, else None
+    torque_margin: float | None = None
 
     @property
     def model(self):
@@ -53,42 +55,52 @@ def moves(phase) -> bool:
 
 
 def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model=None,
-               tool: str | None = None) -> Trajectory:
+               tool: str | None = None, torque_margin: float | None = None) -> Trajectory:
     """A phase's trajectory by ``method``. The quintic heuristics are scaled to the
     limits, as ``bob run`` executes them, unless ``raw`` (for comparing them as the BOB
     report used them). A phase that does not move is a hold. ``toppra-torque`` times it
     to the torque of ``model``'s servos with ``tool`` (default: the phase world's) and
-    the phase's payload."""
+    the phase's payload, within ``torque_margin`` of their speed-torque line (default
+    :data:`bob_opt.model.dynamics.DEFAULT_MARGIN`), and the servos' velocity limits."""
+    from bob_opt.timing.registry import TORQUE_METHODS, timer
+
+    time = timer(method)
     if not moves(phase):
         return hold(phase.vias[0], phase.duration if phase.kind == "hold" else STILL)
-    if method == "toppra-torque":
+    if method in TORQUE_METHODS:
         from bob_opt.model.arm_model import default_model
-        from bob_opt.model.dynamics import for_phase
-        from bob_opt.timing.torque_retime import toppra_torque_retime
+        from bob_opt.model.dynamics import DEFAULT_MARGIN, for_phase
 
         model = model or default_model()
         tool = tool or phase.world.tool.name
-        return toppra_torque_retime(phase.vias, for_phase(model, tool, phase), JointLimits.servo(model))
+        margin = DEFAULT_MARGIN if torque_margin is None else torque_margin
+        return time(phase.vias, JointLimits.servo(model), for_phase(model, tool, phase, margin))
     if method.startswith("quintic-") and method != "quintic-scaled":
         return quintic_timing(phase.vias, method[len("quintic-"):], limits, scale_to_limits=not raw)
-    from bob_opt.timing import time_path
-
-    return time_path(phase.vias, method, limits)
+    return time(phase.vias, limits)
 
 
-def time_plan(plan, method: str = "toppra", limits: JointLimits | None = None) -> TimedPlan:
-    """Time every phase of ``plan`` with ``method`` (see :data:`bob_opt.timing.METHODS`)."""
-    from bob_opt.timing import METHODS
+def time_plan(plan, method: str = "toppra", limits: JointLimits | None = None,
+              torque_margin: float | None = None) -> TimedPlan:
+    """Time every phase of ``plan`` with ``method`` (see :data:`bob_opt.timing.METHODS`);
+    ``torque_margin``: the share of the servos' speed-torque line ``toppra-torque`` may
+    use, in (0, 1] (default :data:`bob_opt.model.dynamics.DEFAULT_MARGIN`)."""
+    from bob_opt.timing.registry import TORQUE_METHODS, timer
 
-    if method not in METHODS:
-        raise InputError("timing", f"unknown timing method {method!r}; expected one of "
-                                   f"{', '.join(METHODS)}")
+    timer(method)  # a known method, before anything is timed
+    if torque_margin is not None:
+        if method not in TORQUE_METHODS:
+            raise InputError("torque_margin", f"only {', '.join(TORQUE_METHODS)} times to the "
+                             f"servos' torque, not {method!r}")
+        if not 0.0 < torque_margin <= 1.0:
+            raise InputError("torque_margin", f"must be in (0, 1], got {torque_margin!r}")
     if limits is None:
-        limits = JointLimits.servo(plan.model) if method == "toppra-torque" else JointLimits.from_model(plan.model)
+        limits = (JointLimits.servo(plan.model) if method in TORQUE_METHODS
+                  else JointLimits.from_model(plan.model))
     t0 = time.perf_counter()
-    trajectories = [time_phase(ph, method, limits, model=plan.model, tool=plan.tool)
-                    for ph in plan.phases]
-    return TimedPlan(plan, method, trajectories, limits, time.perf_counter() - t0)
+    trajectories = [time_phase(ph, method, limits, model=plan.model, tool=plan.tool,
+                               torque_margin=torque_margin) for ph in plan.phases]
+    return TimedPlan(plan, method, trajectories, limits, time.perf_counter() - t0, torque_margin)
 
 
 def via_schedule(traj: Trajectory, values) -> Callable:

@@ -44,20 +44,23 @@ class VerifiedPlan:
 
 def verify_plan(timed) -> VerifiedPlan:
     """Check every trajectory of ``timed`` (limits, the torque each sample needs against
-    what the servos have at its speed, swept collision).
+    what the servos have at its speed -- within ``timed.torque_margin`` of their line when
+    it was timed to one, else the default margin --, swept collision).
 
     Raises:
         PlanningError: naming the phase and the first problem found.
     """
-    from bob_opt.model.dynamics import for_phase
+    from bob_opt.model.dynamics import DEFAULT_MARGIN, for_phase
     from bob_opt.timing.plan import via_schedule
 
     plan = timed.plan
+    # the servos' line within the margin the plan was timed to (toppra-torque's), else the default
+    margin = DEFAULT_MARGIN if timed.torque_margin is None else timed.torque_margin
     checks = []
     for phase, traj in zip(plan.phases, timed.trajectories):
         loop = via_schedule(traj, phase.loop) if phase.loop is not None and phase.kind != "hold" else None
         check = verify_trajectory(traj, plan.model, timed.limits, phase.world, loop_angle=loop,
-                                  dynamics=for_phase(plan.model, plan.tool, phase))
+                                  dynamics=for_phase(plan.model, plan.tool, phase, margin))
         if not check.ok:
             where = f"{plan.source}: " if plan.source else ""
             raise PlanningError(f"{where}{phase.name}: the {timed.method}-timed trajectory fails "
