@@ -234,6 +234,10 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
         progress(f"planning {task.kind} from {args.task}")
         plan = task.plan(start_q)
         timing = args.timing or task.timing
+        if timing == "toppra-torque" and args.controller == "velocity-pid" and not args.plan_only:
+            progress("note: toppra-torque's accelerations are more than the velocity PID tracks "
+                     "(bob bench robustness: it faults or leaves the tolerance on every shipped "
+                     "task, at any margin down to 0.3); --controller computed-torque runs them")
         recorder.stage("timing")
         progress(f"planned {len(plan.phases)} phases in {plan.planning_time:.2f} s; timing with {timing}")
         timed = plan.time(timing, torque_margin=args.torque_margin)
