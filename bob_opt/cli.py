@@ -138,7 +138,9 @@ def _parser() -> argparse.ArgumentParser:
                                "perturbed emulated arms (bob run --plant), simulated time")
     rob.add_argument("--plants", type=int, default=5, help="perturbed plants (default 5)")
     rob.add_argument("--seed", type=int, default=0, help="the first plant's seed (default 0)")
-    rob.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    from bob_opt.bench.sweep import add_options
+
+    add_options(rob)
     rob.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
                      help="shipped tasks to run (default: all four)")
     rob.add_argument("--timings", nargs="+", default=None, metavar="METHOD",
@@ -540,7 +542,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise InputError("--torque-margins", f"each must be in (0, 1], got {margins}")
         rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
                tasks=chosen["--tasks"] or rb.SHIPPED, timings=chosen["--timings"] or rb.TIMINGS,
-               controllers=chosen["--controllers"] or rb.CONTROLLERS, torque_margins=margins)
+               controllers=chosen["--controllers"] or rb.CONTROLLERS, torque_margins=margins,
+               ray=args.ray)
     elif args.what == "timing":
         if args.bless:
             from bob_opt.bench.golden import write_golden

@@ -9,16 +9,16 @@ ended but an object, a tip path or the task's own figure is off) or ``fault`` (t
 was stopped: tracking, clearance, grasp, ...), with the fault's kind.
 
 Results are stored one line per case in ``cases.jsonl`` in the output folder as each
-case finishes; a sweep run again with the same arguments computes only the cases that
-are missing. Then ``summary.md`` (tables) and ``robustness.png`` (one plot).
+case finishes (:mod:`bob_opt.bench.sweep`: serially, on local processes or on Ray); a
+sweep run again with the same arguments computes only the cases that are missing. Then
+``results.jsonl`` (sorted by case, the same bytes however the sweep ran), ``summary.md``
+(tables) and ``robustness.png`` (one plot).
 """
 
 from __future__ import annotations
 
-import json
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -99,63 +99,13 @@ def run_case(case: Case) -> dict[str, Any]:
     return record
 
 
-def _load(path: Path) -> dict[str, dict]:
-    """The records already stored (a torn last line, from a killed sweep, is dropped)."""
-    done: dict[str, dict] = {}
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            done[rec["key"]] = rec
-    return done
-
-
-def _drop_torn_tail(path: Path) -> None:
-    """Cut a last line that has no end (a sweep killed while writing it), so that the
-    next record starts a line of its own."""
-    if not path.exists():
-        return
-    with path.open("rb+") as f:
-        data = f.read()
-        if data and not data.endswith(b"\n"):
-            f.truncate(data.rfind(b"\n") + 1)
-
-
-def sweep(todo: list[Case], out: Path, jobs: int = 1,
+def sweep(todo: list[Case], out: Path, jobs: int = 1, ray: str | None = None,
           echo: Callable[[str], None] = print) -> list[dict]:
-    """Every case of ``todo``, each stored in ``out/cases.jsonl`` as it finishes; the
-    cases stored there already are not run again. The records, in ``todo``'s order."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "cases.jsonl"
-    done = _load(path)
-    _drop_torn_tail(path)
-    missing = [c for c in todo if c.key not in done]
-    echo(f"{len(todo)} cases: {len(todo) - len(missing)} stored in {path}, "
-         f"{len(missing)} to run")
-    t0 = time.perf_counter()
-    with path.open("a") as store:
-        def keep(k: int, rec: dict) -> None:
-            store.write(json.dumps(rec, sort_keys=True) + "\n")
-            store.flush()
-            done[rec["key"]] = rec
-            left = len(missing) - k
-            eta = (time.perf_counter() - t0) / k * left
-            echo(f"  [{k}/{len(missing)}] {rec['key']}: {rec['status']}"
-                 + (f" ({rec['fault_kind']})" if rec.get("fault_kind") else "")
-                 + (f"; {left} left, about {eta:.0f} s" if left else ""))
+    """Every case of ``todo``, each stored in ``out/cases.jsonl`` as it finishes
+    (:func:`bob_opt.bench.sweep.run_cases`); the records, in ``todo``'s order."""
+    from bob_opt.bench.sweep import run_cases
 
-        if jobs > 1 and len(missing) > 1:
-            import multiprocessing as mp
-
-            with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
-                for k, rec in enumerate(pool.map(run_case, missing, chunksize=1), start=1):
-                    keep(k, rec)
-        else:
-            for k, case in enumerate(missing, start=1):
-                keep(k, run_case(case))
-    return [done[c.key] for c in todo]
+    return run_cases(todo, run_case, Path(out) / "cases.jsonl", jobs, ray, echo)
 
 
 def _timing(r: dict) -> str:
@@ -240,16 +190,20 @@ def plot(records: list[dict], path: Path) -> None:
 def run(plants: int = 5, seed: int = 0, jobs: int = 1, out: str | Path = "out/bench_robustness",
         tasks: Iterable[str] = SHIPPED, timings: Iterable[str] = TIMINGS,
         controllers: Iterable[str] = CONTROLLERS, torque_margins: Iterable[float | None] = (None,),
-        echo: Callable[[str], None] = print) -> str:
+        ray: str | None = None, echo: Callable[[str], None] = print) -> str:
     """The sweep, stored, summarised and plotted in ``out``; the summary's text."""
     out = Path(out)
     todo = cases(plants, seed, tuple(tasks), tuple(timings), tuple(controllers),
                  torque_margins=tuple(torque_margins))
-    records = sweep(todo, out, jobs, echo)
+    records = sweep(todo, out, jobs, ray, echo)
+    from bob_opt.bench.sweep import write_results
+
+    write_results(records, out / "results.jsonl")
     table = summarize(records)
     (out / "summary.md").write_text(table)
     plot(records, out / "robustness.png")
     echo("")
     echo(table)
-    echo(f"wrote {out / 'cases.jsonl'}, {out / 'summary.md'} and {out / 'robustness.png'}")
+    echo(f"wrote {out / 'results.jsonl'} (the store: {out / 'cases.jsonl'}), "
+         f"{out / 'summary.md'} and {out / 'robustness.png'}")
     return table
