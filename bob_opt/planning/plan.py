@@ -27,7 +27,7 @@ from bob_opt.scene.scene import Scene, SceneState
 if TYPE_CHECKING:  # the next stage's value, for the chain's types only
     from bob_opt.timing.plan import TimedPlan
 
-@dataclass
+@dataclass(frozen=True)
 class Plan:
     """Phases ready to be timed, made from ``scene`` (and its arm model) from ``start``.
 
@@ -41,7 +41,7 @@ class Plan:
     """
 
     scene: Scene
-    phases: list[Phase]
+    phases: tuple[Phase, ...]
     start: np.ndarray
     planning_time: float = 0.0
     source: str = ""
@@ -97,7 +97,7 @@ def plan(scene: Scene, steps, start=None, config: PlannerConfig | None = None, s
     for k, step in enumerate(steps, start=1):
         builder.add(step, k)
     state = builder.state
-    return Plan(scene, builder.seq.phases, start, time.perf_counter() - t0, source, kind,
+    return Plan(scene, tuple(builder.seq.phases), start, time.perf_counter() - t0, source, kind,
                 dict(figures or {}), tuple(tolerances), {n: p.copy() for n, p in state.poses.items()},
                 dict(state.support_of))
 

@@ -15,19 +15,20 @@ from bob_opt.timing.limits import JointLimits
 from bob_opt.timing.trajectory import Trajectory, hold
 
 if TYPE_CHECKING:  # the next stage's value, for the chain's types only
+    from bob_opt.planning.plan import Plan
     from bob_opt.verify.plan import VerifiedPlan
 
 #: The duration [s] of a phase that does not move and is not a hold.
 STILL = 0.05
 
 
-@dataclass
+@dataclass(frozen=True)
 class TimedPlan:
     """A plan with one trajectory per phase, timed by ``method``."""
 
-    plan: object
+    plan: Plan
     method: str
-    trajectories: list[Trajectory]
+    trajectories: tuple[Trajectory, ...]
     limits: JointLimits
     timing_time: float = 0.0
     #: ``toppra-torque``'s margin when it was not the default, else None
@@ -80,7 +81,7 @@ def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model
     return time(phase.vias, limits)
 
 
-def time_plan(plan, method: str = "toppra", limits: JointLimits | None = None,
+def time_plan(plan: Plan, method: str = "toppra", limits: JointLimits | None = None,
               torque_margin: float | None = None) -> TimedPlan:
     """Time every phase of ``plan`` with ``method`` (see :data:`bob_opt.timing.METHODS`);
     ``torque_margin``: the share of the servos' speed-torque line ``toppra-torque`` may
@@ -98,8 +99,8 @@ def time_plan(plan, method: str = "toppra", limits: JointLimits | None = None,
         limits = (JointLimits.servo(plan.model) if method in TORQUE_METHODS
                   else JointLimits.from_model(plan.model))
     t0 = time.perf_counter()
-    trajectories = [time_phase(ph, method, limits, model=plan.model, tool=plan.tool,
-                               torque_margin=torque_margin) for ph in plan.phases]
+    trajectories = tuple(time_phase(ph, method, limits, model=plan.model, tool=plan.tool,
+                                    torque_margin=torque_margin) for ph in plan.phases)
     return TimedPlan(plan, method, trajectories, limits, time.perf_counter() - t0, torque_margin)
 
 

@@ -11,14 +11,15 @@ from bob_opt.verify.checks import Verification, verify_trajectory
 
 if TYPE_CHECKING:  # the next stage's value, for the chain's types only
     from bob_opt.control.run import Run
+    from bob_opt.timing.plan import TimedPlan
 
 
-@dataclass
+@dataclass(frozen=True)
 class VerifiedPlan:
     """A timed plan whose every trajectory passed :func:`verify_trajectory`."""
 
-    timed: object
-    checks: list[Verification]
+    timed: TimedPlan
+    checks: tuple[Verification, ...]
 
     @property
     def plan(self):
@@ -42,7 +43,7 @@ class VerifiedPlan:
         return execute_plan(self, port, **options)
 
 
-def verify_plan(timed) -> VerifiedPlan:
+def verify_plan(timed: TimedPlan) -> VerifiedPlan:
     """Check every trajectory of ``timed`` (limits, the torque each sample needs against
     what the servos have at its speed -- within ``timed.torque_margin`` of their line when
     it was timed to one, else the default margin --, swept collision).
@@ -66,4 +67,4 @@ def verify_plan(timed) -> VerifiedPlan:
             raise PlanningError(f"{where}{phase.name}: the {timed.method}-timed trajectory fails "
                                 f"verification: {check.problems[0]}")
         checks.append(check)
-    return VerifiedPlan(timed, checks)
+    return VerifiedPlan(timed, tuple(checks))
