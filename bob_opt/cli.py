@@ -351,7 +351,7 @@ def _cmd_teach(args: argparse.Namespace) -> int:
     from bob_opt.hardware import control_table as ct
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
     from bob_opt.model.arm_model import default_model
-    from bob_opt.model.dynamics import ArmDynamics
+    from bob_opt.physics.dynamics import ArmDynamics
 
     model = default_model()
     tool = model.tool(args.tool).name
@@ -445,7 +445,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     model = default_model()
     out = args.out
     if args.format == "mjcf":
-        from bob_opt.model.mjcf import build_mjcf
+        from bob_opt.physics.mjcf import build_mjcf
 
         scene = None
         if args.task is not None:
@@ -461,7 +461,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         path.write_text(build_mjcf(model, scene))
         print(f"wrote {path} (load it with mujoco.MjModel.from_xml_path)")
         return 0
-    from bob_opt.model.urdf import write_urdf
+    from bob_opt.physics.urdf import write_urdf
 
     path, meshes = write_urdf(model, out, args.tool)
     print(f"wrote {path} and {meshes} mesh files under {out / 'meshes'}")

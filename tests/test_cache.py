@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from bob_opt import _cache
-from bob_opt.model import mjcf
+from bob_opt.physics import mjcf
 
 
 @pytest.fixture

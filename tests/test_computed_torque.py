@@ -64,7 +64,7 @@ def test_current_mode_starts_from_zero_current_and_stops_weightless():
     from bob_opt.emulator.process import EmulatorProcess
     from bob_opt.errors import Interrupted
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
-    from bob_opt.model.dynamics import ArmDynamics
+    from bob_opt.physics.dynamics import ArmDynamics
 
     traj = hard_cases()["full reach"]
     with EmulatorProcess(EmulatorConfig(q0=tuple(traj.position(0.0)))) as emu:

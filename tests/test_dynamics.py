@@ -5,7 +5,7 @@ import pytest
 
 from bob_opt.kinematics.forward import frames
 from bob_opt.model.arm_model import default_model
-from bob_opt.model.dynamics import ArmDynamics
+from bob_opt.physics.dynamics import ArmDynamics
 from bob_opt.timing.plan import moves
 from bob_opt.timing.torque_retime import peak_load, toppra_torque_retime
 from bob_opt.verify.checks import verify_trajectory
@@ -51,7 +51,7 @@ def shipped_plans(shipped):
 
 
 def test_toppra_torque_is_within_the_torque_and_well_under_the_capped_timing(shipped_plans):
-    from bob_opt.model.dynamics import for_phase
+    from bob_opt.physics.dynamics import for_phase
 
     fast = capped = 0.0
     for name, plan in shipped_plans.items():
@@ -77,7 +77,7 @@ def test_a_held_cube_slows_the_torque_limited_timing():
 
 
 def test_verification_rejects_a_trajectory_over_the_servo_torque(shipped_plans):
-    from bob_opt.model.dynamics import for_phase
+    from bob_opt.physics.dynamics import for_phase
     from bob_opt.timing.limits import JointLimits
 
     plan = shipped_plans["square"]
@@ -95,7 +95,7 @@ def test_a_torque_margin_times_to_that_share_of_the_line_and_is_verified_there(s
     peak load at the default margin stays under m / 0.7 of the line; verification checks
     the plan at the margin it was timed to."""
     from bob_opt.errors import InputError
-    from bob_opt.model.dynamics import DEFAULT_MARGIN, for_phase
+    from bob_opt.physics.dynamics import DEFAULT_MARGIN, for_phase
 
     plan = shipped_plans["square"]
     default, gentle, bold = (plan.time("toppra-torque", torque_margin=m) for m in (None, 0.4, 0.95))

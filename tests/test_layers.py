@@ -20,16 +20,15 @@ ROOT = Path(__file__).resolve().parents[1] / "bob_opt"
 #: Lowest first: the shared leaves, then the stages in the order the data goes through
 #: them, then what drives them. tasks sits above the stages it builds on (a task file
 #: becomes a scene and steps, and Task.plan plans them); report reads the task's figures.
-LAYERS = ("errors", "_validate", "_cache", "_lazy", "_geometry", "_toml",
-          "model", "kinematics", "ik", "collision", "scene", "planning", "timing", "verify",
-          "hardware", "emulator", "control", "tasks", "report", "bench", "cli", "__init__")
+LAYERS = ("errors", "_validate", "_cache", "_lazy", "_geometry", "_sampling", "_toml",
+          "model", "kinematics", "ik", "collision", "physics", "scene", "planning", "timing",
+          "verify", "hardware", "emulator", "control", "tasks", "report", "bench", "cli",
+          "__init__")
 
 #: (importer, imported): files. To be removed by the one-way pipeline work (issue 26):
-#: the chaining methods move to one API module, the MJCF/URDF writers out of model/.
+#: the chaining methods move to one API module. (model/ is a leaf: its MJCF, URDF and
+#: inverse dynamics are physics/.)
 KNOWN_UPWARD = {
-    ("model", "kinematics"): {"model/mjcf.py", "model/urdf.py"},
-    ("model", "collision"): {"model/mjcf.py", "model/urdf.py"},
-    ("collision", "timing"): {"collision/swept.py"},
     ("planning", "timing"): {"planning/plan.py"},
     ("timing", "verify"): {"timing/plan.py"},
     ("verify", "control"): {"verify/plan.py"},

@@ -12,7 +12,7 @@ from bob_opt.emulator.physics import ArmPhysics
 from bob_opt.emulator.plant import RANGES, Plant, draw, plant_for
 from bob_opt.errors import InputError
 from bob_opt.model.arm_model import default_model
-from bob_opt.model.mjcf import JOINTS
+from bob_opt.physics.mjcf import JOINTS
 
 Q0 = np.array([0.0, -1.0, 0.3, 0.7, 0.0])
 

@@ -8,7 +8,7 @@ from bob_opt.emulator.process import EmulatorProcess
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
 from bob_opt.kinematics.forward import forward_kinematics
-from bob_opt.model.dynamics import ArmDynamics
+from bob_opt.physics.dynamics import ArmDynamics
 
 Q0 = (0.0, -0.6, 0.3, 0.5)
 

@@ -83,7 +83,7 @@ def test_named_via_sets(name, method):
         assert_within_limits(traj, LIMITS, dt=1e-3, jerk=(method != "toppra"))
     if method == "toppra-torque":  # the servos' velocity limit and torque bind it instead
         from bob_opt.model.arm_model import default_model
-        from bob_opt.model.dynamics import ArmDynamics
+        from bob_opt.physics.dynamics import ArmDynamics
         from bob_opt.timing.limits import JointLimits
         from bob_opt.timing.torque_retime import peak_load
 

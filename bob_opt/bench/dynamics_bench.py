@@ -27,7 +27,7 @@ from bob_opt.errors import BobError
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
 from bob_opt.model.arm_model import default_model
-from bob_opt.model.dynamics import ArmDynamics, for_phase
+from bob_opt.physics.dynamics import ArmDynamics, for_phase
 from bob_opt.tasks.task import load_task
 from bob_opt.timing import time_path
 from bob_opt.timing.limits import JointLimits

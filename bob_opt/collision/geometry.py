@@ -43,7 +43,7 @@ from bob_opt.model.arm_model import ArmModel, Tool
 class Primitive(NamedTuple):
     """One convex piece of a generated mesh, in the mesh's own frame [m]: the meshes are
     exactly the union of their primitives, so a physics engine can collide those instead
-    (:mod:`bob_opt.model.mjcf`).
+    (:mod:`bob_opt.physics.mjcf`).
 
     ``kind``: ``"box"`` (``a``, ``b`` its low and high corners), ``"cylinder"`` (``a``,
     ``b`` the centres of its ends, ``radius``), ``"sphere"`` (``a`` its centre,

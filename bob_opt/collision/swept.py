@@ -232,7 +232,7 @@ def check_trajectory(world: CollisionWorld, traj, resolution: float = DEFAULT_RE
     """Swept check of a :class:`~bob_opt.timing.Trajectory`, as its ``dt`` polyline.
 
     ``contact_index`` in the result is then a time [s]."""
-    from bob_opt.timing.trajectory import sample_times
+    from bob_opt._sampling import sample_times
 
     t = sample_times(traj.duration, dt)
     res = check_path(world, traj.position(t), resolution, cutoff)

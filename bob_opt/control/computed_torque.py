@@ -4,7 +4,7 @@ Per cycle, from the measured q, q̇ and the trajectory's q_d, q̇_d, q̈_d:
 
     τ = ID(q, q̇, q̈_d + K_d ė + K_p e + K_i ∫e) + D q̇ + f_c tanh(q̇_d / ω_c),  e = q_d − q
 
-where ID is the arm's rigid-body inverse dynamics (:class:`~bob_opt.model.dynamics.
+where ID is the arm's rigid-body inverse dynamics (:class:`~bob_opt.physics.dynamics.
 ArmDynamics`: the model file's inertias, the rotors, the held object) and the friction
 is the model file's; K_d = 3 ω_n, K_p = 3 ω_n², K_i = ω_n³ place the error's three poles
 at −ω_n (critically damped, when the model is right); the integral (clamped) takes up

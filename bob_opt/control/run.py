@@ -19,7 +19,7 @@ import numpy as np
 from bob_opt.control.modes import joint_mode
 from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted, TrackingError
 from bob_opt.hardware import control_table as ct
-from bob_opt.model.mjcf import JAW_TRAVEL
+from bob_opt.physics.mjcf import JAW_TRAVEL
 
 #: A grasp whose fingers end closer than this [m] closed on nothing.
 EMPTY_GRASP = 0.002
@@ -320,7 +320,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
 
 def _controller(plan, phase):
     from bob_opt.control.computed_torque import ComputedTorque
-    from bob_opt.model.dynamics import for_phase
+    from bob_opt.physics.dynamics import for_phase
 
     return ComputedTorque(for_phase(plan.model, plan.tool, phase))
 

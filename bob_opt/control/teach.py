@@ -1,7 +1,7 @@
 """Gravity compensation and teaching by hand.
 
 The joints run in current mode; every cycle each gets the torque that cancels gravity at
-the measured pose (the arm's inverse dynamics, :class:`~bob_opt.model.dynamics.
+the measured pose (the arm's inverse dynamics, :class:`~bob_opt.physics.dynamics.
 ArmDynamics`) and a light virtual damping, τ = g(q) − B q̇: the arm floats where a hand
 leaves it and follows the hand while it pushes, stopping within a few milliseconds of
 being let go. The gear trains' own dry friction is left in: it is what holds the arm

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from bob_opt.collision.dimensions import LOOP_RADIUS, LOOP_WIRE
-from bob_opt.model import mjcf
+from bob_opt.physics import mjcf
 from bob_opt.model.arm_model import ArmModel
 
 if TYPE_CHECKING:

@@ -31,7 +31,7 @@ def time_path(vias, method: str = "toppra", limits: JointLimits | None = None,
     ``quintic-scaled`` is the acceleration heuristic scaled to just meet the velocity,
     acceleration and jerk limits; ``toppra`` is time-optimal under velocity and
     acceleration limits; ``toppra-torque`` is time-optimal under the servos' speed-torque
-    line of ``dynamics`` (an :class:`~bob_opt.model.dynamics.ArmDynamics`; default: the
+    line of ``dynamics`` (an :class:`~bob_opt.physics.dynamics.ArmDynamics`; default: the
     bare arm model with the standard tool) and ``limits``' velocities
     (:mod:`~bob_opt.timing.torque_retime`); ``topp3`` is time-optimal under the jerk
     limit too, exactly on the path (:mod:`~bob_opt.timing.topp3`); ``toppra-jerk`` is

@@ -62,7 +62,7 @@ def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model
     report used them). A phase that does not move is a hold. ``toppra-torque`` times it
     to the torque of ``model``'s servos with ``tool`` (default: the phase world's) and
     the phase's payload, within ``torque_margin`` of their speed-torque line (default
-    :data:`bob_opt.model.dynamics.DEFAULT_MARGIN`), and the servos' velocity limits."""
+    :data:`bob_opt.physics.dynamics.DEFAULT_MARGIN`), and the servos' velocity limits."""
     from bob_opt.timing.registry import TORQUE_METHODS, timer
 
     time = timer(method)
@@ -70,7 +70,7 @@ def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model
         return hold(phase.vias[0], phase.duration if phase.kind == "hold" else STILL)
     if method in TORQUE_METHODS:
         from bob_opt.model.arm_model import default_model
-        from bob_opt.model.dynamics import DEFAULT_MARGIN, for_phase
+        from bob_opt.physics.dynamics import DEFAULT_MARGIN, for_phase
 
         model = model or default_model()
         tool = tool or phase.world.tool.name
@@ -85,7 +85,7 @@ def time_plan(plan: Plan, method: str = "toppra", limits: JointLimits | None = N
               torque_margin: float | None = None) -> TimedPlan:
     """Time every phase of ``plan`` with ``method`` (see :data:`bob_opt.timing.METHODS`);
     ``torque_margin``: the share of the servos' speed-torque line ``toppra-torque`` may
-    use, in (0, 1] (default :data:`bob_opt.model.dynamics.DEFAULT_MARGIN`)."""
+    use, in (0, 1] (default :data:`bob_opt.physics.dynamics.DEFAULT_MARGIN`)."""
     from bob_opt.timing.registry import TORQUE_METHODS, timer
 
     timer(method)  # a known method, before anything is timed

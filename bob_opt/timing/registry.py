@@ -4,7 +4,7 @@ alone, for checking input without loading this, are :data:`bob_opt.timing.method
 
 ``limits`` None is the arm model's joint limits (for ``toppra-torque``: the servos'
 velocity limits of the dynamics' model). ``dynamics`` is an
-:class:`~bob_opt.model.dynamics.ArmDynamics`, the torque model ``toppra-torque`` times to
+:class:`~bob_opt.physics.dynamics.ArmDynamics`, the torque model ``toppra-torque`` times to
 (its margin included); the others take no dynamics.
 """
 
@@ -17,7 +17,7 @@ from bob_opt.errors import InputError
 from bob_opt.timing.methods import METHODS
 
 if TYPE_CHECKING:
-    from bob_opt.model.dynamics import ArmDynamics
+    from bob_opt.physics.dynamics import ArmDynamics
     from bob_opt.timing.limits import JointLimits
     from bob_opt.timing.trajectory import Trajectory
 
@@ -37,7 +37,7 @@ def _toppra(vias, limits=None, dynamics=None) -> Trajectory:
 
 
 def _toppra_torque(vias, limits=None, dynamics=None) -> Trajectory:
-    from bob_opt.model.dynamics import ArmDynamics
+    from bob_opt.physics.dynamics import ArmDynamics
     from bob_opt.timing.torque_retime import toppra_torque_retime
 
     if dynamics is None:  # the bare arm with the standard tool; per phase, see time_phase

@@ -5,7 +5,7 @@ The constraint, per joint j at every gridpoint of the path q(s) (x = ṡ², u = 
 
     |τ_j(q, q'ṡ, q'u + q''x) + f_c sign(q̇_j)| ≤ m τ_stall (1 − |q̇_j| / ω₀) − D_j |q̇_j|
 
-τ is the rigid-body inverse dynamics (:class:`~bob_opt.model.dynamics.ArmDynamics`, the
+τ is the rigid-body inverse dynamics (:class:`~bob_opt.physics.dynamics.ArmDynamics`, the
 held object included), linear in (u, x): a u + b x + c. The speed terms are not: |q̇_j| =
 |q'_j| √x. Since √ is concave, its tangent at any x₀ > 0 bounds it from above everywhere,
 √x ≤ (x + x₀) / (2 √x₀), so replacing |q̇_j| by that bound gives a *linear* constraint
@@ -102,7 +102,7 @@ def peak_load(traj: Trajectory, dyn, dt: float = CHECK_DT) -> float:
 
 def toppra_torque_retime(vias, dyn, limits: JointLimits | None = None) -> Trajectory:
     """Time-optimal rest-to-rest trajectory through ``vias`` [rad] (k, 4) under the
-    speed-torque limit of ``dyn`` (an :class:`~bob_opt.model.dynamics.ArmDynamics`) and
+    speed-torque limit of ``dyn`` (an :class:`~bob_opt.physics.dynamics.ArmDynamics`) and
     the servos' velocity limit."""
     from bob_opt._lazy import import_toppra
 

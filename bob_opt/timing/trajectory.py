@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import PPoly
 
+from bob_opt._sampling import sample_times  # noqa: F401 (the timing's own name for it)
+
 
 _SCALARS = (float, int, np.floating, np.integer)  # one time: the scalar path
 
@@ -144,15 +146,6 @@ class Trajectory:
         pp = PPoly(c * powers[:, None, None], self.pp.x * factor, extrapolate=False)
         return Trajectory(pp, self.via_times * factor, self.vias, method or self.method,
                           {**self.info, **info})
-
-
-def sample_times(duration: float, dt: float) -> np.ndarray:
-    """0, dt, 2 dt, ... and the end time itself."""
-    n = int(np.floor(duration / dt + 1e-9))
-    t = np.arange(n + 1) * dt
-    if duration - t[-1] > 1e-12:
-        t = np.append(t, duration)
-    return t
 
 
 def hold(q, duration: float, method: str = "hold") -> Trajectory:

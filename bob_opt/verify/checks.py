@@ -41,7 +41,7 @@ def verify_trajectory(traj: Trajectory, model: ArmModel, limits: JointLimits,
                       world: CollisionWorld | None, loop_angle=None, dt: float = 1e-3,
                       resolution: float = 1e-3, dynamics=None) -> Verification:
     """Check ``traj`` against the limits, when ``dynamics`` is given (an
-    :class:`~bob_opt.model.dynamics.ArmDynamics`) against the torque the servos have at
+    :class:`~bob_opt.physics.dynamics.ArmDynamics`) against the torque the servos have at
     each sample's speed, and when ``world`` is given, for collisions.
 
     Args:

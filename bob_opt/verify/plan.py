@@ -51,7 +51,7 @@ def verify_plan(timed: TimedPlan) -> VerifiedPlan:
     Raises:
         PlanningError: naming the phase and the first problem found.
     """
-    from bob_opt.model.dynamics import DEFAULT_MARGIN, for_phase
+    from bob_opt.physics.dynamics import DEFAULT_MARGIN, for_phase
     from bob_opt.timing.plan import via_schedule
 
     plan = timed.plan

@@ -1,7 +1,7 @@
 """Inverse dynamics of the arm, and the torque its servos have, from the one arm model.
 
 The rigid-body dynamics are MuJoCo's (``mj_inverse``) on the model
-:mod:`bob_opt.model.mjcf` generates from the arm model file -- the same links, inertias
+:mod:`bob_opt.physics.mjcf` generates from the arm model file -- the same links, inertias
 and rotor armatures as the emulated arm -- with, optionally, a held object's mass on the
 tip. Friction is the model file's: viscous ``D q̇`` and dry ``f_c sign(q̇)``.
 
@@ -28,7 +28,7 @@ class ArmDynamics:
                  payload_pose: np.ndarray | None = None, margin: float = DEFAULT_MARGIN) -> None:
         import mujoco
 
-        from bob_opt.model import mjcf
+        from bob_opt.physics import mjcf
 
         if not 0.0 < margin <= 1.0:
             raise ValueError(f"margin must be in (0, 1], got {margin}")

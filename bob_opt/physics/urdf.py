@@ -1,7 +1,7 @@
 """The arm model as a URDF, for RViz/MoveIt, pinocchio or any URDF reader.
 
 Links follow the model's chain at q = 0 as the MuJoCo model does
-(:mod:`bob_opt.model.mjcf`): each joint's link has its origin on the joint and the
+(:mod:`bob_opt.physics.mjcf`): each joint's link has its origin on the joint and the
 base frame's axes, and turns about the joint's axis; each carries its inertial from the
 model file (the ROBOTIS URDF's) and its committed mesh (``meshes/robot/<link>.stl``, in
 our frame of that link) as visual and collision geometry. A fixed ``<tool>_tip`` link
