@@ -78,6 +78,9 @@ def test_a_case_that_always_kills_its_worker_is_recorded_not_lost(tmp_path):
     records = run_cases(cases, timing_case, tmp_path / "s.jsonl", jobs=2, echo=lambda s: None)
     assert [r["status"] for r in records] == ["ok", "error", "ok"]
     assert f"died {TRIES} times" in records[1]["error"]
+    said = []  # run again: the failed case is tried again, the others are kept
+    run_cases(cases, timing_case, tmp_path / "s.jsonl", jobs=2, echo=said.append)
+    assert "3 cases: 2 stored" in said[0] and "1 to run" in said[0]
 
 
 @pytest.mark.slow

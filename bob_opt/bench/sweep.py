@@ -3,7 +3,7 @@
 A bench hands :func:`run_cases` its cases (each with a unique ``key``) and a function
 that turns one case into a JSON-ready record. Each record is written, as soon as its
 case finishes, as one line of a JSON Lines store (sorted keys); a sweep started again
-with the same store computes only the cases whose records are missing, so an
+with the same store computes only the cases whose records are missing or errors, so an
 interrupted sweep (Ctrl-C, a lost driver, a lost machine) resumes where it stopped. A
 case function records its own errors (the case's record says so); a worker process
 that dies mid-case is retried (Ray: ``max_retries``; the local pool: see
@@ -92,7 +92,8 @@ def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Pa
         raise ValueError("the cases' keys are not unique")
     done = load(store)
     _drop_torn_tail(store)
-    missing = [c for c in cases if c.key not in done]
+    # a case recorded as an error is tried again (its record is replaced)
+    missing = [c for c in cases if c.key not in done or done[c.key].get("status") == "error"]
     where = f"Ray ({ray})" if ray else f"{jobs} processes" if jobs > 1 else "this process"
     echo(f"{len(cases)} cases: {len(cases) - len(missing)} stored in {store}, "
          f"{len(missing)} to run on {where}")
