@@ -131,13 +131,12 @@ def test_stiction_falls_to_coulomb_friction_with_speed():
     model = default_model()
     plant = Plant(stiction=(1.8, 1.0, 1.0, 1.0), stribeck_speed=0.05)
     physics = ArmPhysics(model, Q0, gravity=False, plant=plant)
-    d = physics._dadr[0]
+    d = int(physics.mj.joint(JOINTS[0]).dofadr[0])
     coulomb = model.servo.coulomb_friction
     assert physics.mj.dof_frictionloss[d] == pytest.approx(1.8 * coulomb)
     on = np.ones(5, dtype=bool)
     for v, share in ((0.5, 1.0 - math.exp(-100.0)), (0.05, 1.0 - math.exp(-1.0))):
-        physics.data.qvel[d] = v
-        physics._read()
+        physics.set_joints(Q0[:4], [v, 0.0, 0.0, 0.0])
         physics.step(0.001, np.zeros(5), on)
         assert physics.data.qfrc_applied[d] == pytest.approx(0.8 * coulomb * share, rel=1e-9)
 

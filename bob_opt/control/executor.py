@@ -221,8 +221,7 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
                 "start", worst + 1, float(start_err[worst]))
         if computed_torque is not None:
             bus.hold_currents = computed_torque.hold
-        if hasattr(bus, "arm_watchdog"):
-            bus.arm_watchdog()  # every servo armed and read back before streaming
+        bus.arm_watchdog()  # every servo armed and read back before streaming
         integral = np.zeros(n)
         e_prev = start_err
         t0 = clock.now()

@@ -225,7 +225,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
                                                  joint_mode=mode), model)
                 progress(f"opening {bus.config.port} at {baud} bit/s ({clock_kind} time)")
                 bus.open()
-            elif type(bus.clock).__name__ == "SimulatedClock":
+            elif bus.clock.simulated:
                 clock_kind = "simulated"
             clock = bus.clock
             state = bus.read_state()

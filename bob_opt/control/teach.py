@@ -32,8 +32,7 @@ def hold_weightless(bus, dynamics, until: Callable[[float, np.ndarray], bool],
     clock = bus.clock
     t0 = clock.now()
     try:
-        if hasattr(bus, "arm_watchdog"):
-            bus.arm_watchdog()
+        bus.arm_watchdog()
         while True:
             state = bus.read_state()
             t = state.t - t0

@@ -156,10 +156,12 @@ class ArmPhysics:
             self.q[4] = (float(qpos[self._gq]) - self._offset) / self._ratio
             self.v[4] = float(qvel[self._gd]) / self._ratio
 
-    def set_joints(self, q) -> None:
-        """Put the arm at ``q`` (4,) [rad], at rest."""
+    def set_joints(self, q, v=None) -> None:
+        """Put the arm at ``q`` (4,) [rad], at rest or moving at ``v`` (4,) [rad/s]."""
         self.data.qpos[self._qadr] = np.asarray(q, dtype=float)
         self.data.qvel[:] = 0.0
+        if v is not None:
+            self.data.qvel[self._dadr] = np.asarray(v, dtype=float)
         self._mj.mj_forward(self.mj, self.data)
         self._read()
 

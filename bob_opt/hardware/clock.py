@@ -41,6 +41,7 @@ import socket
 import struct
 import time
 from collections import deque
+from typing import Protocol
 
 RECORD = struct.Struct("<Bqqd")
 SENT, REPLY, DONE = 1, 2, 3
@@ -66,6 +67,18 @@ def _write_all(fd: int, data) -> int:
     return written
 
 
+class Clock(Protocol):
+    """What the bus and the executor need of a clock: the time [s], a sleep, and whether
+    it is the emulated arm's simulated clock (``simulated``) or the wall clock. The
+    port's hooks (``begin_timeout`` and the rest) are the bus's business."""
+
+    simulated: bool
+
+    def now(self) -> float: ...
+
+    def sleep(self, seconds: float) -> None: ...
+
+
 class WallClock:
     """Real time: ``time.perf_counter``, and dynamixel-sdk's wall-clock reply waits.
 
@@ -74,6 +87,8 @@ class WallClock:
     to 0.2 ms in select, so a reply held by an adapter's latency timer does not cost a
     core spinning.
     """
+
+    simulated = False
 
     def __init__(self) -> None:
         self._poll_until = 0.0
@@ -141,6 +156,8 @@ class SimulatedClock:
         wall_timeout: Wall-clock seconds a wait may take before the emulated arm counts
             as gone (an ``OSError``, which the bus reports as a :class:`BusError`).
     """
+
+    simulated = True
 
     def __init__(self, link: socket.socket, wall_timeout: float = WALL_TIMEOUT) -> None:
         self._link = link
