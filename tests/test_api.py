@@ -33,6 +33,7 @@ def test_the_readme_example_runs_verbatim(tmp_path):
     assert res.returncode == 0, res.stderr
     status, duration, rms = res.stdout.split()
     assert status == "ok" and float(duration) > 1.0 and float(rms) < 0.5
+    assert "bob_opt: [1/" in res.stderr and "bob_opt: writing replay.html" in res.stderr
     for name in ("report.json", "trajectory.csv", "executed.csv", "tracking.png"):
         assert (tmp_path / "out" / "api" / name).stat().st_size > 0
 
@@ -40,6 +41,18 @@ def test_the_readme_example_runs_verbatim(tmp_path):
 def test_every_public_name_resolves():
     for name in bob_opt.__all__:
         assert getattr(bob_opt, name) is not None
+
+
+def test_a_cube_picked_twice_gives_unique_phase_names_with_the_step_index():
+    scene = bob_opt.Scene()
+    scene.add_holder("A", x=0.17, y=0.08, cube="cube_A")
+    scene.add_holder("C", x=0.11, y=0.13)
+    steps = [bob_opt.Pick("cube_A"), bob_opt.Place(on="C"), bob_opt.Pick("cube_A"),
+             bob_opt.Place(on="A")]
+    names = [ph.name for ph in bob_opt.plan(scene, steps).phases]
+    assert len(set(names)) == len(names)
+    assert "pick cube_A (step 1): close the gripper" in names
+    assert "pick cube_A (step 3): close the gripper" in names
 
 
 def test_steps_that_do_not_fit_the_scene_say_why():

@@ -49,6 +49,7 @@ def test_replay_is_written_beside_the_report_and_small(shipped_runs):
         assert code == 0 and page.is_file(), name
         text = page.read_text()
         assert "__VISER_EMBED_DATA__" in text
+        assert f"<title>{name}: bob_opt replay</title>" in text and "<title>Viser" not in text
         assert page.stat().st_size <= 10_000_000, name
 
 

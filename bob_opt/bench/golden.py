@@ -144,7 +144,7 @@ def compute_executed_golden() -> dict:
 
     def run(name: str) -> dict:
         task = load_task(TASKS_DIR / f"{name}.toml")
-        return task.plan().time(task.timing).verify().execute().report()
+        return task.plan().time(task.timing).verify().execute(progress=False).report()
 
     return {name: executed_figures(run(name)) for name in SHIPPED}
 

@@ -80,8 +80,8 @@ def run_case(case: Case) -> dict[str, Any]:
     record: dict[str, Any] = {"key": case.key, **asdict(case)}
     try:
         verified = _verified(case.task, case.timing, case.torque_margin)
-        run = verified.execute(controller=case.controller, plant=case.plant)
-        report = run.report()
+        run = verified.execute(controller=case.controller, plant=case.plant, progress=False)
+        report = run.report(progress=False)
     except Exception as exc:  # noqa: BLE001 - recorded with the case, not lost
         record.update(status="error", error=f"{type(exc).__name__}: {exc}",
                       wall_s=time.perf_counter() - t0)

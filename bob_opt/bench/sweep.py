@@ -109,7 +109,7 @@ def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Pa
             pass
         elif ray:
             _on_ray(missing, run_case, ray, keep)
-        elif jobs > 1 and len(missing) > 1:
+        elif jobs > 1:  # even one case: a case that kills its process must not kill this one
             _on_pool(missing, run_case, jobs, keep)
         else:
             for case in missing:

@@ -235,7 +235,7 @@ def _execute(planned: list[dict], echo) -> None:
             if method in RAW:
                 continue  # raw heuristics break the limits: they fail verification by design
             timing = "quintic-acceleration" if method == "quintic-scaled" else method
-            report = plan.time(timing).verify().execute().report()
+            report = plan.time(timing).verify().execute(progress=False).report()
             res = row["results"][method]
             res["tracking_rms_deg"] = max(report.get("tracking_rms_deg") or [math.nan])
             res["tracking_max_deg"] = max(report.get("tracking_max_deg") or [math.nan])

@@ -105,13 +105,14 @@ class Run:
         return self.verified.plan if self.verified is not None else None
 
     def report(self, out=None, plots: bool = True, replay: bool = True, recorder=None,
-               progress: Callable[[str], None] | None = None) -> dict:
+               progress: Progress = True) -> dict:
         """The report's figures (:func:`bob_opt.report.summary.summary`); with ``out``, also
         written there: trajectory.csv, executed.csv, (``plots``) the PNGs, (``replay``)
         replay.html, the run in 3-D to play in a browser, and report.json last. With
         ``recorder`` (the run's :class:`~bob_opt.report.record.FlightRecorder`), its
         streamed executed.csv stands and it writes the final report.json. ``progress``
-        hears of each slow file (the plots, the replay) before it is written."""
+        hears of each slow file (the plots, the replay) before it is written: a
+        callable, True (the default: a line on stderr) or False (silent)."""
         from bob_opt.report.summary import summary
 
         if self._figures is None:
@@ -121,7 +122,7 @@ class Run:
             from bob_opt.report.writer import write_outputs
 
             write_outputs(out, figures, self, plots=plots, replay=replay, recorder=recorder,
-                          progress=progress)
+                          progress=progress_callback(progress))
         return figures
 
 
@@ -146,8 +147,24 @@ def _monitor(phase, traj, check, margin: float):
     return ClearanceMonitor(phase.world, traj, planned, margin=margin, loop=loop)
 
 
+#: How a long stage reports progress: a callable taking one line, True (a line on
+#: stderr, "bob_opt: ..."), or False (silent).
+Progress = Callable[[str], None] | bool
+
+
+def progress_callback(progress: Progress) -> Callable[[str], None]:
+    """``progress`` as a callable (see :data:`Progress`)."""
+    if callable(progress):
+        return progress
+    if progress:
+        import sys
+
+        return lambda text: print(f"bob_opt: {text}", file=sys.stderr, flush=True)
+    return lambda text: None
+
+
 def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
-                 progress: Callable[[str], None] = lambda s: None, emulator_config=None,
+                 progress: Progress = True, emulator_config=None,
                  realtime: bool = False, bus=None, configure: bool = False,
                  margin: float = 0.001, stop=None, controller: str = "velocity-pid",
                  sink=None, plant=None) -> Run:
@@ -163,6 +180,8 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
             run's ``status``, with its record.
 
     Args:
+        progress: Each step of the run as a line of text (opening the port, each phase
+            as it starts): a callable, True (the default: on stderr) or False.
         configure: Write servo settings that do not match the model (real arm).
         margin: The clearance monitor's margin [m].
         controller: ``"velocity-pid"`` (the joints in velocity mode) or
@@ -182,6 +201,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
     from bob_opt.control.stop import stop_on_signals
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
+    progress = progress_callback(progress)
     mode = joint_mode(controller)
     plan = verified.plan
     model = plan.model

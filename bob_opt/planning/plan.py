@@ -201,7 +201,7 @@ class _Builder:
         if state.held is not None:
             raise InputError(f"steps[{k - 1}]", f"the gripper already holds {state.held!r}")
         obj = scene.objects[step.object]
-        label = f"{step.name or f'pick {obj.name}'}: "
+        label = f"{step.name or f'pick {obj.name} (step {k})'}: "
         src = state.support_of[obj.name] or obj.name
         centre = state.poses[obj.name][:3, 3]
         grasp = centre - obj.inset * _tool_axis(centre, step.pitch)
@@ -233,7 +233,7 @@ class _Builder:
             raise InputError(f"steps[{k - 1}].on", f"{step.on!r} is occupied")
         obj, dst = scene.objects[state.held], scene.supports[step.on]
         assert self.pick is not None and state.tip_to_held is not None  # set by its pick
-        label = f"{step.name or f'place {obj.name}'}: "
+        label = f"{step.name or f'place {obj.name} (step {k})'}: "
         pitch = self.pick.pitch if step.pitch is None else step.pitch
         approach = self.pick.approach if step.approach is None else step.approach
         seat = np.array([dst.x, dst.y, dst.z + obj.seat])

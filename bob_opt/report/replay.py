@@ -266,10 +266,25 @@ def replay_html(plan, frames: list[Frame], observed=None, physics=None) -> str:
             scene.show(frame)
         scene.finish()
         serializer.insert_sleep(1.0 / FPS)
-        return serializer.as_html()
+        return _titled(serializer.as_html(), replay_title(plan))
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
+
+
+def replay_title(plan) -> str:
+    """The page's title: the task's name (its file's stem, or the plan's kind)."""
+    name = Path(plan.source).stem if plan.source else plan.kind
+    return f"{name}: bob_opt replay"
+
+
+def _titled(page: str, title: str) -> str:
+    """``page`` with its ``<title>`` (viser's own, "Viser") made ``title``."""
+    import html
+    import re
+
+    return re.sub(r"<title>[^<]*</title>", lambda m: f"<title>{html.escape(title)}</title>", page,
+                  count=1)
 
 
 def write_replay(run, path) -> Path:
