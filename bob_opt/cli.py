@@ -154,7 +154,7 @@ def _parser() -> argparse.ArgumentParser:
                      "keeps every finished case, and a rerun computes only the missing ones")
     timing = bench_sub.add_parser("timing", help="timing methods across whole tasks")
     timing.add_argument("--random", type=int, default=100, help="random pick-and-place layouts")
-    timing.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    add_options(timing)
     timing.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
     timing.add_argument("--out", type=Path, default=Path("out/bench_timing"),
                         help="output folder (default out/bench_timing)")
@@ -563,7 +563,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         timing_bench.run(repeat=args.repeat)
         print("")
         task_timing.run(n_random=args.random, jobs=args.jobs, seed=args.seed, out=args.out,
-                        execute=args.execute)
+                        execute=args.execute, ray=args.ray)
     return 0
 
 

@@ -47,7 +47,8 @@ def test_bench_timing_writes_tables_and_plots(tmp_path):
     rows = (tmp_path / "results.csv").read_text().splitlines()
     assert len(METHODS) == 9 and "toppra-jerk" in METHODS and "topp3" in METHODS
     assert len(rows) == 1 + 6 * len(METHODS)  # header, (4 shipped + 2 random) scenes x methods
-    assert "bob bench timing [" in err  # the progress bar
+    assert "10 cases: 0 stored" in err and "[10/10]" in err  # the sweep's progress
+    assert (tmp_path / "results.jsonl").read_text().count("\n") == 10  # one line per scene
 
 
 @pytest.mark.parametrize("args", [("bench", "timing", "--jobs", 0), ("bench", "ik", "--n", 0),

@@ -60,6 +60,19 @@ def test_a_sweep_stores_each_case_and_a_rerun_runs_only_the_missing(tmp_path):
     assert set(load(store)) == {c.key for c in cases}
 
 
+def test_records_made_by_other_code_are_not_reused(tmp_path, monkeypatch):
+    from bob_opt.bench import sweep
+
+    cases = [Case(i) for i in range(3)]
+    first = run_cases(cases, timing_case, tmp_path / "s.jsonl", echo=lambda s: None)
+    assert {r["version"] for r in first} == {sweep.code_version()}
+    monkeypatch.setattr(sweep, "code_version", lambda: "another-program")
+    said = []
+    again = run_cases(cases, timing_case, tmp_path / "s.jsonl", echo=said.append)
+    assert "0 stored" in said[0] and "3 to run" in said[0]
+    assert {r["version"] for r in again} == {"another-program"}
+
+
 def test_local_processes_give_the_serial_results_and_a_dying_worker_is_retried(tmp_path):
     cases = [Case(i) for i in range(8)]
     serial = run_cases(cases, timing_case, tmp_path / "serial.jsonl", echo=lambda s: None)

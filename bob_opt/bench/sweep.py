@@ -3,8 +3,9 @@
 A bench hands :func:`run_cases` its cases (each with a unique ``key``) and a function
 that turns one case into a JSON-ready record. Each record is written, as soon as its
 case finishes, as one line of a JSON Lines store (sorted keys); a sweep started again
-with the same store computes only the cases whose records are missing or errors, so an
-interrupted sweep (Ctrl-C, a lost driver, a lost machine) resumes where it stopped. A
+with the same store computes only the cases whose records are missing, errors, or made
+by other code (each record carries :func:`code_version`), so an interrupted sweep
+(Ctrl-C, a lost driver, a lost machine) resumes where it stopped. A
 case function records its own errors (the case's record says so); a worker process
 that dies mid-case is retried (Ray: ``max_retries``; the local pool: see
 :func:`_on_pool`), and a case that keeps killing its worker is recorded with that error,
@@ -22,10 +23,12 @@ the cases whatever finished first, so every way of running gives identical resul
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -34,6 +37,19 @@ from bob_opt.errors import InputError
 Record = dict[str, Any]
 #: Tries of a case whose worker dies before it is recorded as failed.
 TRIES = 3
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """A digest of the program a case runs: the package's sources and data, and the
+    shipped task files beside it. A stored record made by other code is not reused."""
+    digest = hashlib.sha256()
+    files = sorted(p for pattern in ("**/*.py", "**/*.toml") for p in _PACKAGE.glob(pattern))
+    files += sorted((_PACKAGE.parent / "tasks").glob("*.toml"))
+    for path in files:
+        digest.update(str(path.relative_to(_PACKAGE.parent)).encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def load(path: Path) -> dict[str, Record]:
@@ -90,17 +106,21 @@ def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Pa
     keys = [c.key for c in cases]
     if len(set(keys)) != len(keys):
         raise ValueError("the cases' keys are not unique")
+    version = code_version()
     done = load(store)
     _drop_torn_tail(store)
-    # a case recorded as an error is tried again (its record is replaced)
-    missing = [c for c in cases if c.key not in done or done[c.key].get("status") == "error"]
+    # a case recorded as an error, or by other code, is run again (its record is replaced)
+    missing = [c for c in cases if c.key not in done or done[c.key].get("status") == "error"
+               or done[c.key].get("version") != version]
     where = f"Ray ({ray})" if ray else f"{jobs} processes" if jobs > 1 else "this process"
     echo(f"{len(cases)} cases: {len(cases) - len(missing)} stored in {store}, "
          f"{len(missing)} to run on {where}")
     progress = _Progress(len(missing), echo)
     with store.open("a") as out:
         def keep(rec: Record) -> None:
-            out.write(json.dumps(rec, sort_keys=True) + "\n")
+            line = json.dumps({**rec, "version": version}, sort_keys=True, default=_plain)
+            rec = json.loads(line)  # as the store will give it back
+            out.write(line + "\n")
             out.flush()
             done[rec["key"]] = rec
             progress(rec)
@@ -117,15 +137,31 @@ def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Pa
     return [done[k] for k in keys]
 
 
-#: Record fields that measure the machine, not the case: left out of :func:`write_results`.
-MACHINE_FIELDS = ("wall_s",)
+#: Record fields, at any depth, that measure the machine, not the case: left out of
+#: :func:`write_results`.
+MACHINE_FIELDS = frozenset({"wall_s", "compute_ms"})
+
+
+def _case_only(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _case_only(v) for k, v in value.items() if k not in MACHINE_FIELDS}
+    if isinstance(value, list):
+        return [_case_only(v) for v in value]
+    return value
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays as JSON numbers and lists."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"not JSON: {type(value).__name__}")
 
 
 def write_results(records: Sequence[Record], path: Path) -> None:
     """The sweep's result file: one line per case, sorted by key, without the fields
     that measure the machine (:data:`MACHINE_FIELDS`): byte-identical for the same cases
     however they were run."""
-    lines = [json.dumps({k: v for k, v in r.items() if k not in MACHINE_FIELDS}, sort_keys=True)
+    lines = [json.dumps(_case_only(r), sort_keys=True)
              for r in sorted(records, key=lambda r: r["key"])]
     path.write_text("".join(line + "\n" for line in lines))
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -172,16 +172,33 @@ def _scene_job(scene: tuple) -> dict:
     return {"scene": name, "results": {m: evaluate(phases, m) for m in METHODS}}
 
 
-def _progress(done: int, total: int, width: int = 30) -> None:
-    filled = int(width * done / max(total, 1))
-    sys.stderr.write(f"\rbob bench timing [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
-    sys.stderr.flush()
-    if done == total:
-        sys.stderr.write("\n")
+@dataclass(frozen=True)
+class SceneCase:
+    """One scene of the sweep: ``("shipped", name)`` or ``("random", index, seed)``."""
+
+    scene: tuple
+
+    @property
+    def key(self) -> str:
+        return "/".join(str(part) for part in self.scene)
+
+
+def _scene_case(case: SceneCase) -> dict:
+    row = _scene_job(case.scene)
+    return {"key": case.key, "status": "unplannable" if "error" in row else "ok", **row}
+
+
+def _stderr(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
 
 
 def run(n_random: int = 100, jobs: int = 1, seed: int = 0, out: str | Path = "out/bench_timing",
-        execute: bool = False, echo=print) -> dict:
+        execute: bool = False, echo=print, ray: str | None = None) -> dict:
+    """Every timing method over the shipped tasks and ``n_random`` random layouts; each
+    scene is a case of :func:`bob_opt.bench.sweep.run_cases` (stored in
+    ``out/cases.jsonl`` as it finishes; serially, on ``jobs`` processes or on Ray)."""
+    from bob_opt.bench.sweep import run_cases, write_results
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # Some random layouts cannot be planned (a holder behind another, a path blocked):
@@ -189,18 +206,9 @@ def run(n_random: int = 100, jobs: int = 1, seed: int = 0, out: str | Path = "ou
     scenes = [("shipped", n) for n in SHIPPED] + [("random", i, seed)
                                                  for i in range(int(n_random * 1.3) + 4)]
     t_start = time.perf_counter()
-    rows: list[dict] = []
-    if jobs > 1:
-        import multiprocessing as mp
-
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
-            for k, row in enumerate(pool.map(_scene_job, scenes, chunksize=1), start=1):
-                rows.append(row)
-                _progress(k, len(scenes))
-    else:
-        for k, scene in enumerate(scenes, start=1):
-            rows.append(_scene_job(scene))
-            _progress(k, len(scenes))
+    rows = run_cases([SceneCase(s) for s in scenes], _scene_case, out / "cases.jsonl", jobs,
+                     ray, _stderr)
+    write_results(rows, out / "results.jsonl")
     shipped = [r for r in rows[: len(SHIPPED)] if "results" in r]
     randoms = [r for r in rows[len(SHIPPED):] if "results" in r][:n_random]
     failed = [r for r in rows if "error" in r]
@@ -216,7 +224,7 @@ def run(n_random: int = 100, jobs: int = 1, seed: int = 0, out: str | Path = "ou
     echo(f"{len(planned)} scenes timed: {len(shipped)} shipped tasks and {len(randoms)} random "
          f"pick-and-place layouts (seed {seed}; {len(failed)} drawn layouts could not be planned "
          f"and were skipped), {len(METHODS)} methods, in {time.perf_counter() - t_start:.0f} s "
-         f"with {jobs} job(s)")
+         f"on {'Ray' if ray else f'{jobs} process(es)'}")
     echo(table)
     echo(f"wrote {out / 'results.csv'}, {out / 'summary.md'}, {out / 'jerk_vs_duration.png'}, "
          f"{out / 'profiles_pick_and_place.png'}")

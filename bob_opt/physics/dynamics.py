@@ -107,7 +107,10 @@ _CACHE: dict = {}
 
 
 def _cached(model, tool, mass, pose, margin) -> ArmDynamics:
-    key = (id(model), tool, mass, None if pose is None else np.round(pose[:3, 3], 9).tobytes(), margin)
+    # the payload's exact position: a rounded key would hand a phase the dynamics of a
+    # nearly equal one made earlier, and a result would depend on what ran before it
+    at = None if pose is None else np.ascontiguousarray(pose[:3, 3], dtype=float).tobytes()
+    key = (id(model), tool, mass, at, margin)
     if key not in _CACHE:
         if len(_CACHE) > 32:
             _CACHE.clear()
