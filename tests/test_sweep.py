@@ -32,6 +32,8 @@ def timing_case(case: Case) -> dict:
 
     if case.always_dies:
         os._exit(3)
+    if case.seed < 0:
+        raise ValueError("a negative seed")
     if case.marker and not Path(case.marker).exists():
         Path(case.marker).write_text("died once")
         os._exit(3)
@@ -58,6 +60,14 @@ def test_a_sweep_stores_each_case_and_a_rerun_runs_only_the_missing(tmp_path):
     assert "3 stored" in said[0] and "3 to run" in said[0]
     assert again == first and len(store.read_text().splitlines()) == 6
     assert set(load(store)) == {c.key for c in cases}
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_case_that_raises_is_recorded_with_its_error_and_the_rest_run(tmp_path, jobs):
+    cases = [Case(0), Case(1, seed=-1), Case(2)]
+    records = run_cases(cases, timing_case, tmp_path / "s.jsonl", jobs=jobs, echo=lambda s: None)
+    assert [r["status"] for r in records] == ["ok", "error", "ok"]
+    assert records[1]["error"] == "ValueError: a negative seed"
 
 
 def test_records_made_by_other_code_are_not_reused(tmp_path, monkeypatch):

@@ -5,8 +5,8 @@ that turns one case into a JSON-ready record. Each record is written, as soon as
 case finishes, as one line of a JSON Lines store (sorted keys); a sweep started again
 with the same store computes only the cases whose records are missing, errors, or made
 by other code (each record carries :func:`code_version`), so an interrupted sweep
-(Ctrl-C, a lost driver, a lost machine) resumes where it stopped. A
-case function records its own errors (the case's record says so); a worker process
+(Ctrl-C, a lost driver, a lost machine) resumes where it stopped. An
+exception in a case becomes that case's error record; a worker process
 that dies mid-case is retried (Ray: ``max_retries``; the local pool: see
 :func:`_on_pool`), and a case that keeps killing its worker is recorded with that error,
 not lost.
@@ -96,6 +96,20 @@ class _Progress:
                   f"; {self.failed} failed, {left} left" + (f", about {eta:.0f} s" if left else ""))
 
 
+class _Guarded:
+    """``run_case`` with its exceptions as the case's error record (picklable, for the
+    local pool and for Ray)."""
+
+    def __init__(self, run_case: Callable[[Any], Record]) -> None:
+        self.run_case = run_case
+
+    def __call__(self, case: Any) -> Record:
+        try:
+            return self.run_case(case)
+        except Exception as exc:  # noqa: BLE001 - the case's record says what went wrong
+            return {"key": case.key, "status": "error", "error": f"{type(exc).__name__}: {exc}"}
+
+
 def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Path,
               jobs: int = 1, ray: str | None = None,
               echo: Callable[[str], None] = print) -> list[Record]:
@@ -116,6 +130,7 @@ def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Pa
     echo(f"{len(cases)} cases: {len(cases) - len(missing)} stored in {store}, "
          f"{len(missing)} to run on {where}")
     progress = _Progress(len(missing), echo)
+    run_case = _Guarded(run_case)
     with store.open("a") as out:
         def keep(rec: Record) -> None:
             line = json.dumps({**rec, "version": version}, sort_keys=True, default=_plain)
@@ -199,6 +214,11 @@ def _on_pool(cases: Sequence[Any], run_case: Callable[[Any], Record], jobs: int,
             keep(_died(case, "its process ended before the case did"))
 
 
+def _call(run_case: Callable[[Any], Record], case: Any) -> Record:
+    """``run_case(case)``: the function each Ray task runs."""
+    return run_case(case)
+
+
 def _on_ray(cases: Sequence[Any], run_case: Callable[[Any], Record], address: str,
             keep: Callable[[Record], None]) -> None:
     try:
@@ -208,7 +228,7 @@ def _on_ray(cases: Sequence[Any], run_case: Callable[[Any], Record], address: st
     if not ray.is_initialized():
         ray.init(address=None if address == "auto" else address, include_dashboard=False,
                  log_to_driver=False, configure_logging=False)
-    remote = ray.remote(max_retries=TRIES - 1, retry_exceptions=False)(run_case)
+    remote = ray.remote(max_retries=TRIES - 1, retry_exceptions=False)(_call)
     # a bounded window of tasks in flight: the driver's memory stays small however many
     # cases, and an interrupted driver leaves few cases half done
     window = max(4, 4 * int(ray.cluster_resources().get("CPU", 1)))
@@ -217,14 +237,14 @@ def _on_ray(cases: Sequence[Any], run_case: Callable[[Any], Record], address: st
     while queue or pending:
         while queue and len(pending) < window:
             case = queue.pop()
-            pending[remote.remote(case)] = case
+            pending[remote.remote(run_case, case)] = case
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:
             case = pending.pop(ref)
             try:
                 keep(ray.get(ref))
-            except (ray.exceptions.WorkerCrashedError, ray.exceptions.RayTaskError,
-                    ray.exceptions.NodeDiedError) as exc:  # retried TRIES times already
+            except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                    ray.exceptions.RayTaskError) as exc:  # its worker lost TRIES times
                 keep(_died(case, type(exc).__name__))
 
 
