@@ -225,9 +225,19 @@ def _on_ray(cases: Sequence[Any], run_case: Callable[[Any], Record], address: st
         import ray
     except ImportError:
         raise InputError("--ray", "Ray is not installed: pip install -e '.[cluster]'") from None
-    if not ray.is_initialized():
+    started = not ray.is_initialized()
+    if started:
         ray.init(address=None if address == "auto" else address, include_dashboard=False,
                  log_to_driver=False, configure_logging=False)
+    try:
+        _submit(ray, cases, run_case, keep)
+    finally:
+        if started:  # ours to end: `bob` leaves by os._exit, past Ray's own atexit hook
+            ray.shutdown()
+
+
+def _submit(ray, cases: Sequence[Any], run_case: Callable[[Any], Record],
+            keep: Callable[[Record], None]) -> None:
     remote = ray.remote(max_retries=TRIES - 1, retry_exceptions=False)(_call)
     # a bounded window of tasks in flight: the driver's memory stays small however many
     # cases, and an interrupted driver leaves few cases half done
