@@ -211,8 +211,10 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
     if args.timing is not None and args.timing not in RUN_TIMINGS:
         raise InputError("--timing", f"unknown timing method {args.timing!r}; expected one of "
                                      f"{', '.join(RUN_TIMINGS)}")
-    if args.torque_margin is not None and not 0.0 < args.torque_margin <= 1.0:
-        raise InputError("--torque-margin", f"must be in (0, 1], got {args.torque_margin}")
+    if args.torque_margin is not None:
+        from bob_opt.timing.methods import check_torque_margin
+
+        check_torque_margin(args.torque_margin, "--torque-margin")
     if args.plant is not None and (args.port is not None or args.plant < 0):
         raise InputError("--plant", "a plant seed is an integer >= 0" if args.plant < 0 else
                          "a plant is the emulated arm's: not with --port")
@@ -523,27 +525,25 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         plan_bench.run(n_layouts=args.layouts, seed=args.seed)
     elif args.what == "robustness":
         from bob_opt.bench import robustness_bench as rb
-        from bob_opt.timing.methods import RUN_TIMINGS
+        from bob_opt.timing.methods import RUN_TIMINGS, check_torque_margin
 
         for name, value, low in (("--plants", args.plants, 0), ("--seed", args.seed, 0),
                                  ("--jobs", args.jobs, 1)):
             if value < low:
                 raise InputError(name, f"must be >= {low}")
         chosen = {}
-        for name, given, known in (("--tasks", args.tasks, rb.SHIPPED),
-                                   ("--timings", args.timings, RUN_TIMINGS),
-                                   ("--controllers", args.controllers, rb.CONTROLLERS)):
+        for name, given, known, default in (
+                ("--tasks", args.tasks, rb.SHIPPED, rb.SHIPPED),
+                ("--timings", args.timings, RUN_TIMINGS, rb.TIMINGS),
+                ("--controllers", args.controllers, rb.CONTROLLERS, rb.CONTROLLERS)):
             bad = [v for v in given or () if v not in known]
             if bad:
                 raise InputError(name, f"unknown {bad[0]!r}; expected one of {', '.join(known)}")
-            chosen[name] = tuple(given) if given else None
-        margins = args.torque_margins or [None]
-        if any(m is not None and not 0.0 < m <= 1.0 for m in margins):
-            raise InputError("--torque-margins", f"each must be in (0, 1], got {margins}")
+            chosen[name] = tuple(given) if given else default
+        margins = [check_torque_margin(m, "--torque-margins") for m in args.torque_margins or ()]
         rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
-               tasks=chosen["--tasks"] or rb.SHIPPED, timings=chosen["--timings"] or rb.TIMINGS,
-               controllers=chosen["--controllers"] or rb.CONTROLLERS, torque_margins=margins,
-               ray=args.ray)
+               tasks=chosen["--tasks"], timings=chosen["--timings"],
+               controllers=chosen["--controllers"], torque_margins=margins or [None], ray=args.ray)
     elif args.what == "timing":
         if args.bless:
             from bob_opt.bench.golden import write_golden

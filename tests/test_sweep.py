@@ -68,6 +68,7 @@ def test_a_case_that_raises_is_recorded_with_its_error_and_the_rest_run(tmp_path
     records = run_cases(cases, timing_case, tmp_path / "s.jsonl", jobs=jobs, echo=lambda s: None)
     assert [r["status"] for r in records] == ["ok", "error", "ok"]
     assert records[1]["error"] == "ValueError: a negative seed"
+    assert records[1]["index"] == 1 and records[1]["seed"] == -1  # the case's own fields
 
 
 def test_records_made_by_other_code_are_not_reused(tmp_path, monkeypatch):

@@ -49,8 +49,7 @@ class Case:
 
     @property
     def key(self) -> str:
-        timing = self.timing if self.torque_margin is None else f"{self.timing}@{self.torque_margin:g}"
-        return f"{self.task}/{timing}/{self.controller}/" + (
+        return f"{self.task}/{_timing(asdict(self))}/{self.controller}/" + (
             "nominal" if self.plant is None else f"plant{self.plant}")
 
 
@@ -75,17 +74,13 @@ def _verified(task: str, timing: str, torque_margin: float | None):
 
 
 def run_case(case: Case) -> dict[str, Any]:
-    """One case's record (JSON-ready): its outcome, fault, tracking and task figures."""
+    """One case's record (JSON-ready): its outcome, fault, tracking and task figures (an
+    exception is the case's error record, made by the sweep)."""
     t0 = time.perf_counter()
     record: dict[str, Any] = {"key": case.key, **asdict(case)}
-    try:
-        verified = _verified(case.task, case.timing, case.torque_margin)
-        run = verified.execute(controller=case.controller, plant=case.plant, progress=False)
-        report = run.report(progress=False)
-    except Exception as exc:  # noqa: BLE001 - recorded with the case, not lost
-        record.update(status="error", error=f"{type(exc).__name__}: {exc}",
-                      wall_s=time.perf_counter() - t0)
-        return record
+    verified = _verified(case.task, case.timing, case.torque_margin)
+    run = verified.execute(controller=case.controller, plant=case.plant, progress=False)
+    report = run.report(progress=False)
     figures = report["task_figures"]
     record.update(
         status=report["status"], fault_kind=report["fault_kind"],
@@ -166,14 +161,14 @@ def plot(records: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    groups = _groups([r for r in records if r["plant"] is not None])
+    perturbed = [r for r in records if r["plant"] is not None]
+    groups = _groups(perturbed)
     colours = {"ok": "#4a9", "out_of_tolerance": "#db4", "fault": "#c44", "error": "#777"}
     fig, ax = plt.subplots(figsize=(8, 4))
     bottom = np.zeros(len(groups))
     for status in (*STATUSES, "error"):
-        share = np.array([np.mean([r["status"] == status for r in records
-                                   if (r["controller"], _timing(r)) == g and r["plant"] is not None])
-                          for g in groups])
+        share = np.array([np.mean([r["status"] == status for r in perturbed
+                                   if (r["controller"], _timing(r)) == g]) for g in groups])
         ax.bar(range(len(groups)), share, bottom=bottom, color=colours[status],
                label=status.replace("_", " "))
         bottom += share

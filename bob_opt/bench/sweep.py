@@ -28,6 +28,7 @@ import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, is_dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -96,6 +97,12 @@ class _Progress:
                   f"; {self.failed} failed, {left} left" + (f", about {eta:.0f} s" if left else ""))
 
 
+def _error(case: Any, why: str) -> Record:
+    """A case's error record: its key, its fields (a dataclass case's), the error."""
+    fields = asdict(case) if is_dataclass(case) and not isinstance(case, type) else {}
+    return {"key": case.key, **fields, "status": "error", "error": why}
+
+
 class _Guarded:
     """``run_case`` with its exceptions as the case's error record (picklable, for the
     local pool and for Ray)."""
@@ -107,7 +114,7 @@ class _Guarded:
         try:
             return self.run_case(case)
         except Exception as exc:  # noqa: BLE001 - the case's record says what went wrong
-            return {"key": case.key, "status": "error", "error": f"{type(exc).__name__}: {exc}"}
+            return _error(case, f"{type(exc).__name__}: {exc}")
 
 
 def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Path,
@@ -140,11 +147,9 @@ def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Pa
             done[rec["key"]] = rec
             progress(rec)
 
-        if not missing:
-            pass
-        elif ray:
+        if ray and missing:
             _on_ray(missing, run_case, ray, keep)
-        elif jobs > 1:  # even one case: a case that kills its process must not kill this one
+        elif jobs > 1 and missing:  # even one case: one that kills its process must not kill ours
             _on_pool(missing, run_case, jobs, keep)
         else:
             for case in missing:
@@ -182,7 +187,7 @@ def write_results(records: Sequence[Record], path: Path) -> None:
 
 
 def _died(case: Any, why: str) -> Record:
-    return {"key": case.key, "status": "error", "error": f"its worker died {TRIES} times: {why}"}
+    return _error(case, f"its worker died {TRIES} times: {why}")
 
 
 def _on_pool(cases: Sequence[Any], run_case: Callable[[Any], Record], jobs: int,

@@ -24,6 +24,7 @@ from bob_opt.hardware import control_table as ct
 from bob_opt.model.arm_model import ArmModel, default_model
 
 log = logging.getLogger(__name__)
+_NO_NOISE = (0.0,) * 5  # the encoders of the model itself
 
 
 class EmulatedArm:
@@ -105,7 +106,7 @@ class EmulatedArm:
         self.steps += 1
         q, v = self.physics.q.tolist(), self.physics.v.tolist()
         tau = self.physics.motor_torque
-        noise = ([0.0] * 5 if self._noise_rng is None
+        noise = (_NO_NOISE if self._noise_rng is None
                  else (self._noise_rng.standard_normal(5) * self._noise).tolist())
         for k, s in enumerate(self._servo_list):
             s.show_present(abs(v[k]) > per_unit * s.moving_threshold, round(u[k] * PWM_MAX),

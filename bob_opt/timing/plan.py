@@ -65,7 +65,7 @@ def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model
     :data:`bob_opt.physics.dynamics.DEFAULT_MARGIN`), and the servos' velocity limits."""
     from bob_opt.timing.registry import TORQUE_METHODS, timer
 
-    time = timer(method)
+    timed_by = timer(method)
     if not moves(phase):
         return hold(phase.vias[0], phase.duration if phase.kind == "hold" else STILL)
     if method in TORQUE_METHODS:
@@ -75,10 +75,10 @@ def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model
         model = model or default_model()
         tool = tool or phase.world.tool.name
         margin = DEFAULT_MARGIN if torque_margin is None else torque_margin
-        return time(phase.vias, JointLimits.servo(model), for_phase(model, tool, phase, margin))
+        return timed_by(phase.vias, JointLimits.servo(model), for_phase(model, tool, phase, margin))
     if method.startswith("quintic-") and method != "quintic-scaled":
         return quintic_timing(phase.vias, method[len("quintic-"):], limits, scale_to_limits=not raw)
-    return time(phase.vias, limits)
+    return timed_by(phase.vias, limits)
 
 
 def time_plan(plan: Plan, method: str = "toppra", limits: JointLimits | None = None,
@@ -86,6 +86,7 @@ def time_plan(plan: Plan, method: str = "toppra", limits: JointLimits | None = N
     """Time every phase of ``plan`` with ``method`` (see :data:`bob_opt.timing.METHODS`);
     ``torque_margin``: the share of the servos' speed-torque line ``toppra-torque`` may
     use, in (0, 1] (default :data:`bob_opt.physics.dynamics.DEFAULT_MARGIN`)."""
+    from bob_opt.timing.methods import check_torque_margin
     from bob_opt.timing.registry import TORQUE_METHODS, timer
 
     timer(method)  # a known method, before anything is timed
@@ -93,8 +94,7 @@ def time_plan(plan: Plan, method: str = "toppra", limits: JointLimits | None = N
         if method not in TORQUE_METHODS:
             raise InputError("torque_margin", f"only {', '.join(TORQUE_METHODS)} times to the "
                              f"servos' torque, not {method!r}")
-        if not 0.0 < torque_margin <= 1.0:
-            raise InputError("torque_margin", f"must be in (0, 1], got {torque_margin!r}")
+        check_torque_margin(torque_margin)
     if limits is None:
         limits = (JointLimits.servo(plan.model) if method in TORQUE_METHODS
                   else JointLimits.from_model(plan.model))
