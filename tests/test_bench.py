@@ -26,6 +26,7 @@ def test_bench_collision():
     code, out, _ = _bob("bench", "collision", "--n", 50)
     assert code == 0 and "same answer for every one" in out
     assert "collision_free_batch per config" in out and "swept (FCL only): clear" in out
+    assert "compiled motion checker" in out and "(FCL's answer on all 50)" in out
 
 
 @pytest.mark.slow

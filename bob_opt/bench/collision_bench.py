@@ -102,6 +102,42 @@ def run(n: int = 2000, seed: int = 0, echo=print) -> dict:
              f"{'clear' if res.ok else 'contact ' + str(res.contact_pair)}, min clearance "
              f"{res.min_clearance * 1e3:.1f} mm, {res.checks} FCL queries, "
              f"{res.bounded} sphere bounds")
+    figures["motion"] = motion = _motion_figures(new, qs, seed)
+    echo(f"compiled motion checker (collision.motion): free(q) {motion['free_us']:.1f} us "
+         f"median (FCL's answer on all {n}); motion_free of a segment (+-0.1 rad per joint, "
+         f"{motion['segments']} from free configurations) {motion['segment_us']:.1f} us median, "
+         f"{motion['segment_p95_us']:.0f} us p95, against check_path's "
+         f"{motion['check_path_us']:.0f} us median ({motion['check_path_us'] / motion['segment_us']:.0f}x); "
+         f"{motion['agree']} of {motion['segments']} verdicts the same as check_path's")
     echo("(wall-clock medians of this run; collision_free_batch stops at the first "
          "colliding pair, in_collision_batch names every pair)")
     return figures
+
+
+def _motion_figures(world: CollisionWorld, qs: np.ndarray, seed: int, n: int = 300,
+                    scale: float = 0.1) -> dict[str, Any]:
+    """The compiled checker's costs: single configurations, and short segments (a
+    sampling planner's motions) against the swept check of the same segments."""
+    from bob_opt.collision.motion import MotionChecker
+
+    checker = MotionChecker(world)
+    free = np.array([checker.free(q) for q in qs])  # (also compiles)
+    if not np.array_equal(free, world.collision_free_batch(qs)):  # pragma: no cover
+        raise AssertionError("the motion checker and FCL disagree")
+    rng = np.random.default_rng(seed + 1)
+    starts = qs[free][rng.integers(int(free.sum()), size=n)]
+    ends = np.clip(starts + rng.uniform(-scale, scale, starts.shape), world.model.lower,
+                   world.model.upper)
+    pairs = list(zip(starts, ends))
+    checker.motion_free(*pairs[0])
+    verdicts = [checker.motion_free(a, b) for a, b in pairs]
+    agree = sum(v == check_path(world, np.array(p)).ok for v, p in zip(verdicts, pairs))
+    seg = np.empty(n)
+    for k, (a, b) in enumerate(pairs):
+        t0 = time.perf_counter()
+        checker.motion_free(a, b)
+        seg[k] = time.perf_counter() - t0
+    return {"free_us": _median_us(checker.free, qs), "segment_us": float(np.median(seg) * 1e6),
+            "segment_p95_us": float(np.percentile(seg, 95) * 1e6), "segments": n,
+            "check_path_us": _median_us(lambda p: check_path(world, np.array(p)), pairs),
+            "agree": agree}

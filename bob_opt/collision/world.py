@@ -37,7 +37,7 @@ from bob_opt.collision.robot import ROBOT_LINKS, build_robot, loop_offset
 from bob_opt.collision.meshes import MESH_DIR
 from bob_opt.collision.spheres import file_digest, mesh_digest, spheres_for
 from bob_opt.errors import InputError
-from bob_opt.kinematics.forward import FrameEvaluator
+from bob_opt.kinematics.forward import FrameEvaluator, PlacedFrames
 from bob_opt.model.arm_model import ArmModel, Tool, default_model
 
 log = logging.getLogger(__name__)
@@ -169,6 +169,12 @@ class CollisionWorld:
     def body_names(self) -> list[str]:
         """Robot bodies, then obstacles."""
         return self._robot_names + [o[0] for o in self._obstacles]
+
+    @property
+    def placed_frames(self) -> PlacedFrames:
+        """The compiled evaluator of the robot bodies' transforms (without the buzzer
+        loop's own coordinate): what :meth:`body_transforms` runs for joint configurations."""
+        return self._placed
 
     @property
     def robot_names(self) -> list[str]:

@@ -210,31 +210,41 @@ class FrameEvaluator:
 class PlacedFrames:
     """Bodies carried by frames of a :class:`FrameEvaluator` at fixed offsets,
     evaluated by a compiled loop (numba): microseconds for one configuration, where
-    numpy's per-call overhead would cost tens."""
+    numpy's per-call overhead would cost tens.
+
+    Attributes (the arguments of :func:`place_bodies`, for compiled callers):
+        consts: (n_steps, 4, 4) constant factors, one before each joint rotation.
+        joints: (n_steps,) the joint each rotation turns by.
+        stage: (n_bodies,) the stage (number of rotations from the base) carrying each body.
+        tail: (n_bodies, 4, 4) each body's fixed transform from its stage.
+    """
 
     def __init__(self, evaluator: FrameEvaluator, frames, offsets: np.ndarray) -> None:
         steps = evaluator._steps
-        self._consts = np.ascontiguousarray(np.array([c for c, _ in steps]).reshape(-1, 4, 4))
-        self._joints = np.array([j for _, j in steps], dtype=np.int64)
+        self.consts = np.ascontiguousarray(np.array([c for c, _ in steps]).reshape(-1, 4, 4))
+        self.joints = np.array([j for _, j in steps], dtype=np.int64)
         stage_of, tail = [], []
         for f, off in zip(frames, offsets):
             stage, offset = evaluator._tail[int(f)]
             stage_of.append(stage)
             tail.append(offset @ off)
-        self._stage = np.array(stage_of, dtype=np.int64)
-        self._tail = np.ascontiguousarray(np.array(tail, dtype=float).reshape(-1, 4, 4))
+        self.stage = np.array(stage_of, dtype=np.int64)
+        self.tail = np.ascontiguousarray(np.array(tail, dtype=float).reshape(-1, 4, 4))
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """Transforms (..., n_bodies, 4, 4) for q (..., n_joints)."""
         q = np.asarray(q, dtype=float)
         flat = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
-        out = np.empty((len(flat), len(self._stage), 4, 4))
-        _placed(flat, self._consts, self._joints, self._stage, self._tail, out)
+        out = np.empty((len(flat), len(self.stage), 4, 4))
+        place_bodies(flat, self.consts, self.joints, self.stage, self.tail, out)
         return out.reshape(q.shape[:-1] + out.shape[1:])
 
 
 @njit(cache=True)
-def _placed(q, consts, joints, stage_of, tail, out):
+def place_bodies(q, consts, joints, stage_of, tail, out):
+    """``out[i, b] = stage(q[i])[stage_of[b]] @ tail[b]``: the bodies' world transforms
+    (n, n_bodies, 4, 4) for configurations ``q`` (n, n_joints), compiled; the stages are
+    ``consts[s] @ Rz(q[joints[s]])`` products from the base."""
     n_steps = consts.shape[0]
     stages = np.zeros((n_steps + 1, 4, 4))
     tmp = np.empty((4, 4))

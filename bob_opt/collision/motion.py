@@ -1,0 +1,265 @@
+"""Compiled validity and motion checks, for sampling planners and the planner's shortcuts.
+
+A :class:`MotionChecker` answers the two questions a sampling planner asks thousands of
+times -- *is this configuration free?* and *is the straight joint-space motion between
+two configurations free?* -- in one compiled call each: forward kinematics of the
+bodies (:func:`bob_opt.kinematics.forward.place_bodies`), then the sphere-cover trees
+of :mod:`.bounds` against the obstacles' boxes and each other, branch and bound, all in
+numba. FCL is asked only where the covers cannot decide, so every answer is FCL's:
+
+* :meth:`MotionChecker.free` -- no checked pair penetrates. Certified when every cover
+  bound is above zero; otherwise FCL's narrow phase on the pairs the covers could not
+  clear (:meth:`CollisionWorld.collision_free_batch`). Same answer as
+  :meth:`CollisionWorld.in_collision`, for every configuration.
+* :meth:`MotionChecker.motion_free` -- conservative advancement along the segment, as
+  :func:`bob_opt.collision.swept.check_path` does: with a lower bound ``L`` on the
+  clearance at one point, the next point is ``max(L - threshold, resolution)`` of
+  motion further on (no robot point moves more than the motion measure
+  ``sum_i R_i |dq_i|`` of :meth:`CollisionWorld.motion_radii`), where ``threshold`` is
+  the larger of the margin and the resolution. Where the bound is below the threshold,
+  FCL's exact clearance decides and the advancement resumes from it. So every visited
+  point keeps at least ``threshold`` of exact clearance, and between visited points
+  nothing comes closer than ``threshold - resolution``: the guarantee of the swept check,
+  on its own set of points.
+
+Only the arm's joints are coordinates here: a buzzer loop keeps the world's angle.
+``bob bench collision`` prints what a call costs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from bob_opt.collision.bounds import _box, _moved
+from bob_opt.collision.world import CollisionWorld
+from bob_opt.errors import InputError
+from bob_opt.kinematics.forward import place_bodies
+
+#: Default resolution [m] of the motion check: the contact distance and the smallest
+#: step, as in :mod:`.swept`.
+RESOLUTION = 1e-3
+#: Cover bounds are refined up to this distance [m]: further pairs are taken at their
+#: coarser (smaller) bound, which only shortens the advancement's steps.
+REFINE = 0.03
+#: FCL's exact clearance, where the covers cannot decide, is computed up to this [m].
+_EXACT_CUTOFF = 0.02
+
+
+@njit(cache=True)
+def _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, cap, stop,
+            stack, stack_b, dist):
+    """The smallest cover bound over the pairs ``rs`` (body, box) and ``rr`` (body,
+    body) at body transforms ``T[0]``, capped at ``cap``: nodes at or above the smallest
+    value so far are not opened. Returns as soon as the value is below ``stop``."""
+    best = cap
+    for k in range(rs.shape[0]):
+        b, o = rs[k, 0], rs[k, 1]
+        top = 0
+        x, y, z = _moved(T, 0, b, node_c, root[b])
+        stack[0] = root[b]
+        dist[0] = _box(x, y, z, box_R, box_t, box_h, o) - node_r[root[b]]
+        while top >= 0:
+            node, d = stack[top], dist[top]
+            top -= 1
+            if d >= best:
+                continue
+            if kids[node, 0] < 0:
+                best = d
+                if best < stop:
+                    return best
+                continue
+            c0, c1 = kids[node, 0], kids[node, 1]
+            x, y, z = _moved(T, 0, b, node_c, c0)
+            d0 = _box(x, y, z, box_R, box_t, box_h, o) - node_r[c0]
+            x, y, z = _moved(T, 0, b, node_c, c1)
+            d1 = _box(x, y, z, box_R, box_t, box_h, o) - node_r[c1]
+            if d0 > d1:
+                c0, c1, d0, d1 = c1, c0, d1, d0
+            if d1 < best:
+                top += 1
+                stack[top], dist[top] = c1, d1
+            if d0 < best:
+                top += 1
+                stack[top], dist[top] = c0, d0
+    for k in range(rr.shape[0]):
+        a, b = rr[k, 0], rr[k, 1]
+        top = 0
+        stack[0], stack_b[0] = root[a], root[b]
+        xa, ya, za = _moved(T, 0, a, node_c, root[a])
+        xb, yb, zb = _moved(T, 0, b, node_c, root[b])
+        dist[0] = (math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2)
+                   - node_r[root[a]] - node_r[root[b]])
+        while top >= 0:
+            na, nb, d = stack[top], stack_b[top], dist[top]
+            top -= 1
+            if d >= best:
+                continue
+            leaf_a, leaf_b = kids[na, 0] < 0, kids[nb, 0] < 0
+            if leaf_a and leaf_b:
+                best = d
+                if best < stop:
+                    return best
+                continue
+            if leaf_b or (not leaf_a and node_r[na] >= node_r[nb]):
+                a0, a1, b0, b1 = kids[na, 0], kids[na, 1], nb, nb
+            else:
+                a0, a1, b0, b1 = na, na, kids[nb, 0], kids[nb, 1]
+            xa, ya, za = _moved(T, 0, a, node_c, a0)
+            xb, yb, zb = _moved(T, 0, b, node_c, b0)
+            d0 = math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[a0] - node_r[b0]
+            xa, ya, za = _moved(T, 0, a, node_c, a1)
+            xb, yb, zb = _moved(T, 0, b, node_c, b1)
+            d1 = math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[a1] - node_r[b1]
+            if d0 > d1:
+                a0, a1, b0, b1, d0, d1 = a1, a0, b1, b0, d1, d0
+            if d1 < best:
+                top += 1
+                stack[top], stack_b[top], dist[top] = a1, b1, d1
+            if d0 < best:
+                top += 1
+                stack[top], stack_b[top], dist[top] = a0, b0, d0
+    return best
+
+
+@njit(cache=True)
+def _state(q_in, consts, joints, stage, tail, root, node_c, node_r, kids, box_R, box_t,
+           box_h, rs, rr, q, T, stack, stack_b, dist):
+    """1 when the covers clear every pair at ``q_in`` (no penetration is possible), 0
+    when they cannot tell, -1 for a non-finite configuration."""
+    for j in range(q_in.shape[0]):
+        if not math.isfinite(q_in[j]):
+            return -1
+        q[0, j] = q_in[j]
+    place_bodies(q, consts, joints, stage, tail, T)
+    lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, 1e-9, 1e-12,
+                    stack, stack_b, dist)
+    return 1 if lower > 0.0 else 0
+
+
+@njit(cache=True)
+def _advance(qa, qb, s, total, threshold, resolution, cap, consts, joints, stage, tail,
+             root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist):
+    """Conservative advancement along ``qa + s (qb - qa)`` from ``s`` (a fraction of the
+    segment, whose motion measure is ``total`` [m]) to its end. Returns 2.0 when every
+    visited point's cover bound is at least ``threshold``, else the fraction of the first
+    point where it is not (for an exact look), or -1.0 for a non-finite end. The end
+    point is checked too."""
+    n = qa.shape[0]
+    for j in range(n):
+        if not (math.isfinite(qa[j]) and math.isfinite(qb[j])):
+            return -1.0
+    while True:
+        for j in range(n):
+            q[0, j] = qa[j] + s * (qb[j] - qa[j])
+        place_bodies(q, consts, joints, stage, tail, T)
+        # the bound is refined only as far as it can help: past the rest of the motion
+        # (plus the threshold) one value certifies the whole rest
+        rest = total * (1.0 - s)
+        lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr,
+                        min(cap, threshold + rest), threshold, stack, stack_b, dist)
+        if lower < threshold:
+            return s
+        if lower - rest >= threshold:
+            return 2.0
+        step = max(lower - threshold, resolution)
+        s = min(1.0, s + step / total)
+
+
+class MotionChecker:
+    """Compiled :meth:`free` and :meth:`motion_free` for one collision world.
+
+    Args:
+        world: A collision world built with sphere covers (the default).
+        margin: Clearance [m] the motion check demands at its visited points (the
+            resolution when smaller).
+        resolution: Contact distance and smallest advancement step [m].
+
+    Attributes:
+        exact_calls: FCL look-ups made so far (where the covers could not decide).
+    """
+
+    def __init__(self, world: CollisionWorld, margin: float = 0.0,
+                 resolution: float = RESOLUTION) -> None:
+        if world.bounds is None:
+            raise InputError("world", "the motion checker needs a world with sphere covers")
+        if not resolution > 0:
+            raise InputError("resolution", f"must be > 0 m, got {resolution}")
+        self.world = world
+        self.resolution = float(resolution)
+        self.threshold = max(float(margin), self.resolution)
+        self.exact_calls = 0
+        self._n = world.model.n_joints
+        self._radii = np.ascontiguousarray(world.motion_radii()[: self._n])
+        fk = world.placed_frames
+        bounds = world.bounds
+        self._fk = (fk.consts, fk.joints, fk.stage, fk.tail)
+        self._trees = (bounds.root, bounds.node_c, bounds.node_r, bounds.node_kids,
+                       bounds.box_R, bounds.box_t, bounds.box_h, bounds.rs, bounds.rr)
+        self._q = np.zeros((1, self._n))
+        self._T = np.zeros((1, len(fk.stage), 4, 4))
+        self._stacks = (np.empty(4096, dtype=np.int64), np.empty(4096, dtype=np.int64),
+                        np.empty(4096))
+
+    def _config(self, q, name: str) -> np.ndarray:
+        """``q`` as a float array of the joints' shape (finiteness is the kernels' check)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._n,):
+            raise InputError(name, f"expected shape ({self._n},), got {q.shape}")
+        return q
+
+    def lower_bound(self, q, cap: float = REFINE) -> float:
+        """A lower bound [m] on the clearance at ``q`` (the covers'), capped at ``cap``;
+        at most the covers' slack below the truth where it is below ``cap``."""
+        q = self._config(q, "q")
+        if not np.all(np.isfinite(q)):
+            raise InputError("q", f"must be finite, got {q}")
+        self._q[0] = q
+        place_bodies(self._q, *self._fk, self._T)
+        return float(_lowest(self._T, *self._trees, float(cap), -np.inf, *self._stacks))
+
+    def free(self, q) -> bool:
+        """Whether ``q`` [rad] is collision-free: :meth:`CollisionWorld.in_collision`'s
+        answer, certified by the covers where they clear every pair."""
+        q = self._config(q, "q")
+        state = _state(q, *self._fk, *self._trees, self._q, self._T, *self._stacks)
+        if state > 0:
+            return True
+        if state < 0:
+            raise InputError("q", f"must be finite, got {q}")
+        self.exact_calls += 1
+        return bool(self.world.collision_free_batch(q[None])[0])
+
+    def motion_free(self, qa, qb) -> bool:
+        """Whether the straight joint-space motion ``qa`` -> ``qb`` [rad] keeps the
+        threshold (see the module docstring), both ends included."""
+        qa, qb = self._config(qa, "qa"), self._config(qb, "qb")
+        total = float(np.abs(qb - qa) @ self._radii)
+        s = 0.0
+        while True:
+            s = _advance(qa, qb, s, total, self.threshold, self.resolution, REFINE, *self._fk,
+                         *self._trees, self._q, self._T, *self._stacks)
+            if s > 1.0:
+                return True
+            if s < 0.0:
+                raise InputError("qa" if not np.all(np.isfinite(qa)) else "qb",
+                                 f"must be finite, got {qa if not np.all(np.isfinite(qa)) else qb}")
+            self.exact_calls += 1
+            c = self.world.clearance(self._q[0], _EXACT_CUTOFF).distance
+            if c < self.threshold:
+                return False
+            if s >= 1.0:
+                return True
+            step = max(c - self.threshold, self.resolution)
+            s = min(1.0, s + step / total) if total > 0 else 1.0
+
+    def path_free(self, path) -> bool:
+        """:meth:`motion_free` along every segment of the joint polyline ``path`` (m, 4)."""
+        qs = np.asarray(path, dtype=float)
+        if qs.ndim != 2 or len(qs) < 1 or qs.shape[1] != self._n:
+            raise InputError("path", f"expected shape (m, {self._n}), got {qs.shape}")
+        if len(qs) == 1:
+            return self.motion_free(qs[0], qs[0])
+        return all(self.motion_free(a, b) for a, b in zip(qs[:-1], qs[1:]))

@@ -1,0 +1,89 @@
+"""The compiled motion checker: FCL's answer for single configurations, and the swept
+check's guarantee for motions (tested against FCL itself, densely)."""
+
+import numpy as np
+import pytest
+
+from bob_opt.bench.collision_bench import _reachable_configs
+from bob_opt.collision.motion import MotionChecker
+from bob_opt.collision.swept import check_path
+from bob_opt.errors import InputError
+from scenes import pick_world, thin_plate
+from bob_opt.collision.world import CollisionWorld
+
+
+@pytest.fixture(scope="module")
+def world():
+    return pick_world()
+
+
+@pytest.fixture(scope="module")
+def configs(world):
+    return _reachable_configs(world, 600, seed=3)
+
+
+def test_free_is_fcls_answer_for_every_configuration(world, configs):
+    checker = MotionChecker(world)
+    mine = np.array([checker.free(q) for q in configs])
+    fcl = np.array([not world.in_collision(q).colliding for q in configs])
+    assert 0.02 < 1 - fcl.mean() < 0.5  # both answers occur
+    assert np.array_equal(mine, fcl)
+    assert 0 < checker.exact_calls < len(configs)  # the covers decide most, not all
+
+
+def _segments(world, configs, n, scale, seed):
+    rng = np.random.default_rng(seed)
+    free = configs[world.collision_free_batch(configs)]
+    for _ in range(n):
+        a = free[rng.integers(len(free))]
+        yield a, np.clip(a + rng.uniform(-scale, scale, 4), world.model.lower, world.model.upper)
+
+
+def _dense(world, a, b, step=2e-4):
+    total = float(np.abs(b - a) @ world.motion_radii()[:4])
+    s = np.linspace(0.0, 1.0, max(2, int(np.ceil(total / step)) + 1))
+    return a + s[:, None] * (b - a)
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.003])
+def test_motion_free_keeps_its_threshold_and_blocked_means_near_contact(world, configs, margin):
+    checker = MotionChecker(world, margin=margin)
+    thr, res = checker.threshold, checker.resolution
+    outcomes = []
+    for a, b in _segments(world, configs, 60, 0.2, seed=int(margin * 1e4)):
+        ok = checker.motion_free(a, b)
+        outcomes.append(ok)
+        if ok:
+            # nothing comes closer than threshold - resolution anywhere along the motion
+            if margin == 0.0:
+                assert world.collision_free_batch(_dense(world, a, b)).all()
+            else:
+                assert check_path(world, np.array([a, b]), resolution=thr - res - 1e-4).ok
+        else:
+            # a visited point was closer than the threshold: the swept check at twice it
+            # finds a contact
+            assert not check_path(world, np.array([a, b]), resolution=2 * thr).ok
+    assert 5 <= sum(outcomes) <= len(outcomes) - 5
+
+
+def test_a_thin_plate_cannot_be_passed_through():
+    world = CollisionWorld(obstacles=[thin_plate()])
+    checker = MotionChecker(world)
+    a, b = np.array([-0.6, 0.3, 0.0, 0.3]), np.array([0.6, 0.3, 0.0, 0.3])
+    assert checker.free(a) and checker.free(b)
+    assert not world.collision_free_batch(_dense(world, a, b, 1e-3)).all()  # the plate is met
+    assert not checker.motion_free(a, b)
+    assert not checker.path_free(np.array([a, [0.0, -0.5, 0.3, 0.2], b]))  # still crosses it
+    assert checker.motion_free(a, a)
+
+
+def test_bad_input_is_named(world):
+    checker = MotionChecker(world)
+    with pytest.raises(InputError, match="q"):
+        checker.free([0.0, 0.0, 0.0])
+    with pytest.raises(InputError, match="finite"):
+        checker.free([0.0, np.nan, 0.0, 0.0])
+    with pytest.raises(InputError, match="qb"):
+        checker.motion_free(np.zeros(4), np.full(4, np.inf))
+    with pytest.raises(InputError, match="sphere covers"):
+        MotionChecker(CollisionWorld(spheres=False))
