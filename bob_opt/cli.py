@@ -121,9 +121,14 @@ def _parser() -> argparse.ArgumentParser:
     sim = bench_sub.add_parser("sim", help="the emulated arm's MuJoCo step and each shipped "
                                "task's real-time factor")
     sim.add_argument("--steps", type=int, default=5000, help="MuJoCo steps per step-time figure")
-    plan = bench_sub.add_parser("plan", help="the planner against OMPL's RRTConnect")
+    plan = bench_sub.add_parser("plan", help="the planner against OMPL, typical and fair")
     plan.add_argument("--layouts", type=int, default=50, help="random holder layouts")
     plan.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
+    plan.add_argument("--generator", choices=("report", "hard", "both"), default="both",
+                      help="scene generator: the report's layouts, the harder one, or both "
+                           "(default both)")
+    plan.add_argument("--budget", type=float, default=1.0,
+                      help="wall time [s] each OMPL planner gets per move (default 1)")
     rec = bench_sub.add_parser("record", help="how soon SIGINT/SIGTERM ends bob run at each "
                                "stage, and what a SIGKILL costs the record (wall clock)")
     rec.add_argument("--tries", type=int, default=10, help="runs per stage, and kills")
@@ -522,7 +527,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         if args.layouts < 0:
             raise InputError("--layouts", "must be >= 0")
-        plan_bench.run(n_layouts=args.layouts, seed=args.seed)
+        if not args.budget > 0:
+            raise InputError("--budget", f"must be > 0 s, got {args.budget}")
+        gens = ("report", "hard") if args.generator == "both" else (args.generator,)
+        plan_bench.run(n_layouts=args.layouts, seed=args.seed, generators=gens,
+                       budget=args.budget)
     elif args.what == "robustness":
         from bob_opt.bench import robustness_bench as rb
         from bob_opt.timing.methods import RUN_TIMINGS, check_torque_margin

@@ -30,10 +30,16 @@ def test_bench_collision():
 
 
 @pytest.mark.slow
-def test_bench_plan_without_or_with_ompl():
-    code, out, _ = _bob("bench", "plan", "--layouts", 1)
+def test_bench_plan_against_typical_and_fair_ompl():
+    code, out, _ = _bob("bench", "plan", "--layouts", 1, "--budget", 0.5)
     assert code == 0 and "bob_opt, FCL + Python A*" in out and "success" in out
-    assert "faster" in out
+    assert "generator report (seed 0)" in out and "generator hard (seed 0)" in out
+    assert "faster" in out and "swept check of a world without sphere covers" in out
+    pytest.importorskip("ompl")  # the bench extra (CI installs it)
+    for row in ("OMPL RRTConnect, as usually set up", "OMPL RRTConnect, fair", "OMPL BIT*, fair",
+                "OMPL PRM*, fair"):
+        assert out.count(row) == 2, row
+    assert out.count("against fair OMPL RRTConnect: success") == 2
 
 
 @pytest.mark.slow

@@ -14,6 +14,7 @@ from bob_opt.kinematics.forward import tool_pitch
 from bob_opt.model.arm_model import default_model
 from bob_opt.planning import GridSpec, Planner, PlannerConfig, astar, build_grid
 from bob_opt.planning.grid import object_bounds, tip_to_grid
+from bob_opt.planning.rrt import RRTConfig
 from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
 
 WALL = Obstacle("wall", geometry._box([-0.02, -0.004, 0.0], [0.02, 0.004, 0.16]), pose(0.2, 0.0, 0.0))
@@ -159,6 +160,26 @@ def test_unreachable_and_outside_grid(pick_planner):
     q0 = inverse_kinematics(_above(REPORT_HOLDERS[0], 0.05), 1.2)
     with pytest.raises(UnreachableError, match="goal"):
         pick_planner.plan(q0, [0.6, 0.0, 0.1], 1.2)
-    small = Planner(pick_planner.world, PlannerConfig(grid=GridSpec.for_model(pick_planner.world.model, r_max=0.15)))
+    grid = GridSpec.for_model(pick_planner.world.model, r_max=0.15)
+    small = Planner(pick_planner.world, PlannerConfig(grid=grid, fallback=False))
     with pytest.raises(PlanningError, match="outside the planning grid"):
         small.plan(q0, _above(REPORT_HOLDERS[1], 0.05), 1.2)
+
+
+def test_the_joint_space_fallback_plans_where_the_grid_cannot(pick_planner):
+    world = pick_planner.world
+    q0 = inverse_kinematics(_above(REPORT_HOLDERS[0], 0.05), 1.2)
+    small = Planner(world, PlannerConfig(grid=GridSpec.for_model(world.model, r_max=0.15)))
+    # low over the cubes, so the straight joint motion is not free: RRTConnect has to search
+    goal = _above(REPORT_HOLDERS[2], 0.005)
+    res = small.plan(q0, goal, 1.2)
+    assert res.used_rrt and not res.used_grid and len(res.q) > 2
+    check = check_path(world, res.q)
+    assert check.ok and res.min_clearance >= 0.002
+    assert np.allclose(world.tip_positions(res.q[-1]), goal, atol=1e-9)
+    assert np.array_equal(small.plan(q0, goal, 1.2).q, res.q)  # seeded: the same path again
+    # out of samples: the error names what the grid said and what the fallback tried
+    starved = Planner(world, PlannerConfig(grid=GridSpec.for_model(world.model, r_max=0.15),
+                                           rrt=RRTConfig(samples=0)))
+    with pytest.raises(PlanningError, match="outside the planning grid.*RRTConnect found none in 0 samples"):
+        starved.plan(q0, goal, 1.2)

@@ -1,36 +1,75 @@
-"""``bob bench plan``: this planner against its earlier path and OMPL's RRTConnect + path
-simplification, in the same run.
+"""``bob bench plan``: this planner against OMPL, on two scene generators, in the same run.
 
-* ``bob_opt``: sphere-bounded collision world, compiled A*.
-* ``bob_opt, FCL + Python A*``: the same planner on the earlier path -- a world without
-  sphere covers (FCL with bounding boxes) and the pure-Python search.
-* ``ompl RRTConnect``: OMPL with ``CollisionWorld.in_collision`` as its state validity
-  checker.
+Planners:
 
-All plan the same moves in the same scenes. Every returned path, from any planner, must
-then pass the same 1 mm swept check (FCL's exact clearance figure) to count as a success.
+* ``bob_opt``: the planner as ``bob run`` uses it (grid A*, shortcuts on the swept check,
+  the joint-space RRTConnect fallback).
+* ``bob_opt, FCL + Python A*`` (the report generator only): the same planner on its
+  earlier path -- FCL with bounding boxes, the pure-Python search.
+* ``OMPL RRTConnect, as usually set up``: ``CollisionWorld.in_collision`` as the state
+  validity checker at OMPL's default discrete motion resolution, and
+  ``simplifySolution()`` unbounded -- what a user writes from OMPL's tutorials.
+* ``OMPL <planner>, fair``: RRTConnect, BIT* and PRM* given the same checks as bob_opt's
+  fallback: the compiled :class:`~bob_opt.collision.motion.MotionChecker` as both the
+  state validity checker and the motion validator (the same threshold: the 3 mm margin,
+  relaxed to the ends' clearance, at least 2 mm), the same budget, a bounded
+  simplification (``reduceVertices`` then ``partialShortcutPath``), and stopped at the
+  first exact solution.
 
-Scenes: the BOB report's Task-2 layout and seeded random holder layouts. Moves: from above one
-holder to above another, 5 cm over the cube tops (high transfers) and 12 mm over them
-(low transfers, which have to go round the cubes in between).
+Every OMPL planner gets :data:`BUDGET` seconds of wall time per move; bob_opt has no time
+limit (its budgets are cells and samples). Every returned path, from any planner, is
+judged by one check the planners do not use: the 1 mm swept check on a world *without*
+sphere covers (FCL with bounding boxes only). A move counts as a success only if it
+passes.
+
+Generators (every seed is printed):
+
+* ``report``: the BOB report's Task-2 layout and random three-holder layouts in front of
+  the arm, moves from above one holder to above another at a 70 deg pitch, 5 cm and
+  12 mm over the cube tops.
+* ``hard``: five holders of random heights all round the front half of the base (some
+  close to it), one or two thin walls (1-3 mm) standing between them, moves low over
+  the cube tops (3-25 mm) at random pitches (20-90 deg).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
+from bob_opt.collision import geometry
+from bob_opt.collision.bodies import Obstacle
+from bob_opt.collision.motion import MotionChecker
 from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import BobError
 from bob_opt.ik.closed_form import solve_closed_form
 from bob_opt.planning.planner import Planner, PlannerConfig, path_lengths
-from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene
+from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
 
 APPROACHES = (0.05, 0.012)  # [m] tip above the cube top: high transfers and low ones
 PITCH = math.radians(70.0)
+#: Wall time [s] each OMPL planner gets per move.
+BUDGET = 1.0
+OLD = "bob_opt, FCL + Python A*"
+TYPICAL = "OMPL RRTConnect, as usually set up"
+FAIR = ("RRTConnect", "BIT*", "PRM*")
+
+
+@dataclass(frozen=True)
+class Move:
+    """One planning problem: from ``qa`` to the tip at ``tip`` with ``pitch`` (whose IK
+    solution is ``qb``), in ``scene``."""
+
+    scene: int
+    qa: np.ndarray
+    tip: np.ndarray
+    pitch: float
+    qb: np.ndarray
 
 
 def random_layout(rng: np.random.Generator, n: int = 3) -> tuple[Holder, ...]:
@@ -46,27 +85,86 @@ def random_layout(rng: np.random.Generator, n: int = 3) -> tuple[Holder, ...]:
     return tuple(holders)
 
 
-def approach_q(holder: Holder, world: CollisionWorld, above: float):
-    tip = np.array([holder.x, holder.y, holder.height + 0.025 + above])
-    sol = solve_closed_form(tip, PITCH, tool=world.tool)
-    return (tip, sol.q) if bool(sol.ok) else (tip, None)
+def hard_layout(rng: np.random.Generator) -> tuple[tuple[Holder, ...], list[Obstacle]]:
+    """Five holders of random heights round the front half of the base, and one or two
+    thin walls between them: the ``hard`` generator's scene."""
+    holders: list[Holder] = []
+    while len(holders) < 5:
+        r, th = rng.uniform(0.10, 0.25), rng.uniform(-1.7, 1.7)
+        x, y = r * math.cos(th), r * math.sin(th)
+        if all(math.hypot(x - h.x, y - h.y) > 0.065 for h in holders):
+            edge = 0.0 if len(holders) == 4 else 0.025
+            holders.append(Holder(f"holder_{len(holders)}", x, y, th + rng.uniform(-0.4, 0.4),
+                                  height=float(rng.uniform(0.005, 0.04)), cube_edge=edge))
+    walls: list[Obstacle] = []
+    tries = 0
+    while len(walls) < int(rng.integers(1, 3)) and tries < 200:
+        tries += 1
+        r, th = rng.uniform(0.12, 0.24), rng.uniform(-1.5, 1.5)
+        x, y = r * math.cos(th), r * math.sin(th)
+        length, thick, height = rng.uniform(0.05, 0.10), rng.uniform(0.001, 0.003), rng.uniform(0.05, 0.12)
+        yaw = th + rng.uniform(-0.5, 0.5)  # roughly radial: between holders, not round them
+        if any(math.hypot(x - h.x, y - h.y) < 0.03 + length / 2 for h in holders):
+            continue
+        walls.append(Obstacle(f"wall_{len(walls)}", geometry.box([length, thick, height]),
+                              pose(x, y, height / 2, yaw)))
+    return tuple(holders), walls
 
 
-def _moves(holders, world: CollisionWorld):
-    """(start q, goal tip, goal q) for every ordered pair of holders and approach height
-    whose ends are reachable and clear."""
-    for above in APPROACHES:
-        poses = [approach_q(h, world, above) for h in holders]
-        for a, (_, qa) in enumerate(poses):
-            for b, (tip_b, qb) in enumerate(poses):
-                if a == b or qa is None or qb is None:
-                    continue
-                if world.in_collision(qa).colliding or world.in_collision(qb).colliding:
-                    continue
-                yield qa, tip_b, qb
+def _ik(tip: np.ndarray, pitch: float, world: CollisionWorld) -> np.ndarray | None:
+    sol = solve_closed_form(tip, pitch, tool=world.tool)
+    return np.asarray(sol.q) if bool(sol.ok) else None
 
 
-def _ompl_plan(world: CollisionWorld, qa, qb, time_limit: float):
+def _moves(holders, world: CollisionWorld, scene: int, rng: np.random.Generator | None
+           ) -> Iterator[Move]:
+    """Every ordered pair of holders, at each approach (fixed pitch), or with ``rng`` at a
+    random low approach and pitch per holder; ends that are unreachable or in collision
+    are left out."""
+    rounds = APPROACHES if rng is None else (None,)
+    for above in rounds:
+        poses = []
+        for h in holders:
+            a = above if above is not None else float(rng.uniform(0.003, 0.025))  # type: ignore[union-attr]
+            pitch = PITCH if rng is None else float(rng.uniform(math.radians(20), math.radians(90)))
+            tip = np.array([h.x, h.y, h.height + h.cube_edge + a])
+            q = _ik(tip, pitch, world)
+            poses.append(None if q is None or world.in_collision(q).colliding else (tip, pitch, q))
+        for a, pa in enumerate(poses):
+            for b, pb in enumerate(poses):
+                if a != b and pa is not None and pb is not None:
+                    yield Move(scene, pa[2], pb[0], pb[1], pb[2])
+
+
+def problems(generator: str, n_layouts: int, seed: int
+             ) -> tuple[list[list[Obstacle]], list[Move]]:
+    """The scenes and moves of a generator, from ``seed``."""
+    rng = np.random.default_rng(seed)
+    scenes: list[list[Obstacle]] = []
+    moves: list[Move] = []
+    layouts: list[tuple[tuple[Holder, ...], list[Obstacle]]]
+    if generator == "report":
+        layouts = [(REPORT_HOLDERS, [])] + [(random_layout(rng), []) for _ in range(n_layouts)]
+    else:
+        layouts = [hard_layout(rng) for _ in range(n_layouts)]
+    for k, (holders, walls) in enumerate(layouts):
+        scene = pick_and_place_scene(holders) + walls
+        scenes.append(scene)
+        moves += _moves(holders, CollisionWorld(obstacles=scene), k,
+                        None if generator == "report" else rng)
+    return scenes, moves
+
+
+def _fair_margin(world: CollisionWorld, qa, qb) -> float:
+    """The threshold bob_opt's own fallback keeps (:meth:`Planner._rrt`)."""
+    cfg = PlannerConfig()
+    ends = min(world.clearance(qa, cfg.clearance_margin).distance,
+               world.clearance(qb, cfg.clearance_margin).distance)
+    return max(min(cfg.clearance_margin, 0.999 * ends), 2.0 * cfg.resolution)
+
+
+def _ompl_plan(world: CollisionWorld, qa, qb, planner: str, fair: bool,
+               budget: float) -> tuple[np.ndarray | None, float]:
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -79,19 +177,51 @@ def _ompl_plan(world: CollisionWorld, qa, qb, time_limit: float):
         bounds.setHigh(i, float(hi))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: not world.in_collision([s[0], s[1], s[2], s[3]]).colliding)
+    si = ss.getSpaceInformation()
+    keep: list[Any] = []  # the validator must outlive the planner
+
+    def q_of(s) -> np.ndarray:
+        return np.array([s[0], s[1], s[2], s[3]])
+
+    if fair:
+        checker = MotionChecker(world, margin=_fair_margin(world, qa, qb))
+        ss.setStateValidityChecker(lambda s: checker.free(q_of(s)))
+
+        class Validator(ob.MotionValidator):
+            def checkMotion(self, s1, s2, *rest) -> bool:  # noqa: N802 (OMPL's name)
+                return checker.motion_free(q_of(s1), q_of(s2))
+
+        keep.append(Validator(si))
+        si.setMotionValidator(keep[-1])
+    else:
+        ss.setStateValidityChecker(lambda s: not world.in_collision(q_of(s)).colliding)
     start, goal = space.allocState(), space.allocState()
     for i in range(4):
         start[i], goal[i] = float(qa[i]), float(qb[i])
     ss.setStartAndGoalStates(start, goal)
-    ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
+    if planner != "RRTConnect":
+        # the asymptotically optimal planners stop at their first solution too: an
+        # objective that any path satisfies
+        objective = ob.PathLengthOptimizationObjective(si)
+        objective.setCostThreshold(ob.Cost(math.inf))
+        ss.setOptimizationObjective(objective)
+    ss.setPlanner({"RRTConnect": og.RRTConnect, "BIT*": og.BITstar, "PRM*": og.PRMstar}[planner](si))
     t0 = time.perf_counter()
-    solved = ss.solve(time_limit)
+    ptc = ob.plannerOrTerminationCondition(
+        ob.timedPlannerTerminationCondition(budget),
+        ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition()))
+    solved = ss.solve(ptc)
     if not solved or not ss.haveExactSolutionPath():
         return None, time.perf_counter() - t0
-    ss.simplifySolution()
-    path = ss.getSolutionPath()
-    q = np.array([[path.getState(k)[i] for i in range(4)] for k in range(path.getStateCount())])
+    if fair:
+        path = ss.getSolutionPath()
+        simplifier = og.PathSimplifier(si)
+        simplifier.reduceVertices(path)
+        simplifier.partialShortcutPath(path)
+    else:
+        ss.simplifySolution()
+        path = ss.getSolutionPath()
+    q = np.array([q_of(path.getState(k)) for k in range(path.getStateCount())])
     return q, time.perf_counter() - t0
 
 
@@ -99,7 +229,8 @@ def _summary(rows: list[dict]) -> dict:
     ok = [r for r in rows if r["ok"]]
     times = np.array([r["time"] for r in rows]) * 1e3
     out = {"success": len(ok) / max(len(rows), 1), "n": len(rows),
-           "median_ms": float(np.median(times)), "p95_ms": float(np.percentile(times, 95))}
+           "median_ms": float(np.median(times)) if len(times) else math.nan,
+           "p95_ms": float(np.percentile(times, 95)) if len(times) else math.nan}
     for key in ("joint_length", "tip_length", "min_clearance"):
         vals = np.array([r[key] for r in ok]) if ok else np.array([np.nan])
         out[key] = float(np.median(vals))
@@ -107,9 +238,78 @@ def _summary(rows: list[dict]) -> dict:
     return out
 
 
-def run(n_layouts: int = 50, seed: int = 0, ompl_time: float = 2.0, echo=print) -> dict:
-    rng = np.random.default_rng(seed)
-    layouts = [REPORT_HOLDERS] + [random_layout(rng) for _ in range(n_layouts)]
+def _judged(judge: CollisionWorld, world: CollisionWorld, q: np.ndarray | None, dt: float,
+            **extra) -> dict:
+    """A planner's row: the FCL-only swept check of its path decides success."""
+    if q is None:
+        return {"ok": False, "time": dt}
+    check = check_path(judge, q)
+    joint, tip = path_lengths(world, q)
+    return {"ok": check.ok, "time": dt, "joint_length": joint, "tip_length": tip,
+            "min_clearance": check.min_clearance, **extra}
+
+
+def run_generator(generator: str, n_layouts: int, seed: int, ompl: bool,
+                  budget: float = BUDGET, echo: Callable[[str], None] = print) -> dict:
+    """Every planner on every move of one generator; prints the table, returns figures."""
+    scenes, moves = problems(generator, n_layouts, seed)
+    names = ["bob_opt"] + ([OLD] if generator == "report" else [])
+    if ompl:
+        names += [TYPICAL] + [f"OMPL {p}, fair" for p in FAIR]
+    rows: dict[str, list[dict]] = {name: [] for name in names}
+    for k, scene in enumerate(scenes):
+        world = CollisionWorld(obstacles=scene)
+        judge = CollisionWorld(obstacles=scene, spheres=False)
+        planners = {"bob_opt": Planner(world)}
+        if OLD in rows:
+            planners[OLD] = Planner(judge, PlannerConfig(compiled_search=False, fallback=False))
+        for move in (m for m in moves if m.scene == k):
+            for name, planner in planners.items():
+                t0 = time.perf_counter()
+                try:
+                    res = planner.plan(move.qa, move.tip, move.pitch)
+                    dt = time.perf_counter() - t0
+                    rows[name].append(_judged(judge, world, res.q, dt, grid=res.used_grid,
+                                              rrt=res.used_rrt))
+                except BobError:
+                    rows[name].append({"ok": False, "time": time.perf_counter() - t0})
+            if ompl:
+                q, dt = _ompl_plan(world, move.qa, move.qb, "RRTConnect", False, budget)
+                rows[TYPICAL].append(_judged(judge, world, q, dt))
+                for p in FAIR:
+                    q, dt = _ompl_plan(world, move.qa, move.qb, p, True, budget)
+                    rows[f"OMPL {p}, fair"].append(_judged(judge, world, q, dt))
+    figures = {name: _summary(r) for name, r in rows.items()}
+    what = ("the BOB report's Task-2 layout + random three-holder layouts" if generator == "report"
+            else "five holders of random heights, thin walls, low approaches, random pitches")
+    echo(f"generator {generator} (seed {seed}): {len(scenes)} scenes ({what}), {len(moves)} moves")
+    echo(f"  {'planner':36s} {'success':>8s} {'median ms':>10s} {'p95 ms':>8s} {'joint rad':>10s} "
+         f"{'tip m':>7s} {'min clear mm':>13s} {'worst mm':>9s}")
+    for name, f in figures.items():
+        echo(f"  {name:36s} {f['success']:8.1%} {f['median_ms']:10.2f} {f['p95_ms']:8.2f} "
+             f"{f['joint_length']:10.3f} {f['tip_length']:7.3f} {f['min_clearance'] * 1e3:13.1f} "
+             f"{f['worst_clearance'] * 1e3:9.1f}")
+    ours = figures["bob_opt"]
+    grid = sum(bool(r.get("grid")) for r in rows["bob_opt"])
+    rrt = sum(bool(r.get("rrt")) for r in rows["bob_opt"])
+    echo(f"  bob_opt: {grid} of {len(moves)} moves needed the grid search, {rrt} the "
+         f"joint-space fallback")
+    if OLD in figures:
+        old = figures[OLD]
+        echo(f"  bob_opt against its earlier path: median {old['median_ms'] / ours['median_ms']:.1f}x, "
+             f"p95 {old['p95_ms'] / ours['p95_ms']:.1f}x faster")
+    fair = figures.get("OMPL RRTConnect, fair")
+    if fair is not None:
+        lead = ours["success"] >= fair["success"]
+        echo(f"  against fair OMPL RRTConnect: success {ours['success']:.1%} vs {fair['success']:.1%}"
+             f" ({'at least as high' if lead else 'LOWER'}); median time "
+             f"{ours['median_ms'] / fair['median_ms']:.2f}x, p95 {ours['p95_ms'] / fair['p95_ms']:.2f}x"
+             f" of OMPL's")
+    return {"figures": figures, "moves": len(moves), "scenes": len(scenes)}
+
+
+def run(n_layouts: int = 50, seed: int = 0, generators: tuple[str, ...] = ("report", "hard"),
+        budget: float = BUDGET, echo: Callable[[str], None] = print) -> dict:
     try:
         import ompl  # noqa: F401
 
@@ -117,56 +317,8 @@ def run(n_layouts: int = 50, seed: int = 0, ompl_time: float = 2.0, echo=print) 
     except ImportError:
         have_ompl = False
         echo("ompl is not installed (pip install -e '.[bench]'): running bob_opt's planner only")
-    old_name = "bob_opt, FCL + Python A*"
-    rows: dict[str, list[dict]] = {"bob_opt": [], old_name: [], "ompl RRTConnect": []}
-    for holders in layouts:
-        scene = pick_and_place_scene(holders)
-        world = CollisionWorld(obstacles=scene)
-        planners = {"bob_opt": Planner(world),
-                    old_name: Planner(CollisionWorld(obstacles=scene, spheres=False),
-                                      PlannerConfig(compiled_search=False))}
-        for qa, tip_b, qb in _moves(holders, world):
-            for name, planner in planners.items():
-                t0 = time.perf_counter()
-                try:
-                    res = planner.plan(qa, tip_b, PITCH)
-                    dt = time.perf_counter() - t0
-                    check = check_path(world, res.q)
-                    # the margin the planner keeps: 3 mm, or the ends' own clearance if less
-                    ends = min(world.clearance(qa).distance, world.clearance(res.q[-1]).distance)
-                    row = {"ok": check.ok, "time": dt, "joint_length": res.joint_length,
-                           "tip_length": res.tip_length, "min_clearance": check.min_clearance,
-                           "grid": res.used_grid,
-                           "keeps_margin": check.min_clearance >= min(0.003, ends) - 1e-9}
-                except BobError:
-                    row = {"ok": False, "time": time.perf_counter() - t0}
-                rows[name].append(row)
-            if have_ompl:
-                q, dt = _ompl_plan(world, qa, qb, ompl_time)
-                row = {"ok": False, "time": dt}
-                if q is not None:
-                    check = check_path(world, q)
-                    joint, tip = path_lengths(world, q)
-                    row = {"ok": check.ok, "time": dt, "joint_length": joint,
-                           "tip_length": tip, "min_clearance": check.min_clearance}
-                rows["ompl RRTConnect"].append(row)
-    figures = {name: _summary(r) for name, r in rows.items() if r}
-    echo(f"{len(layouts)} scenes (the BOB report's Task-2 layout + {n_layouts} random), "
-         f"{len(rows['bob_opt'])} moves between holder approach poses")
-    echo(f"{'planner':26s} {'success':>8s} {'median ms':>10s} {'p95 ms':>8s} {'joint rad':>10s} "
-         f"{'tip m':>7s} {'min clear mm':>13s} {'worst mm':>9s}")
-    for name, f in figures.items():
-        echo(f"{name:26s} {f['success']:8.1%} {f['median_ms']:10.2f} {f['p95_ms']:8.2f} "
-             f"{f['joint_length']:10.3f} {f['tip_length']:7.3f} {f['min_clearance'] * 1e3:13.1f} "
-             f"{f['worst_clearance'] * 1e3:9.1f}")
-    new, old = figures["bob_opt"], figures[old_name]
-    grid = [r for r in rows["bob_opt"] if r.get("grid")]
-    echo(f"bob_opt against its earlier path: median {old['median_ms'] / new['median_ms']:.1f}x, "
-         f"p95 {old['p95_ms'] / new['p95_ms']:.1f}x faster; {len(grid)} of "
-         f"{len(rows['bob_opt'])} moves needed the grid search")
-    kept = sum(bool(r.get("keeps_margin")) for r in rows["bob_opt"])
-    echo(f"bob_opt keeps min(3 mm, the ends' own clearance) on {kept} of "
-         f"{len(rows['bob_opt'])} moves")
-    echo("(wall-clock, this run; lengths and clearance: medians over successful moves; a path "
-         "counts as a success only if it passes the 1 mm swept check)")
-    return figures
+    out = {g: run_generator(g, n_layouts, seed, have_ompl, budget, echo) for g in generators}
+    echo(f"(wall-clock, this run; OMPL gets {budget:g} s per move; lengths and clearance: "
+         "medians over successful moves; a path counts as a success only if it passes the 1 mm "
+         "swept check of a world without sphere covers, FCL alone)")
+    return out

@@ -10,7 +10,10 @@
    shortcutting keeps the longest segment from each node that stays collision-free with
    at least ``clearance_margin`` of clearance. If even the grid path's own next step
    collides, the obstacle in contact is inflated in the grid and the move replanned.
-6. The output joint path passes the swept check, or the plan fails.
+6. **Fallback**: where the grid cannot start, finish or connect (a tip in a cell the
+   inflation filled, a tip outside the grid, a gap narrower than the inflation), a
+   joint-space RRTConnect on the compiled motion checker plans the move (:mod:`.rrt`).
+7. The output joint path passes the swept check, or the plan fails.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bob_opt.collision.motion import MotionChecker
 from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import GoalInCollision, PlanningError, StartInCollision, UnreachableError
@@ -29,6 +33,7 @@ from bob_opt.kinematics.forward import tool_pitch
 from bob_opt.kinematics.planar import planar_arm
 from bob_opt.planning.astar import astar
 from bob_opt.planning.grid import GridSpec, build_grid, grid_to_tip, tip_to_grid
+from bob_opt.planning.rrt import RRTConfig, rrt_connect
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,9 @@ class PlannerConfig:
         replan_inflation: Extra inflation per replan for the obstacle in contact.
         elbow: IK branch.
         compiled_search: Run A* compiled (False: the same search in pure Python).
+        fallback: Where the grid cannot start, finish or connect, plan in joint space
+            with RRTConnect on the compiled motion checker (:mod:`.rrt`).
+        rrt: The fallback's settings.
     """
 
     grid: GridSpec | None = None
@@ -61,6 +69,8 @@ class PlannerConfig:
     replan_inflation: float = 0.02
     elbow: str = "up"
     compiled_search: bool = True
+    fallback: bool = True
+    rrt: RRTConfig = RRTConfig()
 
 
 @dataclass(frozen=True)
@@ -80,6 +90,7 @@ class PlannedPath:
         expansions: A* cells expanded (over all replans).
         replans: Grid re-inflations needed.
         used_grid: False when the direct task-space segment was clear (no search needed).
+        used_rrt: The grid could not plan the move and the joint-space fallback did.
     """
 
     q: np.ndarray
@@ -94,6 +105,7 @@ class PlannedPath:
     expansions: int
     replans: int
     used_grid: bool
+    used_rrt: bool = False
 
 
 def path_lengths(world: CollisionWorld, q: np.ndarray, samples: int = 20) -> tuple[float, float]:
@@ -148,6 +160,48 @@ class Planner:
         if hit.colliding:
             raise GoalInCollision(f"the {goal_label} configuration is in collision: "
                                   + _pairs_text(hit.pairs), hit.pairs)
+        times = {"grid": 0.0, "search": 0.0, "refine": 0.0, "rrt": 0.0}
+        try:
+            result, used_grid, expansions, snaps, replan = self._grid_path(
+                start_q, goal_q, goal_position, goal_pitch, start_label, goal_label, times)
+            used_rrt = False
+        except PlanningError as exc:
+            if not cfg.fallback:
+                raise
+            t0 = time.perf_counter()
+            result = self._rrt(start_q, goal_q, exc, start_label, goal_label)
+            times["rrt"] = time.perf_counter() - t0
+            used_grid, used_rrt, expansions, snaps, replan = False, True, 0, (0.0, 0.0), 0
+        q, min_clearance, min_pair = result
+        joint_length, tip_length = path_lengths(world, q)
+        times["total"] = time.perf_counter() - t_total
+        return PlannedPath(
+            q=q,
+            tip=world.tip_positions(q),
+            stage_times=times,
+            joint_length=joint_length,
+            tip_length=tip_length,
+            min_clearance=min_clearance,
+            min_pair=min_pair,
+            start_snap=snaps[0],
+            goal_snap=snaps[1],
+            expansions=expansions,
+            replans=replan,
+            used_grid=used_grid,
+            used_rrt=used_rrt,
+        )
+
+    # ------------------------------------------------------------------ stages
+
+    def _grid_path(self, start_q: np.ndarray, goal_q: np.ndarray, goal_position: np.ndarray,
+                   goal_pitch: float, start_label: str, goal_label: str,
+                   times: dict[str, float]
+                   ) -> tuple[tuple[np.ndarray, float, tuple[str, str]], bool, int,
+                              tuple[float, float], int]:
+        """The grid stages: the direct segment, else A* in the grid and refinement, with
+        re-inflation. Returns (vias, clearance, pair), whether the grid was searched, the
+        cells expanded, the snaps and the replans; PlanningError where it cannot."""
+        cfg, world = self.config, self.world
         start_tip = world.tip_positions(start_q)
         start_pitch = float(tool_pitch(start_q))
         zs = self.arm.shoulder_height
@@ -162,7 +216,6 @@ class Planner:
             cells.append(cell)
         pitches = [start_pitch, goal_pitch, 0.5 * (start_pitch + goal_pitch)]
 
-        times = {"grid": 0.0, "search": 0.0, "refine": 0.0}
         extra: dict[str, float] = {}
         expansions = 0
         snaps = (0.0, 0.0)
@@ -201,25 +254,30 @@ class Planner:
         if not isinstance(result, tuple):
             raise PlanningError(f"no collision-free path from the {start_label} to the "
                                 f"{goal_label} after {cfg.max_replans} re-inflations of the grid")
-        q, min_clearance, min_pair = result
-        joint_length, tip_length = path_lengths(world, q)
-        times["total"] = time.perf_counter() - t_total
-        return PlannedPath(
-            q=q,
-            tip=world.tip_positions(q),
-            stage_times=times,
-            joint_length=joint_length,
-            tip_length=tip_length,
-            min_clearance=min_clearance,
-            min_pair=min_pair,
-            start_snap=snaps[0],
-            goal_snap=snaps[1],
-            expansions=expansions,
-            replans=replan,
-            used_grid=used_grid,
-        )
+        return result, used_grid, expansions, snaps, replan
 
-    # ------------------------------------------------------------------ stages
+    def _rrt(self, start_q: np.ndarray, goal_q: np.ndarray, grid_error: PlanningError,
+             start_label: str, goal_label: str) -> tuple[np.ndarray, float, tuple[str, str]]:
+        """The joint-space fallback: RRTConnect keeping the clearance margin (relaxed to
+        the ends' own clearance, and at least twice the resolution, so that the
+        advancement's gaps still pass the swept check), then vias as for a grid path."""
+        cfg, world = self.config, self.world
+        ends = min(world.clearance(start_q, cfg.clearance_margin).distance,
+                   world.clearance(goal_q, cfg.clearance_margin).distance)
+        margin = max(min(cfg.clearance_margin, 0.999 * ends), 2.0 * cfg.resolution)
+        checker = MotionChecker(world, margin=margin, resolution=cfg.resolution)
+        model = world.model
+        path = rrt_connect(checker, start_q, goal_q, model.lower, model.upper, cfg.rrt)
+        if path is None:
+            raise PlanningError(f"no collision-free path from the {start_label} to the "
+                                f"{goal_label}: {grid_error}; and joint-space RRTConnect found "
+                                f"none in {cfg.rrt.samples} samples") from None
+        # each edge as a dense joint polyline (the swept check's and the vias' input)
+        pieces = []
+        for a, b in zip(path[:-1], path[1:]):
+            n = max(2, int(math.ceil(float(np.abs(b - a).max()) / 0.02)) + 1)
+            pieces.append(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
+        return self._vias(pieces)
 
     def _nodes(self, cells, start_g, goal_g, start_pitch, goal_pitch) -> np.ndarray:
         """Turning points of the grid path in (r, h, theta, pitch), exact start and goal,
