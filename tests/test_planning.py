@@ -181,5 +181,5 @@ def test_the_joint_space_fallback_plans_where_the_grid_cannot(pick_planner):
     # out of samples: the error names what the grid said and what the fallback tried
     starved = Planner(world, PlannerConfig(grid=GridSpec.for_model(world.model, r_max=0.15),
                                            rrt=RRTConfig(samples=0)))
-    with pytest.raises(PlanningError, match="outside the planning grid.*RRTConnect found none in 0 samples"):
+    with pytest.raises(PlanningError, match="the grid: the start tip .* outside the planning grid; joint-space RRTConnect: none found in 0 samples"):
         starved.plan(q0, goal, 1.2)

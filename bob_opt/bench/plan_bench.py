@@ -11,8 +11,9 @@ Planners:
   ``simplifySolution()`` unbounded -- what a user writes from OMPL's tutorials.
 * ``OMPL <planner>, fair``: RRTConnect, BIT* and PRM* given the same checks as bob_opt's
   fallback: the compiled :class:`~bob_opt.collision.motion.MotionChecker` as both the
-  state validity checker and the motion validator (the same threshold: the 3 mm margin,
-  relaxed to the ends' clearance, at least 2 mm), the same budget, a bounded
+  state validity checker and the motion validator (the same threshold,
+  :func:`~bob_opt.planning.planner.rrt_margin`: the 3 mm margin, relaxed to the ends'
+  clearance), the same budget, a bounded
   simplification (``reduceVertices`` then ``partialShortcutPath``), and stopped at the
   first exact solution.
 
@@ -48,9 +49,11 @@ from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import BobError
 from bob_opt.ik.closed_form import solve_closed_form
-from bob_opt.planning.planner import Planner, PlannerConfig, path_lengths
+from bob_opt.planning.planner import Planner, PlannerConfig, path_lengths, rrt_margin
 from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
 
+#: The judge's contact distance [m]: the swept check's resolution.
+RESOLUTION = 1e-3
 APPROACHES = (0.05, 0.012)  # [m] tip above the cube top: high transfers and low ones
 PITCH = math.radians(70.0)
 #: Wall time [s] each OMPL planner gets per move.
@@ -119,8 +122,8 @@ def _ik(tip: np.ndarray, pitch: float, world: CollisionWorld) -> np.ndarray | No
 def _moves(holders, world: CollisionWorld, scene: int, rng: np.random.Generator | None
            ) -> Iterator[Move]:
     """Every ordered pair of holders, at each approach (fixed pitch), or with ``rng`` at a
-    random low approach and pitch per holder; ends that are unreachable or in collision
-    are left out."""
+    random low approach and pitch per holder; ends that are unreachable or closer than
+    the judge's contact distance (:data:`RESOLUTION`) to anything are left out."""
     rounds = APPROACHES if rng is None else (None,)
     for above in rounds:
         poses = []
@@ -129,7 +132,9 @@ def _moves(holders, world: CollisionWorld, scene: int, rng: np.random.Generator 
             pitch = PITCH if rng is None else float(rng.uniform(math.radians(20), math.radians(90)))
             tip = np.array([h.x, h.y, h.height + h.cube_edge + a])
             q = _ik(tip, pitch, world)
-            poses.append(None if q is None or world.in_collision(q).colliding else (tip, pitch, q))
+            # an end closer than the judge's contact distance could never pass it
+            clear = q is not None and world.clearance(q, RESOLUTION).distance >= RESOLUTION
+            poses.append((tip, pitch, q) if q is not None and clear else None)
         for a, pa in enumerate(poses):
             for b, pb in enumerate(poses):
                 if a != b and pa is not None and pb is not None:
@@ -155,14 +160,6 @@ def problems(generator: str, n_layouts: int, seed: int
     return scenes, moves
 
 
-def _fair_margin(world: CollisionWorld, qa, qb) -> float:
-    """The threshold bob_opt's own fallback keeps (:meth:`Planner._rrt`)."""
-    cfg = PlannerConfig()
-    ends = min(world.clearance(qa, cfg.clearance_margin).distance,
-               world.clearance(qb, cfg.clearance_margin).distance)
-    return max(min(cfg.clearance_margin, 0.999 * ends), 2.0 * cfg.resolution)
-
-
 def _ompl_plan(world: CollisionWorld, qa, qb, planner: str, fair: bool,
                budget: float) -> tuple[np.ndarray | None, float]:
     from ompl import base as ob
@@ -184,7 +181,7 @@ def _ompl_plan(world: CollisionWorld, qa, qb, planner: str, fair: bool,
         return np.array([s[0], s[1], s[2], s[3]])
 
     if fair:
-        checker = MotionChecker(world, margin=_fair_margin(world, qa, qb))
+        checker = MotionChecker(world, margin=rrt_margin(world, qa, qb, PlannerConfig()))
         ss.setStateValidityChecker(lambda s: checker.free(q_of(s)))
 
         class Validator(ob.MotionValidator):

@@ -258,26 +258,28 @@ class Planner:
 
     def _rrt(self, start_q: np.ndarray, goal_q: np.ndarray, grid_error: PlanningError,
              start_label: str, goal_label: str) -> tuple[np.ndarray, float, tuple[str, str]]:
-        """The joint-space fallback: RRTConnect keeping the clearance margin (relaxed to
-        the ends' own clearance, and at least twice the resolution, so that the
-        advancement's gaps still pass the swept check), then vias as for a grid path."""
+        """The joint-space fallback: RRTConnect keeping the clearance margin, relaxed to
+        the ends' own clearance as the grid's refinement relaxes it (:func:`rrt_margin`),
+        then vias as for a grid path (which pass the swept check, or the move fails)."""
         cfg, world = self.config, self.world
-        ends = min(world.clearance(start_q, cfg.clearance_margin).distance,
-                   world.clearance(goal_q, cfg.clearance_margin).distance)
-        margin = max(min(cfg.clearance_margin, 0.999 * ends), 2.0 * cfg.resolution)
-        checker = MotionChecker(world, margin=margin, resolution=cfg.resolution)
+        prefix = f"no collision-free path from the {start_label} to the {goal_label}"
+        reason = str(grid_error).removeprefix(prefix).lstrip(": ")
+        checker = MotionChecker(world, rrt_margin(world, start_q, goal_q, cfg), cfg.resolution)
         model = world.model
         path = rrt_connect(checker, start_q, goal_q, model.lower, model.upper, cfg.rrt)
         if path is None:
-            raise PlanningError(f"no collision-free path from the {start_label} to the "
-                                f"{goal_label}: {grid_error}; and joint-space RRTConnect found "
-                                f"none in {cfg.rrt.samples} samples") from None
+            raise PlanningError(f"{prefix}: the grid: {reason}; joint-space RRTConnect: none "
+                                f"found in {cfg.rrt.samples} samples") from None
         # each edge as a dense joint polyline (the swept check's and the vias' input)
         pieces = []
         for a, b in zip(path[:-1], path[1:]):
             n = max(2, int(math.ceil(float(np.abs(b - a).max()) / 0.02)) + 1)
             pieces.append(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
-        return self._vias(pieces)
+        try:
+            return self._vias(pieces)
+        except PlanningError as exc:
+            raise PlanningError(f"{prefix}: the grid: {reason}; joint-space RRTConnect: "
+                                f"{exc}") from None
 
     def _nodes(self, cells, start_g, goal_g, start_pitch, goal_pitch) -> np.ndarray:
         """Turning points of the grid path in (r, h, theta, pitch), exact start and goal,
@@ -387,12 +389,21 @@ class Planner:
             if not res.ok:
                 kept = piece
                 res = check_path(self.world, kept, cfg.resolution, exact_below=cfg.clearance_margin)
-                if not res.ok:  # pragma: no cover - the piece passed this check before
-                    raise PlanningError(f"refined path fails the swept check at {res.contact_pair}")
+                if not res.ok:  # a grid piece passed this check before; a fallback's may not
+                    raise PlanningError(f"the path fails the swept check: {res.contact}")
             if res.min_clearance < min_c:
                 min_c, min_pair = res.min_clearance, res.min_pair
             out.append(kept[1:])
         return np.vstack(out), float(min_c), min_pair
+
+
+def rrt_margin(world: CollisionWorld, start_q, goal_q, config: PlannerConfig) -> float:
+    """The clearance [m] a joint-space search keeps between ``start_q`` and ``goal_q``:
+    the planner's margin, relaxed to just under the ends' own clearance where they are
+    closer than it, and at least the resolution (the contact distance)."""
+    ends = min(world.clearance(start_q, config.clearance_margin).distance,
+               world.clearance(goal_q, config.clearance_margin).distance)
+    return max(min(config.clearance_margin, 0.999 * ends), config.resolution)
 
 
 def _pairs_text(pairs) -> str:
