@@ -13,7 +13,7 @@ from bob_opt.errors import GoalInCollision, PlanningError, StartInCollision, Unr
 from bob_opt.kinematics.forward import tool_pitch
 from bob_opt.model.arm_model import default_model
 from bob_opt.planning import GridSpec, Planner, PlannerConfig, astar, build_grid
-from bob_opt.planning.grid import object_bounds, tip_to_grid
+from bob_opt.planning.grid import object_bounds, obstacle_layer, tip_to_grid
 from bob_opt.planning.rrt import RRTConfig
 from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
 
@@ -183,3 +183,18 @@ def test_the_joint_space_fallback_plans_where_the_grid_cannot(pick_planner):
                                            rrt=RRTConfig(samples=0)))
     with pytest.raises(PlanningError, match="the grid: the start tip .* outside the planning grid; joint-space RRTConnect: none found in 0 samples"):
         starved.plan(q0, goal, 1.2)
+
+
+def test_a_kept_obstacle_layer_gives_the_same_grid(pick_planner):
+    world, spec, model = pick_planner.world, pick_planner.grid, pick_planner.world.model
+    obstacles = list(world.obstacles)
+    extra = {"cube_holder_a": 0.02}
+    layer = obstacle_layer(spec, model, obstacles, 0.02, extra)
+    assert not layer.occupied.flags.writeable
+    for pitches in ([1.2], [0.3, 1.5, 0.9]):
+        fresh = build_grid(spec, model, world.tool, obstacles, pitches, 0.02, extra)
+        kept = build_grid(spec, model, world.tool, obstacles, pitches, 0.02, extra, layer=layer)
+        assert np.array_equal(fresh.padded, kept.padded) and fresh.owner == kept.owner
+    other = build_grid(spec, model, world.tool, obstacles, [1.2], 0.02)  # no extra inflation
+    assert other.occupied.sum() < build_grid(spec, model, world.tool, obstacles, [1.2], 0.02,
+                                             extra, layer=layer).occupied.sum()

@@ -163,41 +163,33 @@ def object_bounds(obstacle: Obstacle, shoulder_height: float) -> tuple[float, fl
             alpha2 + float(rel.max()))
 
 
-def build_grid(
+@dataclass(frozen=True)
+class ObstacleLayer:
+    """The cells a scene's objects fill, inflated (and the slices each filled): what an
+    occupancy grid holds besides reachability. It depends on the scene and the
+    inflations only, so a planner builds it once per scene and inflation and keeps it;
+    ``occupied`` is read-only."""
+
+    occupied: np.ndarray  # (nr, nh, ntheta) bool
+    owner: dict  # obstacle name -> the slices it filled
+
+
+def obstacle_layer(
     spec: GridSpec,
     model: ArmModel,
-    tool: Tool,
     obstacles: list[Obstacle],
-    pitches: list[float],
     inflation: float,
     extra_inflation: dict[str, float] | None = None,
     table_height: float = 0.0,
     skip: tuple[str, ...] = ("table",),
-) -> OccupancyGrid:
-    """Fill the occupancy grid for a move at the given tool ``pitches`` [rad].
-
-    Args:
-        inflation: Tool (and held object) size [m] added around every object.
-        extra_inflation: More inflation [m] for named obstacles (the refinement adds it
-            where the full-arm check found contact).
-        table_height: z [m] of the table top; the tip keeps ``inflation`` above it.
-        skip: Obstacles that are not boxes to inflate (the table is handled as a plane).
-    """
+) -> ObstacleLayer:
+    """The cells ``obstacles`` fill, each inflated by ``inflation`` plus its
+    ``extra_inflation`` [m] (see :func:`build_grid`)."""
     extra_inflation = extra_inflation or {}
-    arm = planar_arm(model)
-    zs = arm.shoulder_height
+    zs = planar_arm(model).shoulder_height
     nr, nh, nt = spec.shape
-    padded = np.ones((nr + 2, nh + 2, nt + 2), dtype=bool)
-    occ = padded[1:-1, 1:-1, 1:-1]
-    occ[...] = False
+    occ = np.zeros((nr, nh, nt), dtype=bool)
     owner: dict = {}
-
-    # Reachability in the (r, h) plane, for every pitch the move passes through.
-    reach = np.ones((nr, nh), dtype=bool)
-    for phi in pitches:
-        reach &= reachable_plane(spec, model, tool, float(phi))
-    occ |= ~reach[:, :, None]
-
     # The table: the tip stays ``inflation`` above it.
     table_pad = inflation + extra_inflation.get("table", 0.0)
     j_table = int(math.ceil((table_height + table_pad - zs - spec.h_min) / spec.dh))
@@ -221,7 +213,45 @@ def build_grid(
             occ[i0:i1, j0:j1, a:b] = True
             filled.append((slice(i0, i1), slice(j0, j1), slice(a, b)))
         owner[obs.name] = filled
-    return OccupancyGrid(spec, padded, owner)
+    occ.setflags(write=False)
+    return ObstacleLayer(occ, owner)
+
+
+def build_grid(
+    spec: GridSpec,
+    model: ArmModel,
+    tool: Tool,
+    obstacles: list[Obstacle],
+    pitches: list[float],
+    inflation: float,
+    extra_inflation: dict[str, float] | None = None,
+    table_height: float = 0.0,
+    skip: tuple[str, ...] = ("table",),
+    layer: ObstacleLayer | None = None,
+) -> OccupancyGrid:
+    """Fill the occupancy grid for a move at the given tool ``pitches`` [rad].
+
+    Args:
+        inflation: Tool (and held object) size [m] added around every object.
+        extra_inflation: More inflation [m] for named obstacles (the refinement adds it
+            where the full-arm check found contact).
+        table_height: z [m] of the table top; the tip keeps ``inflation`` above it.
+        skip: Obstacles that are not boxes to inflate (the table is handled as a plane).
+        layer: The obstacles' cells when the caller keeps them (:func:`obstacle_layer`
+            of the same arguments); built here when None.
+    """
+    if layer is None:
+        layer = obstacle_layer(spec, model, obstacles, inflation, extra_inflation,
+                               table_height, skip)
+    nr, nh, nt = spec.shape
+    padded = np.ones((nr + 2, nh + 2, nt + 2), dtype=bool)
+    occ = padded[1:-1, 1:-1, 1:-1]
+    # Reachability in the (r, h) plane, for every pitch the move passes through.
+    reach = np.ones((nr, nh), dtype=bool)
+    for phi in pitches:
+        reach &= reachable_plane(spec, model, tool, float(phi))
+    np.logical_or(layer.occupied, ~reach[:, :, None], out=occ)
+    return OccupancyGrid(spec, padded, dict(layer.owner))
 
 
 _REACH: dict = {}

@@ -32,7 +32,8 @@ from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
 from bob_opt.kinematics.forward import tool_pitch
 from bob_opt.kinematics.planar import planar_arm
 from bob_opt.planning.astar import astar
-from bob_opt.planning.grid import GridSpec, build_grid, grid_to_tip, tip_to_grid
+from bob_opt.planning.grid import (GridSpec, ObstacleLayer, build_grid, grid_to_tip,
+                                   obstacle_layer, tip_to_grid)
 from bob_opt.planning.rrt import RRTConfig, rrt_connect
 
 
@@ -130,6 +131,7 @@ class Planner:
         if world.attached is not None:
             held = float(np.linalg.norm(world.attached.mesh.bounds, axis=1).max())
         self.inflation = self.config.inflation + held
+        self._layers: dict[tuple[tuple[str, float], ...], ObstacleLayer] = {}
 
     # ------------------------------------------------------------------ public
 
@@ -232,7 +234,7 @@ class Planner:
                 break
             t0 = time.perf_counter()
             grid = build_grid(spec, world.model, world.tool, list(world.obstacles), pitches,
-                              self.inflation, extra)
+                              self.inflation, extra, layer=self._layer(extra))
             t1 = time.perf_counter()
             found = astar(grid, cells[0], cells[1], start_label, goal_label, compiled=cfg.compiled_search)
             t2 = time.perf_counter()
@@ -255,6 +257,18 @@ class Planner:
             raise PlanningError(f"no collision-free path from the {start_label} to the "
                                 f"{goal_label} after {cfg.max_replans} re-inflations of the grid")
         return result, used_grid, expansions, snaps, replan
+
+    def _layer(self, extra: dict[str, float]) -> ObstacleLayer:
+        """The scene's cells in the grid at these extra inflations: built once per
+        planner (its world's scene does not change) and inflation, then kept."""
+        key = tuple(sorted(extra.items()))
+        layer = self._layers.get(key)
+        if layer is None:
+            world = self.world
+            layer = self._layers[key] = obstacle_layer(self.grid, world.model,
+                                                       list(world.obstacles), self.inflation,
+                                                       extra)
+        return layer
 
     def _rrt(self, start_q: np.ndarray, goal_q: np.ndarray, grid_error: PlanningError,
              start_label: str, goal_label: str) -> tuple[np.ndarray, float, tuple[str, str]]:
