@@ -129,6 +129,10 @@ def _parser() -> argparse.ArgumentParser:
                            "(default both)")
     plan.add_argument("--budget", type=float, default=1.0,
                       help="wall time [s] each OMPL planner gets per move (default 1)")
+    plan.add_argument("--scaling", action="store_true",
+                      help="instead: the same moves in nested scenes of 2, 8, 32 and 128 boxes")
+    plan.add_argument("--moves", type=int, default=30,
+                      help="moves of the --scaling table (default 30)")
     rec = bench_sub.add_parser("record", help="how soon SIGINT/SIGTERM ends bob run at each "
                                "stage, and what a SIGKILL costs the record (wall clock)")
     rec.add_argument("--tries", type=int, default=10, help="runs per stage, and kills")
@@ -529,9 +533,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise InputError("--layouts", "must be >= 0")
         if not args.budget > 0:
             raise InputError("--budget", f"must be > 0 s, got {args.budget}")
-        gens = ("report", "hard") if args.generator == "both" else (args.generator,)
-        plan_bench.run(n_layouts=args.layouts, seed=args.seed, generators=gens,
-                       budget=args.budget)
+        if args.scaling:
+            if args.moves < 1:
+                raise InputError("--moves", "must be >= 1")
+            plan_bench.run_scaling(seed=args.seed, n_moves=args.moves, budget=args.budget)
+        else:
+            gens = ("report", "hard") if args.generator == "both" else (args.generator,)
+            plan_bench.run(n_layouts=args.layouts, seed=args.seed, generators=gens,
+                           budget=args.budget)
     elif args.what == "robustness":
         from bob_opt.bench import robustness_bench as rb
         from bob_opt.timing.methods import RUN_TIMINGS, check_torque_margin

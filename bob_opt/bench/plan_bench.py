@@ -305,6 +305,84 @@ def run_generator(generator: str, n_layouts: int, seed: int, ompl: bool,
     return {"figures": figures, "moves": len(moves), "scenes": len(scenes)}
 
 
+def scaling_scenes(seed: int, counts: tuple[int, ...]) -> list[list[Obstacle]]:
+    """Nested scenes: the table and the first ``n`` of ``max(counts)`` seeded boxes
+    (1.5-3 cm, anywhere round the arm up to 40 cm out and 35 cm up), for each ``n``."""
+    rng = np.random.default_rng(seed)
+    boxes = []
+    for k in range(max(counts)):
+        r, th, z = rng.uniform(0.08, 0.40), rng.uniform(-math.pi, math.pi), rng.uniform(0.0, 0.35)
+        edge = float(rng.uniform(0.015, 0.03))
+        boxes.append(Obstacle(f"box_{k}", geometry.box([edge, edge, edge]),
+                              pose(r * math.cos(th), r * math.sin(th), z + edge / 2,
+                                   float(rng.uniform(-math.pi, math.pi)))))
+    table = pick_and_place_scene(())
+    return [table + boxes[:n] for n in counts]
+
+
+def scaling_moves(scene: list[Obstacle], n: int, seed: int) -> list[Move]:
+    """``n`` moves between random tips (random pitches) whose ends are clear of
+    ``scene`` (the largest of the nested scenes, so they are clear in all)."""
+    rng = np.random.default_rng(seed + 1)
+    world = CollisionWorld(obstacles=scene)
+    ends: list[tuple[np.ndarray, float, np.ndarray]] = []
+    while len(ends) < 2 * n:
+        r, th = rng.uniform(0.12, 0.28), rng.uniform(-1.5, 1.5)
+        tip = np.array([r * math.cos(th), r * math.sin(th), rng.uniform(0.03, 0.2)])
+        pitch = float(rng.uniform(0.0, math.radians(80)))
+        q = _ik(tip, pitch, world)
+        if q is not None and world.clearance(q, RESOLUTION).distance >= RESOLUTION:
+            ends.append((tip, pitch, q))
+    return [Move(0, a[2], b[0], b[1], b[2]) for a, b in zip(ends[::2], ends[1::2])]
+
+
+def run_scaling(seed: int = 0, counts: tuple[int, ...] = (2, 8, 32, 128), n_moves: int = 30,
+                budget: float = BUDGET, echo: Callable[[str], None] = print) -> dict:
+    """The same moves in nested scenes of more and more boxes: bob_opt and fair OMPL
+    RRTConnect, their medians and how they grow."""
+    try:
+        import ompl  # noqa: F401
+
+        have_ompl = True
+    except ImportError:
+        have_ompl = False
+    scenes = scaling_scenes(seed, counts)
+    moves = scaling_moves(scenes[-1], n_moves, seed)
+    names = ["bob_opt"] + (["OMPL RRTConnect, fair"] if have_ompl else [])
+    out: dict[str, dict[int, dict]] = {name: {} for name in names}
+    for n, scene in zip(counts, scenes):
+        world = CollisionWorld(obstacles=scene)
+        judge = CollisionWorld(obstacles=scene, spheres=False)
+        planner = Planner(world)
+        rows: dict[str, list[dict]] = {name: [] for name in names}
+        for move in moves:
+            t0 = time.perf_counter()
+            try:
+                res = planner.plan(move.qa, move.tip, move.pitch)
+                rows["bob_opt"].append(_judged(judge, world, res.q, time.perf_counter() - t0))
+            except BobError:
+                rows["bob_opt"].append({"ok": False, "time": time.perf_counter() - t0})
+            if have_ompl:
+                q, dt = _ompl_plan(world, move.qa, move.qb, "RRTConnect", True, budget)
+                rows["OMPL RRTConnect, fair"].append(_judged(judge, world, q, dt))
+        for name in names:
+            out[name][n] = _summary(rows[name])
+    echo(f"scaling (seed {seed}): the same {len(moves)} moves (random tips and pitches, ends "
+         f"clear of every scene) in nested scenes of the table and {', '.join(map(str, counts))} "
+         f"boxes")
+    head = "".join(f" {name + ' success / median / p95 ms':>44s}" for name in names)
+    echo(f"  {'boxes':>5s}{head}")
+    for n in counts:
+        cells = "".join(f" {out[name][n]['success']:>20.1%} {out[name][n]['median_ms']:>10.2f} "
+                        f"{out[name][n]['p95_ms']:>10.2f}" for name in names)
+        echo(f"  {n:>5d}{cells}")
+    for name in names:
+        a, b = out[name][counts[0]], out[name][counts[-1]]
+        echo(f"  {name}: median grows {b['median_ms'] / a['median_ms']:.2f}x, p95 "
+             f"{b['p95_ms'] / a['p95_ms']:.2f}x from {counts[0]} to {counts[-1]} boxes")
+    return out
+
+
 def run(n_layouts: int = 50, seed: int = 0, generators: tuple[str, ...] = ("report", "hard"),
         budget: float = BUDGET, echo: Callable[[str], None] = print) -> dict:
     try:
