@@ -43,6 +43,17 @@ def test_bench_plan_against_typical_and_fair_ompl():
 
 
 @pytest.mark.slow
+def test_bench_plan_scaling_table():
+    code, out, _ = _bob("bench", "plan", "--scaling", "--moves", 2, "--budget", 0.2)
+    assert code == 0 and "the same 2 moves" in out
+    rows = [line.split() for line in out.splitlines() if line.strip()[:3] in ("2  ", "8  ", "32 ", "128")]
+    assert [r[0] for r in rows] == ["2", "8", "32", "128"]
+    assert "bob_opt: median grows" in out
+    code, _, err = _bob("bench", "plan", "--scaling", "--moves", 0)
+    assert code != 0 and "--moves" in err
+
+
+@pytest.mark.slow
 def test_bench_timing_writes_tables_and_plots(tmp_path):
     code, out, err = _bob("bench", "timing", "--random", 2, "--repeat", 1, "--out", tmp_path)
     assert code == 0, err

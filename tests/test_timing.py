@@ -8,6 +8,7 @@ from hypothesis.extra.numpy import arrays
 
 from bob_opt.errors import InputError
 from bob_opt.timing import METHODS, JointLimits, motion_metrics, quintic_spline, time_path
+from bob_opt.model.arm_model import default_model
 from bob_opt.timing.heuristics import allocation_weights, total_time, via_times
 from bob_opt.timing.via_sets import VIA_SETS, via_set
 
@@ -200,6 +201,31 @@ def test_bad_limits(field, value):
     assert exc.value.field == f"limits.{field}"
 
 
+def test_toppra_jerk_is_never_longer_than_ruckig_and_says_which_it_took():
+    from bob_opt.timing.jerk_filter import RUCKIG_GAIN
+
+    rng = np.random.default_rng(5)
+    took = set()
+    for k in range(12):  # sparse via sequences: random configurations and random walks
+        n = int(rng.integers(2, 7))
+        lo, hi = default_model().lower, default_model().upper
+        vias = (rng.uniform(0.6 * lo, 0.6 * hi, (n, 4)) if k % 2 else
+                np.clip(np.cumsum(rng.normal(0.0, 0.15, (n, 4)), axis=0), 0.9 * lo, 0.9 * hi))
+        jerk_limited, ruckig = time_path(vias, "toppra-jerk"), time_path(vias, "ruckig")
+        assert jerk_limited.duration <= ruckig.duration * (1 + RUCKIG_GAIN)
+        took.add(jerk_limited.info["from"])
+        if jerk_limited.info["from"] == "ruckig":
+            assert jerk_limited.duration == ruckig.duration
+            np.testing.assert_array_equal(jerk_limited.pp.c, ruckig.pp.c)
+        t = np.arange(0.0, jerk_limited.duration, 1e-3)
+        for order, limit in ((1, LIMITS.velocity), (2, LIMITS.acceleration), (3, LIMITS.jerk)):
+            assert np.all(np.abs(jerk_limited.pp.derivative(order)(t)) <= limit * (1 + 1e-9))
+        np.testing.assert_allclose(jerk_limited.position(jerk_limited.via_times),
+                                   jerk_limited.vias, atol=1e-9)
+        np.testing.assert_allclose(jerk_limited.vias[[0, -1]], vias[[0, -1]], atol=1e-12)
+    assert "ruckig" in took and len(took) >= 2  # Ruckig wins some, the others some
+
+
 def test_unknown_method():
     with pytest.raises(InputError, match="quintic-linear"):
         time_path(via_set("reach_2"), "bang-bang")
@@ -212,8 +238,11 @@ def test_toppra_jerk_is_jerk_limited_and_shorter_than_ruckig_on_dense_paths():
     for name in ("transfer_20", "drawing_200", "grid_path_40"):
         vias = via_set(name)
         optimal, jerk_limited = time_path(vias, "toppra"), time_path(vias, "toppra-jerk")
-        # the shorter of the third-order TOPP and the average
+        # the shortest of the third-order TOPP, the average and Ruckig (which loses on
+        # these dense paths)
         exact, average = time_path(vias, "topp3"), averaged(vias, LIMITS)
+        ruckig = time_path(vias, "ruckig")
+        assert ruckig.duration > min(exact.duration, average.duration)
         assert jerk_limited.duration == min(exact.duration, average.duration)
         assert jerk_limited.info["from"] == ("topp3" if exact.duration < average.duration
                                              else "toppra")

@@ -146,23 +146,37 @@ def jerk_filter(traj: Trajectory, limits: JointLimits, method: str = "toppra-jer
     return Trajectory(out, via_times, traj.vias.copy(), method, info)
 
 
+#: Ruckig's timing replaces the others in ``toppra-jerk`` only when it is shorter by more
+#: than this fraction.
+RUCKIG_GAIN = 0.005
+
+
 def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
-    """The shorter of two jerk-limited timings of TOPP-RA's path: the third-order TOPP
-    (:mod:`~bob_opt.timing.topp3`, exact on the path) and TOPP-RA averaged (:func:`averaged`).
-    ``info["from"]`` says which ("topp3" or "toppra")."""
+    """The shortest of three jerk-limited timings through ``vias``: the third-order TOPP
+    of TOPP-RA's path (:mod:`~bob_opt.timing.topp3`, exact on the path), TOPP-RA averaged
+    (:func:`averaged`), and Ruckig's per-segment offline timing
+    (:mod:`~bob_opt.timing.ruckig_retime`), which is the shortest on some sparse via
+    sequences (its motion between vias leaves TOPP-RA's path; the verification checks
+    what is timed). Ruckig's is taken only where it is more than :data:`RUCKIG_GAIN`
+    shorter: its bang-bang jerk costs more integrated squared jerk (78 % more on a
+    two-via reach where it was 0.08 % shorter). So the result is never more than
+    ``RUCKIG_GAIN`` longer than Ruckig's. ``info["from"]`` says which ("topp3",
+    "toppra" or "ruckig")."""
+    from bob_opt.timing.ruckig_retime import ruckig_retime
     from bob_opt.timing.topp3 import topp3_retime
 
     t_start = time.perf_counter()
     limits = limits or JointLimits.from_model()
     best = averaged(vias, limits)
-    try:
-        exact = topp3_retime(vias, limits)
-    except TimingError as exc:  # TOPP-RA failed on topp3's finer grid: the average stands
-        best.info["topp3"] = str(exc)
-    else:
-        if exact.duration < best.duration:
-            best = Trajectory(exact.pp, exact.via_times, exact.vias, "toppra-jerk",
-                              {**exact.info, "from": "topp3",
+    for name, retime in (("topp3", topp3_retime), ("ruckig", ruckig_retime)):
+        try:
+            other = retime(vias, limits)
+        except TimingError as exc:  # (TOPP-RA failed on topp3's finer grid, or Ruckig
+            best.info[name] = str(exc)  # refused the via states): the others stand
+            continue
+        if other.duration < best.duration * (1.0 - (RUCKIG_GAIN if name == "ruckig" else 0.0)):
+            best = Trajectory(other.pp, other.via_times, other.vias, "toppra-jerk",
+                              {**other.info, "from": name,
                                "toppra_duration": best.info["toppra_duration"]})
     best.info["compute_time"] = time.perf_counter() - t_start
     return best
