@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from bob_opt.emulator.config import EmulatorConfig
     from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
     from bob_opt.ik.nlp import IKResult, solve_ik
+    from bob_opt.ik.reach import ReachableRegion, reachable
     from bob_opt.kinematics.forward import forward_kinematics, frames, tool_pitch
     from bob_opt.model.arm_model import ArmModel, Tool, default_model, load_arm_model
     from bob_opt.planning.plan import Plan, plan

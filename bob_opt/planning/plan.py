@@ -18,6 +18,7 @@ import numpy as np
 
 from bob_opt.errors import InputError, UnreachableError
 from bob_opt.ik.closed_form import solve_closed_form
+from bob_opt.ik.reach import reachable
 from bob_opt.kinematics.forward import forward_kinematics, tool_pitch
 from bob_opt.planning import steps as st
 from bob_opt.planning.planner import PlannerConfig
@@ -261,8 +262,14 @@ class _Builder:
             k = int(np.flatnonzero(~sol.ok)[0])
             detail = (f"{sol.reach_excess[k] * 1000:.0f} mm out of reach" if not sol.in_reach[k]
                       else f"joint {int(np.argmax(sol.limit_excess[k])) + 1} past its limit")
+            target = np.asarray(points, dtype=float)[k]
+            near = reachable(self.scene, pitch).nearest(target)
             raise UnreachableError(f"{label}{what} cannot be reached at pitch "
-                                   f"{math.degrees(pitch):.0f} deg ({detail})",
+                                   f"{math.degrees(pitch):.0f} deg ({detail}); the nearest tip "
+                                   f"position it reaches at that pitch is ({near[0]:.3f}, "
+                                   f"{near[1]:.3f}, {near[2]:.3f}) m, "
+                                   f"{np.linalg.norm(near - target) * 1000:.0f} mm from the "
+                                   f"target ({target[0]:.3f}, {target[1]:.3f}, {target[2]:.3f}) m",
                                    reason="out_of_reach" if not sol.in_reach[k] else "joint_limit")
 
 
