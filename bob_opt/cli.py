@@ -170,6 +170,8 @@ def _parser() -> argparse.ArgumentParser:
     timing.add_argument("--execute", action="store_true",
                         help="also run the shipped tasks on the emulated arm (simulated time)")
     timing.add_argument("--repeat", type=int, default=15, help="repetitions per component figure")
+    timing.add_argument("--sequences", type=int, default=30,
+                        help="sparse via sequences of the jerk-limited table (default 30)")
     timing.add_argument("--bless", action="store_true",
                         help="rewrite the golden baselines tests/golden/{timing,tasks,executed}.json "
                         "instead of benchmarking")
@@ -574,11 +576,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from bob_opt.bench import task_timing, timing_bench
 
         for name, value, low in (("--repeat", args.repeat, 1), ("--jobs", args.jobs, 1),
-                                 ("--random", args.random, 0)):
+                                 ("--random", args.random, 0), ("--sequences", args.sequences, 1)):
             if value < low:
                 raise InputError(name, f"must be >= {low}")
         print("component figures on fixed via sets:")
-        timing_bench.run(repeat=args.repeat)
+        timing_bench.run(repeat=args.repeat, sequences=args.sequences)
         print("")
         task_timing.run(n_random=args.random, jobs=args.jobs, seed=args.seed, out=args.out,
                         execute=args.execute, ray=args.ray)

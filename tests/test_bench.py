@@ -55,9 +55,14 @@ def test_bench_plan_scaling_table():
 
 @pytest.mark.slow
 def test_bench_timing_writes_tables_and_plots(tmp_path):
-    code, out, err = _bob("bench", "timing", "--random", 2, "--repeat", 1, "--out", tmp_path)
+    code, out, err = _bob("bench", "timing", "--random", 2, "--repeat", 1, "--sequences", 4,
+                          "--out", tmp_path)
     assert code == 0, err
     assert "| toppra |" in out and "TOPP-RA, 20-via move" in out
+    assert "jerk-limited timing per move (4 sparse sequences" in out
+    worst = [float(line.split()[5]) for line in out.splitlines()
+             if line.split()[:2] in (["sparse", "toppra-jerk"], ["dense", "toppra-jerk"])]
+    assert len(worst) == 2 and max(worst) <= 1.005  # never more than 0.5 % behind Ruckig
     for name in ("results.csv", "summary.md", "jerk_vs_duration.png", "profiles_pick_and_place.png"):
         assert (tmp_path / name).stat().st_size > 0
     from bob_opt.bench.task_timing import METHODS

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from bob_opt.bench.common import time_call
@@ -9,7 +11,7 @@ from bob_opt.timing import METHODS, JointLimits, motion_metrics, quintic_spline,
 from bob_opt.timing.via_sets import VIA_SETS, via_set
 
 
-def run(repeat: int = 15, echo=print) -> dict:
+def run(repeat: int = 15, sequences: int = 30, echo=print) -> dict:
     limits = JointLimits.from_model()
     figures: dict = {}
     header = (f"{'via set':14s} {'method':22s} {'compute ms':>10s} {'duration s':>10s} "
@@ -51,4 +53,68 @@ def run(repeat: int = 15, echo=print) -> dict:
     figures["targets"] = {"toppra_20_ms": t_toppra * 1e3,
                           "ruckig_per_segment_us": float(np.median(per_segment) * 1e6),
                           "quintic_20_ms": t_quintic * 1e3, "quintic_1000_ms": t_big * 1e3}
+    echo("")
+    figures["jerk_limited"] = jerk_limited_table(sequences, echo=echo)
     return figures
+
+
+JERK_METHODS = ("ruckig", "topp3", "toppra-jerk")
+
+
+def sparse_sequences(n: int, seed: int = 0) -> list[np.ndarray]:
+    """``n`` seeded sparse via sequences of 2-12 vias: random configurations (odd ones)
+    and random walks of 0.15 rad steps (even ones), inside the joint limits."""
+    from bob_opt.model.arm_model import default_model
+
+    model = default_model()
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        m = int(rng.integers(2, 13))
+        if k % 2:
+            out.append(rng.uniform(0.6 * model.lower, 0.6 * model.upper, (m, 4)))
+        else:
+            walk = np.cumsum(rng.normal(0.0, 0.15, (m, 4)), axis=0) + rng.uniform(-0.5, 0.5, 4)
+            out.append(np.clip(walk, 0.9 * model.lower, 0.9 * model.upper))
+    return out
+
+
+def jerk_limited_table(sequences: int = 30, seed: int = 0, echo=print) -> dict:
+    """The jerk-limited methods against TOPP-RA and Ruckig, per move: on ``sequences``
+    sparse via sequences, and on the dense via sets (the planner's and the drawing's).
+    Durations as ratios to TOPP-RA's (and toppra-jerk's to Ruckig's), compute as a ratio
+    to TOPP-RA's, medians (and the worst toppra-jerk / Ruckig)."""
+    limits = JointLimits.from_model()
+    dense = [via_set(n) for n in ("transfer_20", "grid_path_40", "drawing_200")]
+    out: dict = {}
+    echo(f"jerk-limited timing per move ({sequences} sparse sequences of 2-12 vias, seed {seed}; "
+         f"the dense via sets transfer_20, grid_path_40, drawing_200): duration / TOPP-RA's "
+         f"and compute / TOPP-RA's, medians")
+    echo(f"  {'vias':7s} {'method':12s} {'duration':>9s} {'compute':>9s}   toppra-jerk / ruckig "
+         f"(median, worst)   toppra-jerk took")
+    for label, cases in (("sparse", sparse_sequences(sequences, seed)), ("dense", dense)):
+        dur: dict[str, list[float]] = {m: [] for m in ("toppra", *JERK_METHODS)}
+        comp: dict[str, list[float]] = {m: [] for m in dur}
+        took: dict[str, int] = {}
+        for vias in cases:
+            for method in dur:
+                t0 = time.perf_counter()
+                traj = time_path(vias, method, limits)
+                comp[method].append(time.perf_counter() - t0)
+                dur[method].append(traj.duration)
+                if method == "toppra-jerk":
+                    took[traj.info["from"]] = took.get(traj.info["from"], 0) + 1
+        base_d, base_c = np.array(dur["toppra"]), np.array(comp["toppra"])
+        vs = np.array(dur["toppra-jerk"]) / np.array(dur["ruckig"])
+        out[label] = {m: {"duration": float(np.median(np.array(dur[m]) / base_d)),
+                          "compute": float(np.median(np.array(comp[m]) / base_c))}
+                      for m in JERK_METHODS}
+        out[label]["jerk_vs_ruckig"] = {"median": float(np.median(vs)), "worst": float(vs.max())}
+        for m in JERK_METHODS:
+            f = out[label][m]
+            extra = (f"   {np.median(vs):.4f}, {vs.max():.4f}{'':19s}"
+                     f"{', '.join(f'{k} {v}' for k, v in sorted(took.items()))}"
+                     if m == "toppra-jerk" else "")
+            echo(f"  {label:7s} {m:12s} {f['duration']:8.3f}x {f['compute']:8.1f}x{extra}")
+    echo("  (wall-clock compute, this run)")
+    return out
