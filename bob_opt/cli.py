@@ -411,6 +411,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
     import json
 
     from bob_opt.report import replay
+    from bob_opt.report.viewer import serve_viewer
     from bob_opt.tasks.task import load_task
 
     what = args.what
@@ -432,6 +433,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
         task = load_task(what)
         timed = task.plan().time(task.timing)
         frames = replay.frames_from_run(timed, [])
+        report = None
     else:
         raise InputError(str(what), "no such run directory or task file")
     print(f"bob: showing {what} at http://127.0.0.1:{args.port} (Ctrl-C to stop)", file=sys.stderr,
@@ -444,7 +446,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
         # background job of a non-interactive shell), where Python sets no handler.
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        replay.serve(timed.plan, frames, port=args.port)
+        serve_viewer(timed.plan, frames, port=args.port, report=report)
     except OSError as exc:
         raise InputError("--port", f"cannot serve on 127.0.0.1:{args.port} ({exc})") from exc
     except KeyboardInterrupt:

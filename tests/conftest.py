@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import tempfile
 
 import numpy as np
@@ -98,3 +99,17 @@ def shipped():
     """:class:`ShippedTasks`: the shipped tasks' plans, timed plans and verified plans,
     each computed once per session."""
     return ShippedTasks()
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    """Debian's Chromium; installed by .ci/install-chromium when the machine lacks it."""
+    import subprocess
+
+    from browser import chromium_path
+
+    if chromium_path() is None:
+        script = Path(__file__).resolve().parent.parent / ".ci" / "install-chromium"
+        done = subprocess.run(["bash", str(script)], capture_output=True, text=True)
+        assert done.returncode == 0, f"no chromium for the browser test: {done.stderr.strip()}"
+    return chromium_path()

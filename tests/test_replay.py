@@ -9,20 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from browser import Browser, chromium_path
+from browser import Browser
 
 ARM_MIN_PIXELS = 300
 VIEWPORT = (slice(160, 560), slice(0, 1000))  # below the viewer's notices, above its player
-
-
-@pytest.fixture(scope="session")
-def chromium():
-    """Debian's Chromium; installed by .ci/install-chromium when the machine lacks it."""
-    if chromium_path() is None:
-        script = Path(__file__).resolve().parent.parent / ".ci" / "install-chromium"
-        done = subprocess.run(["bash", str(script)], capture_output=True, text=True)
-        assert done.returncode == 0, f"no chromium for the browser test: {done.stderr.strip()}"
-    return chromium_path()
 
 
 def _pixels(png: bytes) -> np.ndarray:

@@ -13,8 +13,9 @@ objects, and, after a run:
 
 :func:`write_replay` records it as timed frames with viser's scene serializer into one
 self-contained HTML page (the viewer's code embedded; it loads from ``file://`` with no
-network): play, pause and scrub at real speed. :func:`serve` shows the same live on a
-local viser server.
+network): play, pause and scrub at real speed. :mod:`bob_opt.report.viewer` shows the same
+scene live on a local viser server, with a timeline, a phase list and tracking plots
+(``bob view``).
 """
 
 from __future__ import annotations
@@ -294,29 +295,3 @@ def write_replay(run, path) -> Path:
     path = Path(path)
     path.write_text(replay_html(timed.plan, frames, run.observed, run.physics))
     return path
-
-
-def serve(plan, frames: list[Frame], port: int = 8080, observed=None, physics=None,
-          loop: bool = True) -> None:
-    """Show the replay live on a viser server at http://127.0.0.1:``port``, at real
-    speed, over and over until Ctrl-C (KeyboardInterrupt); the server is stopped on the
-    way out."""
-    import time
-
-    server = _server(port)
-    try:
-        scene = _Scene(server.scene, plan, observed, physics)
-        scene.paths(frames)
-        while True:
-            start = time.perf_counter()
-            for frame in frames:
-                delay = frame.t - (time.perf_counter() - start)
-                if delay > 0:
-                    time.sleep(delay)
-                scene.show(frame)
-            scene.finish()
-            time.sleep(1.0)
-            if not loop:
-                return
-    finally:
-        server.stop()
