@@ -72,6 +72,11 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("--plan-only", action="store_true",
                       help="with a task file: plan it and show the plan (the default for a task)")
     view.add_argument("--port", type=int, default=8080, help="local port (default 8080)")
+    studio = sub.add_parser("studio", help="plan as you drag: a gizmo on the tip target in a "
+                            "task's scene, replanned on each release; keep moves and save them "
+                            "as a task file (until Ctrl-C)")
+    studio.add_argument("task", type=Path, help="a task file: its scene and start")
+    studio.add_argument("--port", type=int, default=8080, help="local port (default 8080)")
     run.add_argument("--controller", default="velocity-pid", choices=CONTROLLERS,
                      help="velocity-pid (velocity mode, the default) or computed-torque (current "
                      "mode: inverse dynamics with gravity and friction, PID on the error)")
@@ -109,6 +114,10 @@ def _parser() -> argparse.ArgumentParser:
     ik.add_argument("--tool", default="standard", help="the tool on the arm (default standard)")
     ik.add_argument("--n", type=int, default=1000, help="NLP targets")
     ik.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
+    bstudio = bench_sub.add_parser("studio", help="bob studio's replanning latency: plan, time "
+                                   "and check per target")
+    bstudio.add_argument("--moves", type=int, default=20, help="random targets (default 20)")
+    bstudio.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     coll = bench_sub.add_parser("collision", help="collision queries on the pick-and-place scene")
     coll.add_argument("--n", type=int, default=2000, help="configurations")
     bus = bench_sub.add_parser("bus", help="loop rate and tracking on the emulated arm")
@@ -407,6 +416,32 @@ def _cmd_teach(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_studio(args: argparse.Namespace) -> int:
+    from bob_opt.tasks.task import load_task
+
+    if not 1 <= args.port <= 65535:
+        raise InputError("--port", f"must be a port number, got {args.port}")
+    if not args.task.is_file():
+        raise InputError(str(args.task), "no such task file")
+    task = load_task(args.task)
+    from bob_opt.report.studio import serve_studio
+
+    print(f"bob: studio for {args.task} at http://127.0.0.1:{args.port} (Ctrl-C to stop)",
+          file=sys.stderr, flush=True)
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        serve_studio(task, port=args.port)
+    except OSError as exc:
+        raise InputError("--port", f"cannot serve on 127.0.0.1:{args.port} ({exc})") from exc
+    except KeyboardInterrupt:
+        print("bob: stopped the studio", file=sys.stderr)
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     import json
 
@@ -492,6 +527,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.n < 1:
             raise InputError("--n", "must be >= 1")
         ik_bench.run(n_nlp=args.n, tool=args.tool, seed=args.seed)
+    elif args.what == "studio":
+        from bob_opt.bench import studio_bench
+
+        if args.moves < 1:
+            raise InputError("--moves", "must be >= 1")
+        studio_bench.run(n=args.moves, seed=args.seed)
     elif args.what == "collision":
         from bob_opt.bench import collision_bench
 
@@ -607,7 +648,7 @@ def _main(argv: Sequence[str] | None) -> int:
     from bob_opt.control.stop import last_signal
 
     handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes,
-                "emulator": _cmd_emulator, "export": _cmd_export, "view": _cmd_view,
+                "emulator": _cmd_emulator, "export": _cmd_export, "view": _cmd_view, "studio": _cmd_studio,
                 "teach": _cmd_teach, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)

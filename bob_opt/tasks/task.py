@@ -21,7 +21,7 @@ from bob_opt.timing.methods import RUN_TIMINGS
 if TYPE_CHECKING:
     from bob_opt.scene.scene import Scene
 
-KINDS = ("square", "pick_and_place", "drawing", "buzz_wire")
+KINDS = ("square", "pick_and_place", "drawing", "buzz_wire", "moves")
 @dataclass(frozen=True)
 class Task:
     """A validated task: its scene and steps, and what the file says about running them.

@@ -1,0 +1,297 @@
+"""``bob studio``: plan as you drag. A task's scene in the browser (viser), a gizmo on the
+tool tip's target and a pitch slider; each release of the gizmo plans the move from where
+the last kept move ended, times it (TOPP-RA) and swept-checks the timed motion at 1 ms,
+then shows the tip's path, the arm at the goal, the clearance and what each stage took.
+"Keep" adds the move to the list, "Undo" takes the last one back, "Save" writes the list
+as a ``kind = "moves"`` task file that ``bob run`` accepts (in the task's scene). The
+reachable region at the chosen pitch (:func:`bob_opt.ik.reach.reachable`) is drawn as a
+translucent shell.
+
+The state and the work live in :class:`Studio` (``target``, ``replan``, ``keep``,
+``undo``, ``save``); the GUI's callbacks only call those, so the same behaviour is tested
+without a browser, and ``bob bench studio`` (:mod:`bob_opt.bench.studio_bench`) measures
+the replanning latency.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from bob_opt._geometry import quaternion_wxyz
+from bob_opt.collision.swept import SweptResult, check_trajectory
+from bob_opt.errors import BobError, UnreachableError
+from bob_opt.ik.reach import reachable
+from bob_opt.kinematics.forward import forward_kinematics
+from bob_opt.planning.planner import Planner
+from bob_opt.tasks.moves import task_text
+from bob_opt.timing import JointLimits, time_path
+
+if TYPE_CHECKING:
+    from bob_opt.timing.trajectory import Trajectory
+
+GHOST = 0.45
+SHELL = 0.12  # opacity of the reachable shell
+
+
+@dataclass(frozen=True)
+class Preview:
+    """One replanned move: its vias [rad], the timed trajectory, the swept check of it,
+    and the wall time [s] of each stage (plan, time, check, total)."""
+
+    target: tuple[float, float, float]
+    pitch: float
+    q: np.ndarray
+    trajectory: Trajectory
+    check: SweptResult
+    stage_s: dict[str, float]
+
+
+class Studio:
+    """Interactive planning in ``task``'s scene on ``server`` (a ``viser.ViserServer``).
+
+    Args:
+        server: The viser server (None: no GUI, for benches and tests).
+        task: A :class:`~bob_opt.tasks.task.Task` (its scene, its start).
+        pitch: The initial tool pitch [rad].
+    """
+
+    def __init__(self, server, task, pitch: float = math.radians(70.0)) -> None:
+        scene = task.scene
+        self.task, self.scene, self.model = task, scene, scene.model
+        self.world = scene.world()
+        self.planner = Planner(self.world)
+        self.limits = JointLimits.from_model(self.model)
+        self.start = np.asarray(self.model.rest_pose if task.start is None else task.start, float)
+        self.moves: list[Preview] = []
+        self.preview: Preview | None = None
+        self.error = ""
+        self.pitch = float(pitch)
+        self.goal = _point3(self.tip(self.start))
+        self.server = server
+        self._regions: dict = {}
+        self._lock = threading.RLock()
+        if server is not None:
+            self._gui(server)
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def q_end(self) -> np.ndarray:
+        """Where the next move starts: the last kept move's end, else the start."""
+        return self.moves[-1].q[-1] if self.moves else self.start
+
+    def tip(self, q) -> np.ndarray:
+        return forward_kinematics(q, self.scene.tool, self.model)[:3, 3]
+
+    def target(self, position, pitch: float | None = None) -> Preview | None:
+        """Set the tip target (x, y, z) [m] (and pitch [rad]) and replan. (The GUI's
+        callbacks run in a thread pool: one replan at a time.)"""
+        with self._lock:
+            self.goal = _point3(position)
+            if pitch is not None:
+                self.pitch = float(pitch)
+            return self.replan()
+
+    def replan(self) -> Preview | None:
+        """Plan, time and check the move from :attr:`q_end` to the target. Returns the
+        preview, or None with :attr:`error` saying why there is none."""
+        t0 = time.perf_counter()
+        try:
+            res = self.planner.plan(self.q_end, np.array(self.goal), self.pitch)
+            t1 = time.perf_counter()
+            traj = time_path(res.q, "toppra", self.limits)
+            t2 = time.perf_counter()
+            check = check_trajectory(self.world, traj)
+            t3 = time.perf_counter()
+        except BobError as exc:
+            self.preview, self.error = None, str(exc)
+            if isinstance(exc, UnreachableError):
+                near = self.region().nearest(self.goal)
+                self.error += (f"; the nearest it reaches at {math.degrees(self.pitch):.0f} deg: "
+                               f"({near[0]:.3f}, {near[1]:.3f}, {near[2]:.3f}) m")
+            self._show()
+            return None
+        stages = {"plan": t1 - t0, "time": t2 - t1, "check": t3 - t2, "total": t3 - t0}
+        self.preview = Preview(self.goal, self.pitch, res.q, traj, check, stages)
+        self.error = "" if check.ok else f"the timed motion meets something: {check.contact}"
+        self._show()
+        return self.preview
+
+    def keep(self) -> None:
+        """Add the previewed move to the list (it must be clear)."""
+        if self.preview is None or not self.preview.check.ok:
+            raise ValueError("no clear move to keep: move the target first")
+        self.moves.append(self.preview)
+        self.preview = None
+        self._show()
+
+    def undo(self) -> None:
+        """Take the last kept move back."""
+        if self.moves:
+            self.moves.pop()
+        self.preview = None
+        self._show()
+
+    def save(self, path) -> Path:
+        """Write the kept moves as a ``kind = "moves"`` task file at ``path``, in this
+        task's scene (its file referred to relative to ``path``)."""
+        if not self.moves:
+            raise ValueError("no moves kept to save")
+        path = Path(path)
+        source = Path(self.task.source).resolve()
+        scene = os.path.relpath(source, path.resolve().parent)
+        text = task_text([(m.target, m.pitch) for m in self.moves], scene=scene,
+                         start_deg=np.degrees(self.start) if self.task.start is not None else None)
+        path.write_text(text)
+        return path
+
+    # ------------------------------------------------------------------ GUI
+
+    def _gui(self, server) -> None:
+        s = server.scene
+        s.set_up_direction("+z")
+        for obs in self.scene.obstacles:
+            self._mesh(f"/scene/{obs.name}", obs.mesh, (190, 180, 160), obs.pose, None)
+        for name, obj in self.scene.objects.items():
+            self._mesh(f"/objects/{name}", obj.mesh, (200, 60, 50), obj.pose, None)
+        self._arm_handles = [self._mesh(f"/arm/{name}", mesh, (70, 75, 90), np.eye(4), GHOST)
+                             for name, mesh in zip(self.world.robot_names, self.world.robot_meshes())]
+        self._paths: list = []
+        self._preview_path = None
+        self.gizmo = s.add_transform_controls("/target", scale=0.06, disable_rotations=True,
+                                              position=self.goal)
+        self.gizmo.on_update(self.on_gizmo)
+        gui = server.gui
+        with gui.add_folder("Target"):
+            self.pitch_slider = gui.add_slider("pitch [deg]", min=-90.0, max=90.0, step=1.0,
+                                               initial_value=round(math.degrees(self.pitch)))
+            self.status = gui.add_markdown("drag the gizmo to plan a move")
+        self.pitch_slider.on_update(lambda _: self._pitch_changed())
+        with gui.add_folder("Moves"):
+            keep, undo = gui.add_button("Keep"), gui.add_button("Undo")
+            self.file = gui.add_text("file", initial_value="studio.toml")
+            save = gui.add_button("Save")
+            self.moves_text = gui.add_markdown("")
+        keep.on_click(lambda _: self._try(self.keep))
+        undo.on_click(lambda _: self.undo())
+        save.on_click(lambda _: self._try(lambda: self.save(self.file.value)))
+        self._shell()
+        self._show()
+
+    def on_gizmo(self, event) -> None:
+        """The gizmo's callback: a release (``event.phase == "end"``) replans to where it is."""
+        if getattr(event, "phase", "end") == "end":
+            self.target(self.gizmo.position)
+
+    def _try(self, action) -> None:
+        try:
+            result = action()
+        except (ValueError, OSError, BobError) as exc:
+            self.error = str(exc)
+        else:
+            self.error = f"saved {result}" if isinstance(result, Path) else ""
+        self._show()
+
+    def _pitch_changed(self) -> None:
+        with self._lock:
+            self.pitch = math.radians(float(self.pitch_slider.value))
+            self._shell()
+            self.replan()
+
+    def _mesh(self, name, mesh, colour, pose, opacity):
+        return self.server.scene.add_mesh_simple(
+            name, np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32),
+            color=colour, opacity=opacity, flat_shading=True, wxyz=quaternion_wxyz(pose),
+            position=np.asarray(pose)[:3, 3])
+
+    def _shell(self) -> None:
+        """The reachable region's outer surface at the pitch, revolved over joint 1's range."""
+        region = self.region()
+        rows = [(z, iv[-1][1]) for z, iv in zip(region.heights, region.intervals) if iv]
+        lo, hi = region.azimuth
+        th = np.linspace(lo, hi, 48)
+        z, r = np.array(rows).T
+        verts = np.stack([np.outer(r, np.cos(th)), np.outer(r, np.sin(th)),
+                          np.repeat(z[:, None], len(th), axis=1)], axis=-1).reshape(-1, 3)
+        n = len(th)
+        faces = [(i * n + j, i * n + j + 1, (i + 1) * n + j) for i in range(len(r) - 1)
+                 for j in range(n - 1)]
+        faces += [((i + 1) * n + j, i * n + j + 1, (i + 1) * n + j + 1) for i in range(len(r) - 1)
+                  for j in range(n - 1)]
+        self.server.scene.add_mesh_simple("/reach", verts.astype(np.float32),
+                                          np.array(faces, dtype=np.uint32), color=(60, 160, 90),
+                                          opacity=SHELL, side="double")
+
+    def _path(self, name: str, move: Preview, colour):
+        """The tip's path of ``move`` as a line (80 points, one batched FK)."""
+        t = np.linspace(0.0, move.trajectory.duration, 80)
+        tips = forward_kinematics(move.trajectory.position(t), self.scene.tool,
+                                  self.model)[:, :3, 3].astype(np.float32)
+        return self.server.scene.add_line_segments(name, np.stack([tips[:-1], tips[1:]], 1),
+                                                   colors=colour, thickness=0.0015)
+
+    def region(self, pitch: float | None = None):
+        """The reachable region at ``pitch`` [rad] (default: the current), kept per pitch."""
+        pitch = self.pitch if pitch is None else float(pitch)
+        if pitch not in self._regions:
+            self._regions[pitch] = reachable(self.scene, pitch)
+        return self._regions[pitch]
+
+    def _show(self) -> None:
+        if self.server is None:
+            return
+        p = self.preview
+        q = p.q[-1] if p is not None else self.q_end
+        for handle, T in zip(self._arm_handles, self.world.body_transforms(q)):
+            handle.wxyz, handle.position = quaternion_wxyz(T), T[:3, 3]
+        # the kept moves' paths (blue) stay drawn; the preview's (orange) is redrawn
+        while len(self._paths) > len(self.moves):
+            self._paths.pop().remove()
+        for k in range(len(self._paths), len(self.moves)):
+            self._paths.append(self._path(f"/paths/{k}", self.moves[k], (40, 110, 230)))
+        if self._preview_path is not None:
+            self._preview_path.remove()
+            self._preview_path = None
+        if p is not None:
+            self._preview_path = self._path("/paths/preview", p, (240, 140, 20))
+        lines = []
+        if p is not None:
+            st = p.stage_s
+            lines.append(f"**{p.trajectory.duration:.2f} s**, clearance "
+                         f"{p.check.min_clearance * 1e3:.1f} mm · plan {st['plan'] * 1e3:.0f} + time "
+                         f"{st['time'] * 1e3:.0f} + check {st['check'] * 1e3:.0f} = "
+                         f"**{st['total'] * 1e3:.0f} ms**")
+        if self.error:
+            lines.append(f"⚠ {self.error}")
+        self.status.content = "\n\n".join(lines) or "drag the gizmo to plan a move"
+        self.moves_text.content = "\n".join(
+            f"{k + 1}. to ({m.target[0]:.3f}, {m.target[1]:.3f}, {m.target[2]:.3f}) m at "
+            f"{math.degrees(m.pitch):.0f} deg" for k, m in enumerate(self.moves)) or "no moves kept"
+
+
+def _point3(p) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in np.asarray(p, dtype=float).reshape(3))
+    return x, y, z
+
+
+def serve_studio(task, port: int = 8080, ready=None, stop=None) -> None:
+    """Serve the studio at http://127.0.0.1:``port`` until Ctrl-C or ``stop`` is set."""
+    from bob_opt.report.replay import _server
+
+    server = _server(port)
+    try:
+        studio = Studio(server, task)
+        if ready is not None:
+            ready(studio)
+        while stop is None or not stop.is_set():
+            time.sleep(0.1)
+    finally:
+        server.stop()

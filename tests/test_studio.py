@@ -1,0 +1,97 @@
+"""bob studio: a release of the gizmo plans, times and checks the move and shows it; kept
+moves save as a task file that bob run accepts (and runs ok on the emulated arm)."""
+
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import bob_opt
+from bob_opt.report.replay import _server
+from bob_opt.report.studio import Studio
+from bob_opt.tasks.task import load_task
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def task():
+    return load_task(ROOT / "tasks" / "pick_and_place.toml")
+
+
+@pytest.fixture
+def studio(task):
+    server = _server()
+    yield Studio(server, task)
+    server.stop()
+
+
+def test_a_release_plans_times_checks_and_shows_the_move(studio):
+    goal = (0.20, 0.05, 0.12)
+    studio.gizmo.position = goal
+    studio.on_gizmo(SimpleNamespace(phase="update"))  # while dragging: nothing yet
+    assert studio.preview is None
+    studio.on_gizmo(SimpleNamespace(phase="end"))  # the release
+    p = studio.preview
+    assert p is not None and p.check.ok and studio.error == ""
+    np.testing.assert_allclose(studio.tip(p.q[-1]), goal, atol=1e-9)
+    assert p.trajectory.duration > 0 and p.stage_s["total"] >= p.stage_s["plan"] > 0
+    assert studio._preview_path is not None and "clearance" in studio.status.content
+    # the arm is drawn at the goal
+    T = studio.world.body_transforms(p.q[-1])
+    np.testing.assert_allclose(studio._arm_handles[-1].position, T[-1][:3, 3], atol=1e-6)
+
+
+def test_keep_undo_save_and_the_saved_file_plans_the_same_moves(studio, tmp_path):
+    with pytest.raises(ValueError, match="no clear move"):
+        studio.keep()
+    targets = [(0.20, 0.05, 0.12), (0.15, -0.10, 0.10), (0.22, 0.0, 0.08)]
+    for goal in targets:
+        assert studio.target(goal) is not None
+        studio.keep()
+    assert len(studio.moves) == 3 and len(studio._paths) == 3
+    studio.undo()
+    assert len(studio.moves) == 2 and len(studio._paths) == 2
+    np.testing.assert_array_equal(studio.q_end, studio.moves[-1].q[-1])
+    path = studio.save(tmp_path / "mine.toml")
+    saved = load_task(path)
+    assert saved.kind == "moves" and [s.position for s in saved.steps] == [tuple(t) for t in targets[:2]]
+    assert set(saved.scene.objects) == set(studio.scene.objects)  # the same scene
+    plan = saved.plan()
+    np.testing.assert_allclose(plan.phases[-1].vias[-1], studio.moves[-1].q[-1], atol=1e-6)
+
+
+def test_out_of_reach_says_where_it_can_reach_and_the_pitch_moves_the_shell(studio):
+    assert studio.target((0.40, 0.0, 0.05), pitch=math.radians(90)) is None
+    assert "out of reach" in studio.error and "the nearest it reaches at 90 deg" in studio.error
+    assert studio.region().contains(np.array(
+        [float(v) for v in studio.error.split("deg: (")[1].split(")")[0].split(",")]))
+    studio.pitch_slider.value = 30.0
+    studio._pitch_changed()
+    assert studio.pitch == pytest.approx(math.radians(30))
+    assert len(studio._regions) == 3  # 70 deg (the start), 90 deg, 30 deg: one shell each
+
+
+def test_bench_studio_prints_the_latency(capsys):
+    from bob_opt.cli import main
+
+    assert main(["bench", "studio", "--moves", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "3 releases" in out and "shown  median" in out and "p95" in out
+
+
+@pytest.mark.slow
+def test_a_saved_studio_task_runs_ok_on_the_emulated_arm(studio, tmp_path):
+    from bob_opt.cli import main
+
+    for goal in [(0.20, 0.05, 0.12), (0.15, -0.10, 0.10)]:
+        studio.target(goal)
+        studio.keep()
+    path = studio.save(tmp_path / "studio.toml")
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
+    import json
+
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["status"] == "ok" and report["kind"] == "moves"
