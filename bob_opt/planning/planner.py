@@ -143,7 +143,8 @@ class Planner:
         Raises:
             StartInCollision, GoalInCollision: naming the colliding pairs.
             UnreachableError: the goal has no IK solution.
-            PlanningError: no path, or the start or goal is outside the grid.
+            PlanningError: no path (the grid's reason and the fallback's), or with
+                ``fallback=False`` the grid's alone (a start or goal outside it, ...).
         """
         t_total = time.perf_counter()
         cfg, world = self.config, self.world
