@@ -95,3 +95,20 @@ def test_a_saved_studio_task_runs_ok_on_the_emulated_arm(studio, tmp_path):
 
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["status"] == "ok" and report["kind"] == "moves"
+
+
+@pytest.mark.slow
+def test_the_run_button_runs_the_kept_moves_on_the_emulated_arm(studio):
+    for goal in [(0.20, 0.05, 0.12), (0.15, -0.10, 0.10)]:
+        studio.target(goal)
+        studio.keep()
+    studio._run_in_background()  # what the button does
+    assert "on the emulated arm" in studio.status.content
+    studio._running.join(timeout=300)
+    assert not studio._running.is_alive()
+    assert "run: **ok**" in studio.run_text and "s of motion (simulated)" in studio.run_text
+    assert "run: **ok**" in studio.status.content
+    studio._run_in_background()  # a second run, once the first is over ...
+    studio.stop_run()  # ... stopped at once: it ends interrupted, the arm at rest
+    studio._running.join(timeout=300)
+    assert "run: **interrupted**" in studio.run_text, studio.run_text

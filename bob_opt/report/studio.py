@@ -3,12 +3,14 @@ tool tip's target and a pitch slider; each release of the gizmo plans the move f
 the last kept move ended, times it (TOPP-RA) and swept-checks the timed motion at 1 ms,
 then shows the tip's path, the arm at the goal, the clearance and what each stage took.
 "Keep" adds the move to the list, "Undo" takes the last one back, "Save" writes the list
-as a ``kind = "moves"`` task file that ``bob run`` accepts (in the task's scene). The
+as a ``kind = "moves"`` task file that ``bob run`` accepts (in the task's scene), and
+"Run on the emulated arm" runs the list through the whole pipeline (plan, time, verify,
+execute in simulated time) in the background and says how it ended. The
 reachable region at the chosen pitch (:func:`bob_opt.ik.reach.reachable`) is drawn as a
 translucent shell.
 
 The state and the work live in :class:`Studio` (``target``, ``replan``, ``keep``,
-``undo``, ``save``); the GUI's callbacks only call those, so the same behaviour is tested
+``undo``, ``save``, ``run_moves``); the GUI's callbacks only call those, so the same behaviour is tested
 without a browser, and ``bob bench studio`` (:mod:`bob_opt.bench.studio_bench`) measures
 the replanning latency.
 """
@@ -35,6 +37,7 @@ from bob_opt.tasks.moves import task_text
 from bob_opt.timing import JointLimits, time_path
 
 if TYPE_CHECKING:
+    from bob_opt.control.stop import StopRequest
     from bob_opt.timing.trajectory import Trajectory
 
 GHOST = 0.45
@@ -78,6 +81,9 @@ class Studio:
         self.server = server
         self._regions: dict = {}
         self._lock = threading.RLock()
+        self._stop: StopRequest | None = None
+        self._running: threading.Thread | None = None
+        self.run_text = ""
         if server is not None:
             self._gui(server)
 
@@ -153,6 +159,55 @@ class Studio:
         path.write_text(text)
         return path
 
+    def run_moves(self, stop=None, **options):
+        """Run the kept moves on the emulated arm (simulated time) through the whole
+        pipeline -- planned from the start, timed, verified -- as ``bob run`` runs the
+        saved file; returns the :class:`~bob_opt.control.run.Run`. ``options`` go to
+        :func:`~bob_opt.control.run.execute_plan`; ``stop`` (a
+        :class:`~bob_opt.control.stop.StopRequest`, a new one by default) is what
+        :meth:`stop_run` sets."""
+        from bob_opt.control.stop import StopRequest
+        from bob_opt.planning.plan import plan
+        from bob_opt.planning.steps import Move
+
+        if not self.moves:
+            raise ValueError("no moves kept to run")
+        steps = [Move(m.target, m.pitch, f"move {k + 1}") for k, m in enumerate(self.moves)]
+        verified = plan(self.scene, steps, self.start, source=self.task.source,
+                        kind="moves").time("toppra").verify()
+        # (run from a thread of the GUI: no signal handlers of its own, a stop request)
+        self._stop = stop if stop is not None else StopRequest()
+        return verified.execute(progress=False, stop=self._stop, **options)
+
+    def stop_run(self) -> None:
+        """Ask a run in progress to stop (the arm is commanded to rest)."""
+        if self._stop is not None:
+            self._stop.request()
+
+    def _run_in_background(self) -> None:
+        if self._running is not None and self._running.is_alive():
+            self.error = "a run is in progress"
+            self._show()
+            return
+
+        from bob_opt.control.stop import StopRequest
+
+        self._stop = stop = StopRequest()
+
+        def work() -> None:
+            try:
+                run = self.run_moves(stop)
+                self.run_text = (f"run: **{run.status}**, {run.motion_time:.1f} s of motion "
+                                 f"(simulated) in {run.wall_time:.1f} s")
+            except (ValueError, BobError) as exc:
+                self.run_text = f"run: not started ({exc})"
+            self._show()
+
+        self.run_text = "run: on the emulated arm..."
+        self._show()
+        self._running = threading.Thread(target=work, daemon=True)
+        self._running.start()
+
     # ------------------------------------------------------------------ GUI
 
     def _gui(self, server) -> None:
@@ -179,8 +234,10 @@ class Studio:
             keep, undo = gui.add_button("Keep"), gui.add_button("Undo")
             self.file = gui.add_text("file", initial_value="studio.toml")
             save = gui.add_button("Save")
+            run = gui.add_button("Run on the emulated arm")
             self.moves_text = gui.add_markdown("")
         keep.on_click(lambda _: self._try(self.keep))
+        run.on_click(lambda _: self._run_in_background())
         undo.on_click(lambda _: self.undo())
         save.on_click(lambda _: self._try(lambda: self.save(self.file.value)))
         self._shell()
@@ -272,6 +329,9 @@ class Studio:
         if self.error:
             lines.append(f"⚠ {self.error}")
         self.status.content = "\n\n".join(lines) or "drag the gizmo to plan a move"
+        if self.run_text:
+            lines.append(self.run_text)
+            self.status.content = "\n\n".join(lines)
         self.moves_text.content = "\n".join(
             f"{k + 1}. to ({m.target[0]:.3f}, {m.target[1]:.3f}, {m.target[2]:.3f}) m at "
             f"{math.degrees(m.pitch):.0f} deg" for k, m in enumerate(self.moves)) or "no moves kept"
@@ -294,4 +354,7 @@ def serve_studio(task, port: int = 8080, ready=None, stop=None) -> None:
         while stop is None or not stop.is_set():
             time.sleep(0.1)
     finally:
+        if "studio" in locals() and studio._running is not None:
+            studio.stop_run()  # the arm to rest before the server goes
+            studio._running.join(timeout=30)
         server.stop()
