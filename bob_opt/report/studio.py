@@ -347,6 +347,7 @@ def serve_studio(task, port: int = 8080, ready=None, stop=None) -> None:
     from bob_opt.report.replay import _server
 
     server = _server(port)
+    studio: Studio | None = None
     try:
         studio = Studio(server, task)
         if ready is not None:
@@ -354,7 +355,7 @@ def serve_studio(task, port: int = 8080, ready=None, stop=None) -> None:
         while stop is None or not stop.is_set():
             time.sleep(0.1)
     finally:
-        if "studio" in locals() and studio._running is not None:
+        if studio is not None and studio._running is not None:
             studio.stop_run()  # the arm to rest before the server goes
             studio._running.join(timeout=30)
         server.stop()
