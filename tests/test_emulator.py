@@ -94,7 +94,10 @@ def test_realtime_emulator_too_slow_for_its_physics_still_answers():
     but every read is still answered (from that older state), never left unanswered
     until the physics catches up -- which it never would."""
     with EmulatorProcess(EmulatorConfig(realtime=True)) as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003)).open()
+        # a USB adapter's default 16 ms in each reply's timeout: a busy machine's
+        # scheduling delays fit in it; a reply held back until the physics catches up
+        # (the fault this guards against) never comes at all
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.016)).open()
         bus.read_state()
         emu.command("burden", 0.0015)
         t0, t_sim0 = time.perf_counter(), emu.command("state")["t"]
