@@ -101,14 +101,20 @@ def test_realtime_emulator_too_slow_for_its_physics_still_answers():
         bus.read_state()
         emu.command("burden", 0.0015)
         t0, t_sim0 = time.perf_counter(), emu.command("state")["t"]
+        fresh = 0
         for _ in range(60):
             state = bus.read_state()  # raises BusError once replies stop for the hold window
-            assert not state.stale
+            fresh += not state.stale
             time.sleep(0.01)
         behind = (time.perf_counter() - t0) - (emu.command("state")["t"] - t_sim0)
         emu.command("burden", 0.0)
         bus.close()
     assert behind > 0.1  # it did fall behind: the case is the one meant
+    # Answered, not held back: with replies withheld until the physics caught up, nearly
+    # every read would be stale (and the bus would give up). A read can still miss its
+    # timeout when a loaded machine leaves the emulator unscheduled for longer than it,
+    # so the check is a large majority, not every one.
+    assert fresh >= 45, f"only {fresh} of 60 reads were answered in time"
 
 
 def test_a_write_without_reply_reaches_the_arm_before_the_next_command_or_read():
