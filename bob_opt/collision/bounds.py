@@ -139,72 +139,91 @@ def _node_node(T, i, a, b, node_c, node_r, na, nb):
     return math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[na] - node_r[nb]
 
 
+@njit(cache=True, inline="always")
+def _walk_box(T, i, b, o, root, node_c, node_r, node_kids, box_R, box_t, box_h, best,
+              refine, stop, stack, dist):
+    """Branch and bound of body ``b``'s cover tree against box ``o`` at transforms
+    ``T[i]``: the smallest of ``best`` and the pair's bound. The stack holds nodes with
+    their distance, nearer child on top; a node is opened only below both ``refine`` and
+    the best so far, and the walk returns as soon as the best is below ``stop``."""
+    top = 0
+    stack[0] = root[b]
+    dist[0] = _node_box(T, i, b, node_c, node_r, root[b], box_R, box_t, box_h, o)
+    while top >= 0:
+        node, d = stack[top], dist[top]
+        top -= 1
+        if d >= best:
+            continue
+        if d >= refine or node_kids[node, 0] < 0:
+            best = d
+            if best < stop:
+                return best
+            continue
+        c0, c1 = node_kids[node, 0], node_kids[node, 1]
+        d0 = _node_box(T, i, b, node_c, node_r, c0, box_R, box_t, box_h, o)
+        d1 = _node_box(T, i, b, node_c, node_r, c1, box_R, box_t, box_h, o)
+        if d0 > d1:
+            c0, c1, d0, d1 = c1, c0, d1, d0
+        if d1 < best:
+            top += 1
+            stack[top], dist[top] = c1, d1
+        if d0 < best:
+            top += 1
+            stack[top], dist[top] = c0, d0
+    return best
+
+
+@njit(cache=True, inline="always")
+def _walk_pair(T, i, a, b, root, node_c, node_r, node_kids, best, refine, stop, stack,
+               stack_b, dist):
+    """:func:`_walk_box` for two bodies' cover trees: the larger node is opened."""
+    top = 0
+    stack[0], stack_b[0] = root[a], root[b]
+    dist[0] = _node_node(T, i, a, b, node_c, node_r, root[a], root[b])
+    while top >= 0:
+        na, nb, d = stack[top], stack_b[top], dist[top]
+        top -= 1
+        if d >= best:
+            continue
+        leaf_a, leaf_b = node_kids[na, 0] < 0, node_kids[nb, 0] < 0
+        if d >= refine or (leaf_a and leaf_b):
+            best = d
+            if best < stop:
+                return best
+            continue
+        if leaf_b or (not leaf_a and node_r[na] >= node_r[nb]):
+            a0, a1, b0, b1 = node_kids[na, 0], node_kids[na, 1], nb, nb
+        else:
+            a0, a1, b0, b1 = na, na, node_kids[nb, 0], node_kids[nb, 1]
+        d0 = _node_node(T, i, a, b, node_c, node_r, a0, b0)
+        d1 = _node_node(T, i, a, b, node_c, node_r, a1, b1)
+        if d0 > d1:
+            a0, a1, b0, b1, d0, d1 = a1, a0, b1, b0, d1, d0
+        if d1 < best:
+            top += 1
+            stack[top], stack_b[top], dist[top] = a1, b1, d1
+        if d0 < best:
+            top += 1
+            stack[top], stack_b[top], dist[top] = a0, b0, d0
+    return best
+
+
 @njit(cache=True)
 def _pair_bounds(T, root, node_c, node_r, node_kids, box_R, box_t, box_h, rs, rr,
                  refine, out_rs, out_rr):
-    """Branch and bound per pair: the stack holds nodes with their distance, nearer
-    child on top; a node is opened only below both ``refine`` and the best so far."""
-    n = T.shape[0]
+    """Each pair's bound at each of the transforms ``T``, refined up to ``refine``."""
     stack = np.empty(4096, dtype=np.int64)
     stack_b = np.empty(4096, dtype=np.int64)
     dist = np.empty(4096)
-    for i in range(n):
+    for i in range(T.shape[0]):
         for k in range(rs.shape[0]):
-            b, o = rs[k, 0], rs[k, 1]
-            best = np.inf
-            top = 0
-            stack[0] = root[b]
-            dist[0] = _node_box(T, i, b, node_c, node_r, root[b], box_R, box_t, box_h, o)
-            while top >= 0:
-                node, d = stack[top], dist[top]
-                top -= 1
-                if d >= best:
-                    continue
-                if d >= refine or node_kids[node, 0] < 0:
-                    best = d
-                    continue
-                c0, c1 = node_kids[node, 0], node_kids[node, 1]
-                d0 = _node_box(T, i, b, node_c, node_r, c0, box_R, box_t, box_h, o)
-                d1 = _node_box(T, i, b, node_c, node_r, c1, box_R, box_t, box_h, o)
-                if d0 > d1:
-                    c0, c1, d0, d1 = c1, c0, d1, d0
-                if d1 < best:
-                    top += 1
-                    stack[top], dist[top] = c1, d1
-                if d0 < best:
-                    top += 1
-                    stack[top], dist[top] = c0, d0
-            out_rs[i, k] = best
+            out_rs[i, k] = _walk_box(T, i, rs[k, 0], rs[k, 1], root, node_c, node_r,
+                                     node_kids, box_R, box_t, box_h, np.inf, refine,
+                                     -np.inf, stack, dist)
         for k in range(rr.shape[0]):
-            a, b = rr[k, 0], rr[k, 1]
-            best = np.inf
-            top = 0
-            stack[0], stack_b[0] = root[a], root[b]
-            dist[0] = _node_node(T, i, a, b, node_c, node_r, root[a], root[b])
-            while top >= 0:
-                na, nb_, d = stack[top], stack_b[top], dist[top]
-                top -= 1
-                if d >= best:
-                    continue
-                leaf_a, leaf_b = node_kids[na, 0] < 0, node_kids[nb_, 0] < 0
-                if d >= refine or (leaf_a and leaf_b):
-                    best = d
-                    continue
-                if leaf_b or (not leaf_a and node_r[na] >= node_r[nb_]):
-                    a0, a1, b0, b1 = node_kids[na, 0], node_kids[na, 1], nb_, nb_
-                else:
-                    a0, a1, b0, b1 = na, na, node_kids[nb_, 0], node_kids[nb_, 1]
-                d0 = _node_node(T, i, a, b, node_c, node_r, a0, b0)
-                d1 = _node_node(T, i, a, b, node_c, node_r, a1, b1)
-                if d0 > d1:
-                    a0, a1, b0, b1, d0, d1 = a1, a0, b1, b0, d1, d0
-                if d1 < best:
-                    top += 1
-                    stack[top], stack_b[top], dist[top] = a1, b1, d1
-                if d0 < best:
-                    top += 1
-                    stack[top], stack_b[top], dist[top] = a0, b0, d0
-            out_rr[i, k] = best
+            out_rr[i, k] = _walk_pair(T, i, rr[k, 0], rr[k, 1], root, node_c, node_r,
+                                      node_kids, np.inf, refine, -np.inf, stack, stack_b,
+                                      dist)
 
 
 class SphereBounds:

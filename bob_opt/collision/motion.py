@@ -33,7 +33,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bob_opt.collision.bounds import _box, _moved
+from bob_opt.collision.bounds import _walk_box, _walk_pair
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import InputError
 from bob_opt.kinematics.forward import place_bodies
@@ -52,75 +52,20 @@ _EXACT_CUTOFF = 0.02
 def _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, cap, stop,
             stack, stack_b, dist):
     """The smallest cover bound over the pairs ``rs`` (body, box) and ``rr`` (body,
-    body) at body transforms ``T[0]``, capped at ``cap``: nodes at or above the smallest
-    value so far are not opened. Returns as soon as the value is below ``stop``."""
+    body) at body transforms ``T[0]``, capped at ``cap``: one best value is shared by
+    all pairs, so nodes at or above the smallest value so far are not opened. Returns as
+    soon as the value is below ``stop``."""
     best = cap
     for k in range(rs.shape[0]):
-        b, o = rs[k, 0], rs[k, 1]
-        top = 0
-        x, y, z = _moved(T, 0, b, node_c, root[b])
-        stack[0] = root[b]
-        dist[0] = _box(x, y, z, box_R, box_t, box_h, o) - node_r[root[b]]
-        while top >= 0:
-            node, d = stack[top], dist[top]
-            top -= 1
-            if d >= best:
-                continue
-            if kids[node, 0] < 0:
-                best = d
-                if best < stop:
-                    return best
-                continue
-            c0, c1 = kids[node, 0], kids[node, 1]
-            x, y, z = _moved(T, 0, b, node_c, c0)
-            d0 = _box(x, y, z, box_R, box_t, box_h, o) - node_r[c0]
-            x, y, z = _moved(T, 0, b, node_c, c1)
-            d1 = _box(x, y, z, box_R, box_t, box_h, o) - node_r[c1]
-            if d0 > d1:
-                c0, c1, d0, d1 = c1, c0, d1, d0
-            if d1 < best:
-                top += 1
-                stack[top], dist[top] = c1, d1
-            if d0 < best:
-                top += 1
-                stack[top], dist[top] = c0, d0
+        best = _walk_box(T, 0, rs[k, 0], rs[k, 1], root, node_c, node_r, kids, box_R,
+                         box_t, box_h, best, np.inf, stop, stack, dist)
+        if best < stop:
+            return best
     for k in range(rr.shape[0]):
-        a, b = rr[k, 0], rr[k, 1]
-        top = 0
-        stack[0], stack_b[0] = root[a], root[b]
-        xa, ya, za = _moved(T, 0, a, node_c, root[a])
-        xb, yb, zb = _moved(T, 0, b, node_c, root[b])
-        dist[0] = (math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2)
-                   - node_r[root[a]] - node_r[root[b]])
-        while top >= 0:
-            na, nb, d = stack[top], stack_b[top], dist[top]
-            top -= 1
-            if d >= best:
-                continue
-            leaf_a, leaf_b = kids[na, 0] < 0, kids[nb, 0] < 0
-            if leaf_a and leaf_b:
-                best = d
-                if best < stop:
-                    return best
-                continue
-            if leaf_b or (not leaf_a and node_r[na] >= node_r[nb]):
-                a0, a1, b0, b1 = kids[na, 0], kids[na, 1], nb, nb
-            else:
-                a0, a1, b0, b1 = na, na, kids[nb, 0], kids[nb, 1]
-            xa, ya, za = _moved(T, 0, a, node_c, a0)
-            xb, yb, zb = _moved(T, 0, b, node_c, b0)
-            d0 = math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[a0] - node_r[b0]
-            xa, ya, za = _moved(T, 0, a, node_c, a1)
-            xb, yb, zb = _moved(T, 0, b, node_c, b1)
-            d1 = math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[a1] - node_r[b1]
-            if d0 > d1:
-                a0, a1, b0, b1, d0, d1 = a1, a0, b1, b0, d1, d0
-            if d1 < best:
-                top += 1
-                stack[top], stack_b[top], dist[top] = a1, b1, d1
-            if d0 < best:
-                top += 1
-                stack[top], stack_b[top], dist[top] = a0, b0, d0
+        best = _walk_pair(T, 0, rr[k, 0], rr[k, 1], root, node_c, node_r, kids, best,
+                          np.inf, stop, stack, stack_b, dist)
+        if best < stop:
+            return best
     return best
 
 
