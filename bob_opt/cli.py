@@ -127,6 +127,12 @@ def _parser() -> argparse.ArgumentParser:
     dyn.add_argument("--no-tasks", action="store_true", help="skip tracking the shipped tasks' phases")
     dyn.add_argument("--random", type=int, default=100, help="random pick-and-place layouts timed")
     dyn.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
+    dyn.add_argument("--out", type=Path, default=Path("out/bench_dynamics"),
+                     help="output folder (default out/bench_dynamics); its cases.jsonl keeps "
+                     "every finished case, and a rerun computes only the missing ones")
+    from bob_opt.bench.sweep import add_options
+
+    add_options(dyn)
     sim = bench_sub.add_parser("sim", help="the emulated arm's MuJoCo step and each shipped "
                                "task's real-time factor")
     sim.add_argument("--steps", type=int, default=5000, help="MuJoCo steps per step-time figure")
@@ -156,8 +162,6 @@ def _parser() -> argparse.ArgumentParser:
                                "perturbed emulated arms (bob run --plant), simulated time")
     rob.add_argument("--plants", type=int, default=5, help="perturbed plants (default 5)")
     rob.add_argument("--seed", type=int, default=0, help="the first plant's seed (default 0)")
-    from bob_opt.bench.sweep import add_options
-
     add_options(rob)
     rob.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
                      help="shipped tasks to run (default: all four)")
@@ -550,7 +554,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         if args.random < 0:
             raise InputError("--random", f"must be >= 0, got {args.random}")
-        dynamics_bench.run(tasks=not args.no_tasks, n_random=args.random, seed=args.seed)
+        if args.jobs < 1:
+            raise InputError("--jobs", f"must be >= 1, got {args.jobs}")
+        dynamics_bench.run(tasks=not args.no_tasks, n_random=args.random, seed=args.seed,
+                           out=args.out, jobs=args.jobs, ray=args.ray)
     elif args.what == "sim":
         from bob_opt.bench import sim_bench
 

@@ -177,3 +177,63 @@ def test_bench_startup_measures_every_figure(tmp_path, capsys):
     assert figures["full run, warm"]["motion_s"] == pytest.approx(
         figures["full run, cold"]["motion_s"])  # simulated time: the same motion
     assert "cold / warm" in capsys.readouterr().out
+
+
+def _canned(case):
+    """Stand-in records for the dynamics bench's merge: figures from the case's key."""
+    kind, *rest = case.part
+    if kind == "timing" and rest[0] == "random":
+        if rest[1] == 1:
+            return {"key": case.key, "status": "unplannable", "scene": "random_001", "why": "x"}
+        return {"key": case.key, "status": "ok", "scene": f"random_{rest[1]:03d}",
+                "row": {m: {"duration_s": 1.0 + i + rest[1], "peak_stall": 0.1 * i}
+                        for i, m in enumerate(("toppra", "toppra-torque", "toppra-jerk", "topp3", "ruckig"))}}
+    if kind == "timing":
+        return {"key": case.key, "status": "ok", "scene": rest[0],
+                "row": {m: {"duration_s": 2.0, "peak_stall": 0.5}
+                        for m in ("toppra", "toppra-torque", "toppra-jerk", "topp3", "ruckig")}}
+    if kind == "hard" and rest[1] == "computed-torque":
+        raise RuntimeError("the emulator did not start")
+    return {"key": case.key, "status": "ok", "figures": {"rms_deg": 0.5, "max_deg": 1.0, "rate_hz": 400.0}}
+
+
+def test_bench_dynamics_merges_its_stored_cases_and_names_the_failed(tmp_path, monkeypatch):
+    from bob_opt.bench import dynamics_bench
+
+    monkeypatch.setattr(dynamics_bench, "run_case", _canned)
+    lines = []
+    figures = dynamics_bench.run(tasks=False, n_random=2, out=tmp_path, echo=lines.append,
+                                 shipped=("buzz_wire",))
+    text = "\n".join(lines)
+    # random layout 1 did not plan: the first two that did are 0 and 2
+    assert sorted(figures["random"]) == ["random_000", "random_002"]
+    assert "2 random layouts (seed 0; 1 drawn layouts did not plan)" in text
+    assert sorted(figures["failed"]) == ["hard/reach/computed-torque", "hard/slow/computed-torque"]
+    assert figures["hard"]["full reach"]["velocity-pid"]["rms_deg"] == 0.5
+    assert "failed (RuntimeError: the emulator did not start)" in text
+    assert len((tmp_path / "results.jsonl").read_text().splitlines()) == len(dynamics_bench.cases(
+        False, 2, 0, ("buzz_wire",)))
+    # a rerun computes only the failed cases again
+    calls = []
+    monkeypatch.setattr(dynamics_bench, "run_case", lambda c: calls.append(c.key) or _canned(c))
+    dynamics_bench.run(tasks=False, n_random=2, out=tmp_path, echo=lines.append, shipped=("buzz_wire",))
+    assert sorted(calls) == sorted(figures["failed"])
+
+
+@pytest.mark.slow
+def test_bench_dynamics_on_two_processes_is_the_serial_bench(tmp_path):
+    from bob_opt.bench import dynamics_bench
+
+    def bench(out, jobs):
+        dynamics_bench.run(tasks=True, n_random=0, out=out, jobs=jobs, echo=lambda _: None,
+                           shipped=("buzz_wire",))
+        return (out / "results.jsonl").read_bytes()
+
+    serial = bench(tmp_path / "serial", 1)
+    assert serial == bench(tmp_path / "pool", 2)
+    records = [json.loads(line) for line in serial.splitlines()]
+    assert [r["status"] for r in records] == ["ok"] * 7
+    pid = {r["key"]: r["figures"] for r in records if r["key"].startswith("hard/")}
+    # computed torque tracks the hard cases closer than the velocity PID does
+    for case in ("slow", "reach"):
+        assert pid[f"hard/{case}/computed-torque"]["rms_deg"] < pid[f"hard/{case}/velocity-pid"]["rms_deg"]

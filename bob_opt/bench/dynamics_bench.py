@@ -13,6 +13,10 @@
 
 from __future__ import annotations
 
+import sys
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -99,67 +103,143 @@ def _ratios(totals: dict) -> str:
             + f" toppra ({totals['toppra']:.2f} s)")
 
 
-def run(tasks: bool = True, n_random: int = 100, seed: int = 0) -> dict:
+#: The hard cases' keys in the store, and their labels in the table.
+HARD = {"slow": "slow move (0.05 rad/s)", "reach": "full reach"}
+
+
+@dataclass(frozen=True)
+class DynamicsCase:
+    """One case of the bench, a unit of :func:`bob_opt.bench.sweep.run_cases`:
+
+    * ``("timing", task)`` or ``("timing", "random", index, seed)``: :func:`timing_row`
+      of a shipped task or of a random layout;
+    * ``("hard", "slow" | "reach", controller)``: :func:`track` of a hard case;
+    * ``("task", task, controller)``: the worst :func:`track` over a shipped task's
+      moving phases timed by toppra-torque.
+    """
+
+    part: tuple
+
+    @property
+    def key(self) -> str:
+        return "/".join(str(p) for p in self.part)
+
+
+@lru_cache(maxsize=4)
+def _shipped(name: str):
+    """A shipped task's plan (kept per process: the timing and tracking cases share it)."""
+    return load_task(TASKS_DIR / f"{name}.toml", default_model()).plan()
+
+
+def run_case(case: DynamicsCase) -> dict:
+    """One case's record (JSON-ready; the same on every run and every machine)."""
+    kind, *rest = case.part
     model = default_model()
+    if kind == "timing" and rest[0] == "random":
+        name, phases, why = plan_scene(("random", rest[1], rest[2]))
+        if phases is None:
+            return {"key": case.key, "status": "unplannable", "scene": name, "why": why}
+        return {"key": case.key, "status": "ok", "scene": name,
+                "row": timing_row(phases, model, "standard")}
+    if kind == "timing":
+        plan = _shipped(rest[0])
+        return {"key": case.key, "status": "ok", "scene": rest[0],
+                "row": timing_row(plan.phases, model, plan.tool)}
+    if kind == "hard":
+        return {"key": case.key, "status": "ok", "figures": track(hard_cases(model)[HARD[rest[0]]], rest[1])}
+    if kind == "task":
+        plan = _shipped(rest[0])
+        worst: dict[str, Any] = {"rms_deg": 0.0, "max_deg": 0.0}
+        for ph, tr in zip(plan.phases, plan.time("toppra-torque").trajectories):
+            if not moves(ph):
+                continue
+            f = track(tr, rest[1])  # the emulated arm alone: no cube in its fingers
+            if "failed" in f:
+                worst = {"failed": f"{ph.name}: {f['failed']}"}
+                break
+            worst = {k: max(worst[k], f[k]) for k in worst}
+        return {"key": case.key, "status": "ok", "figures": worst}
+    raise ValueError(f"unknown case {case.key!r}")
+
+
+def cases(tasks: bool = True, n_random: int = 100, seed: int = 0,
+          shipped: tuple[str, ...] = SHIPPED) -> list[DynamicsCase]:
+    """The bench's cases. Some random layouts cannot be planned, so candidates are drawn
+    until ``n_random`` of them plan, the first ones in index order (as ``bob bench
+    timing`` does)."""
+    todo = [DynamicsCase(("timing", name)) for name in shipped]
+    if n_random:
+        todo += [DynamicsCase(("timing", "random", i, seed)) for i in range(int(n_random * 1.3) + 4)]
+    todo += [DynamicsCase(("hard", h, c)) for h in HARD for c in CONTROLLERS]
+    if tasks:
+        todo += [DynamicsCase(("task", name, c)) for name in shipped for c in CONTROLLERS]
+    return todo
+
+
+def _stderr(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def run(tasks: bool = True, n_random: int = 100, seed: int = 0,
+        out: str | Path = "out/bench_dynamics", jobs: int = 1, ray: str | None = None,
+        echo=print, shipped: tuple[str, ...] = SHIPPED) -> dict:
+    """The bench: every case of :func:`cases` stored in ``out/cases.jsonl`` as it
+    finishes (serially, on ``jobs`` processes or on Ray; a rerun computes only the
+    missing ones), the sorted records in ``out/results.jsonl``, and the tables."""
+    from bob_opt.bench.sweep import run_cases, write_results
+
+    out = Path(out)
+    records = run_cases(cases(tasks, n_random, seed, shipped), run_case, out / "cases.jsonl", jobs, ray,
+                        _stderr)
+    write_results(records, out / "results.jsonl")
+    by_key = {r["key"]: r for r in records}
+    failed = [r for r in records if r.get("status") == "error"]
     figures: dict = {"timing": {}, "random": {}, "hard": {}, "tasks": {}}
-    print("motion time of the moving phases [s] and peak torque / stall:")
+    echo("motion time of the moving phases [s] and peak torque / stall:")
     totals = {m: 0.0 for m in TIMINGS}
-    plans = {}
-    for name in SHIPPED:
-        plan = load_task(TASKS_DIR / f"{name}.toml", model).plan()
-        plans[name] = plan
-        row = timing_row(plan.phases, model, plan.tool)
+    for name in shipped:
+        rec = by_key[f"timing/{name}"]
+        if "row" not in rec:
+            echo(f"  {name:15s} failed: {rec.get('error')}")
+            continue
+        row = figures["timing"][name] = rec["row"]
         for method in TIMINGS:
             totals[method] += row[method]["duration_s"]
-        figures["timing"][name] = row
-        print(f"  {name:15s} " + "  ".join(f"{m} {r['duration_s']:6.2f} s ({r['peak_stall']:.0%})"
-                                          for m, r in row.items()))
-    print(f"  all shipped: {_ratios(totals)} (target: toppra-torque <= 0.6x; a jerk-limited "
-          f"method within 1.2x of the time-optimal)")
+        echo(f"  {name:15s} " + "  ".join(f"{m} {row[m]['duration_s']:6.2f} s "
+                                         f"({row[m]['peak_stall']:.0%})" for m in TIMINGS))
+    if totals["toppra"] > 0:
+        echo(f"  all shipped: {_ratios(totals)} (target: toppra-torque <= 0.6x; a jerk-limited "
+             f"method within 1.2x of the time-optimal)")
     figures["totals"] = totals
-    if n_random:
-        rtot = {m: 0.0 for m in TIMINGS}
-        per_scene: list[dict[str, float]] = []
-        stalls: list[float] = []
-        skipped, index = 0, 0
-        while len(per_scene) < n_random and index < int(n_random * 1.3) + 4:
-            name, phases, _ = plan_scene(("random", index, seed))
-            index += 1
-            if phases is None:
-                skipped += 1
-                continue
-            row = timing_row(phases, model, "standard")
-            figures["random"][name] = row
-            per_scene.append({m: row[m]["duration_s"] / row["toppra"]["duration_s"] for m in TIMINGS})
-            stalls.append(row["toppra-torque"]["peak_stall"])
-            for m in TIMINGS:
-                rtot[m] += row[m]["duration_s"]
-        med = {m: float(np.median([r[m] for r in per_scene])) for m in TIMINGS}
+    randoms = [r for r in records if r["key"].startswith("timing/random/")]
+    planned = [r for r in randoms if "row" in r][:n_random]
+    if n_random and planned:
+        rtot = {m: sum(r["row"][m]["duration_s"] for r in planned) for m in TIMINGS}
+        med = {m: float(np.median([r["row"][m]["duration_s"] / r["row"]["toppra"]["duration_s"]
+                                   for r in planned])) for m in TIMINGS}
+        stalls = [r["row"]["toppra-torque"]["peak_stall"] for r in planned]
+        figures["random"] = {r["scene"]: r["row"] for r in planned}
         figures["random_totals"] = rtot
-        print(f"  {len(per_scene)} random layouts (seed {seed}; {skipped} drawn layouts did not "
-              f"plan): total {_ratios(rtot)}; median per layout: "
-              + ", ".join(f"{m} {med[m]:.2f}x" for m in TIMINGS[1:])
-              + f"; toppra-torque peak torque {min(stalls):.0%}-{max(stalls):.0%} of stall")
-    print("tracking on the emulated arm (simulated time), velocity PID vs computed torque:")
-    for case, traj in hard_cases(model).items():
-        figures["hard"][case] = {c: track(traj, c) for c in CONTROLLERS}
-        print(f"  {case:24s} " + "; ".join(f"{c}: {_fmt(f)}" for c, f in figures["hard"][case].items()))
+        skipped = sum(r.get("status") == "unplannable" for r in randoms[: randoms.index(planned[-1]) + 1])
+        echo(f"  {len(planned)} random layouts (seed {seed}; {skipped} drawn layouts did not "
+             f"plan): total {_ratios(rtot)}; median per layout: "
+             + ", ".join(f"{m} {med[m]:.2f}x" for m in TIMINGS[1:])
+             + f"; toppra-torque peak torque {min(stalls):.0%}-{max(stalls):.0%} of stall")
+    if n_random and len(planned) < n_random:
+        echo(f"  only {len(planned)} of the requested {n_random} random layouts could be planned")
+    echo("tracking on the emulated arm (simulated time), velocity PID vs computed torque:")
+    groups = [("hard", h, HARD[h]) for h in HARD]
     if tasks:
-        for name, plan in plans.items():
-            timed = plan.time("toppra-torque")
-            out = {}
-            for c in CONTROLLERS:
-                worst: dict[str, Any] = {"rms_deg": 0.0, "max_deg": 0.0}
-                for ph, tr in zip(plan.phases, timed.trajectories):
-                    if not moves(ph):
-                        continue
-                    f = track(tr, c)  # the emulated arm alone: no cube in its fingers
-                    if "failed" in f:
-                        worst = {"failed": f"{ph.name}: {f['failed']}"}
-                        break
-                    worst = {k: max(worst[k], f[k]) for k in worst}
-                out[c] = worst
-            figures["tasks"][name] = out
-            print(f"  {name + ' (toppra-torque)':24s} " + "; ".join(f"{c}: {_fmt(f)}" for c, f in out.items()))
+        groups += [("task", name, f"{name} (toppra-torque)") for name in shipped]
+    for kind, name, label in groups:
+        got = {c: by_key[f"{kind}/{name}/{c}"].get("figures")
+               or {"failed": by_key[f"{kind}/{name}/{c}"].get("error", "no record")}
+               for c in CONTROLLERS}
+        figures["hard" if kind == "hard" else "tasks"][label if kind == "hard" else name] = got
+        echo(f"  {label:24s} " + "; ".join(f"{c}: {_fmt(f)}" for c, f in got.items()))
+    if failed:
+        echo(f"  {len(failed)} case(s) raised an error (in {out / 'cases.jsonl'}; a rerun tries "
+             f"them again): " + ", ".join(r["key"] for r in failed))
+    echo(f"wrote {out / 'results.jsonl'}")
+    figures["failed"] = [r["key"] for r in failed]
     return figures
-
