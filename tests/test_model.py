@@ -83,3 +83,38 @@ def test_a_misspelt_or_mistyped_model_key_is_an_error_naming_file_and_key(tmp_pa
         load_arm_model(path)
     message = str(exc.value)
     assert says in message and str(path) in message and "\n" not in message
+
+
+def test_a_written_model_file_loads_as_the_same_model(tmp_path):
+    from dataclasses import replace
+
+    from bob_opt.model.writing import model_toml
+
+    model = load_arm_model()
+    path = tmp_path / "again.toml"
+    path.write_text(model_toml(model, "written by a test"))
+    assert replace(load_arm_model(path), source=model.source) == model
+    assert path.read_text().startswith("# written by a test\n")
+
+
+def test_per_joint_friction_and_armature_reach_the_physics(tmp_path):
+    from dataclasses import replace
+
+    from bob_opt.model.writing import model_toml
+    from bob_opt.physics.dynamics import ArmDynamics
+
+    model = load_arm_model()
+    j2 = replace(model.joints[1], armature=0.03, viscous_friction=0.1, coulomb_friction=0.2)
+    path = tmp_path / "identified.toml"
+    path.write_text(model_toml(replace(model, joints=(model.joints[0], j2) + model.joints[2:])))
+    edited = load_arm_model(path)
+    assert edited.joint_armature.tolist() == [0.012, 0.03, 0.012, 0.012]
+    assert edited.joint_viscous[1] == 0.1 and edited.joint_coulomb[1] == 0.2
+    q, qd, qdd = np.zeros(4), np.array([0.0, 1.0, 0.0, 0.0]), np.array([0.0, 2.0, 0.0, 0.0])
+    extra = ArmDynamics(edited).torque(q, qd, qdd) - ArmDynamics(model).torque(q, qd, qdd)
+    # joint 2 alone: (0.03 - 0.012) * 2 + (0.1 - 0.02) * 1 + (0.2 - 0.05)
+    assert np.allclose(extra, [0.0, 0.036 + 0.08 + 0.15, 0.0, 0.0], atol=1e-12)
+    with pytest.raises(ModelError, match="armature"):
+        bad = path.read_text().replace("armature = 0.03", "armature = -1.0")
+        path.write_text(bad)
+        load_arm_model(path)

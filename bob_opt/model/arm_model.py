@@ -56,6 +56,11 @@ class Joint:
     acceleration_limit: float
     jerk_limit: float
     trajectory_velocity: float = 0.0  # [rad/s] timing limit; velocity_limit when 0
+    #: The joint's own rotor inertia [kg m^2], viscous [N m s/rad] and Coulomb [N m]
+    #: friction on the output shaft (an identified model's); None: the servo table's.
+    armature: float | None = None
+    viscous_friction: float | None = None
+    coulomb_friction: float | None = None
 
     @property
     def timing_velocity(self) -> float:
@@ -227,6 +232,24 @@ class ArmModel:
     @property
     def jerk_limit(self) -> np.ndarray:
         return np.array([j.jerk_limit for j in self.joints])
+
+    @property
+    def joint_armature(self) -> np.ndarray:
+        """Per-joint rotor inertia [kg m^2] on the output shaft, shape (n_joints,)."""
+        return np.array([self.servo.rotor_inertia if j.armature is None else j.armature
+                         for j in self.joints])
+
+    @property
+    def joint_viscous(self) -> np.ndarray:
+        """Per-joint viscous friction [N m s/rad], shape (n_joints,)."""
+        return np.array([self.servo.viscous_friction if j.viscous_friction is None
+                         else j.viscous_friction for j in self.joints])
+
+    @property
+    def joint_coulomb(self) -> np.ndarray:
+        """Per-joint Coulomb friction [N m], shape (n_joints,)."""
+        return np.array([self.servo.coulomb_friction if j.coulomb_friction is None
+                         else j.coulomb_friction for j in self.joints])
 
     @property
     def tool_names(self) -> list[str]:

@@ -54,6 +54,8 @@ def _parse_model(root: Table) -> ArmModel:
             jerk_limit=jt.number("jerk_limit", positive=True),
             trajectory_velocity=(jt.number("trajectory_velocity", positive=True)
                                  if jt.has("trajectory_velocity") else 0.0),
+            **{key: jt.number(key, min=0.0) if jt.has(key) else None
+               for key in ("armature", "viscous_friction", "coulomb_friction")},
         )
         jt.done()
         if joint.trajectory_velocity > joint.velocity_limit:

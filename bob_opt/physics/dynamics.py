@@ -48,8 +48,8 @@ class ArmDynamics:
         servo = model.servo
         self.stall = servo.stall_torque
         self.no_load = servo.no_load_speed
-        self.viscous = servo.viscous_friction
-        self.coulomb = servo.coulomb_friction
+        self.viscous = model.joint_viscous
+        self.coulomb = model.joint_coulomb
 
     def rigid(self, q, qd, qdd) -> np.ndarray:
         """M(q) q̈ + C(q, q̇) q̇ + g(q), shape (..., 4), without friction."""

@@ -125,10 +125,9 @@ class Regressor:
         self._bodies = [self.mj.body(name).id for name in LINKS]
         self.names = tuple(f"{link}.{p}" for link in LINKS for p in INERTIAL) + tuple(
             f"joint{j}.{p}" for j in range(1, 5) for p in JOINT)
-        servo = model.servo
         links = [self._body_vector(b) for b in self._bodies]
-        joint = [(servo.rotor_inertia, servo.viscous_friction, servo.coulomb_friction)] * 4
-        self.nominal = np.concatenate([np.concatenate(links), np.ravel(joint)])
+        joint = np.column_stack([model.joint_armature, model.joint_viscous, model.joint_coulomb])
+        self.nominal = np.concatenate([np.concatenate(links), joint.ravel()])
         self.n_inertial = len(LINKS) * len(INERTIAL)
 
     def _body_vector(self, b: int) -> np.ndarray:

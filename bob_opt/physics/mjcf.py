@@ -122,7 +122,7 @@ def _generate(model: ArmModel, scene: dict | None, payload) -> str:
     scene = scene or {"tool": "standard", "obstacles": [{"name": "table", "pose": np.eye(4).tolist(),
                       "primitives": _prims(geometry.table())}], "objects": []}
     tool = model.tool(scene["tool"])
-    servo, g = model.servo, model.gripper
+    g = model.gripper
     F = frames(np.zeros(model.n_joints), tool, model)
     origins = {f"link{j}": F[f"link{j}"][:3, 3] for j in range(1, 5)}
     axes = {f"link{j}": F[f"link{j}"][:3, 2] for j in range(1, 5)}
@@ -172,8 +172,9 @@ def _generate(model: ArmModel, scene: dict | None, payload) -> str:
         lo, hi = model.lower[j - 1], model.upper[j - 1]
         lines.append(f'<body name="{link}" pos="{_v(o - parent_origin)}">')
         lines.append(f'<joint name="{joint}" type="hinge" axis="{_v(axes[link])}" range="{lo:.9g} {hi:.9g}" '
-                     f'armature="{servo.rotor_inertia:.9g}" damping="{servo.viscous_friction:.9g}" '
-                     f'frictionloss="{servo.coulomb_friction:.9g}" {GEAR_FRICTION}/>')
+                     f'armature="{model.joint_armature[j - 1]:.9g}" '
+                     f'damping="{model.joint_viscous[j - 1]:.9g}" '
+                     f'frictionloss="{model.joint_coulomb[j - 1]:.9g}" {GEAR_FRICTION}/>')
         if link in masses:
             lines.append(_inertial(masses[link]))
         lines += geoms(_prims(design[link]), o, "robot", link)

@@ -86,8 +86,8 @@ def build_urdf(model: ArmModel, tool: str = "standard", mesh_prefix: str = "mesh
                   f'    <axis xyz="{_v(home[link][:3, 2])}"/>',
                   f'    <limit lower="{_f(spec.lower)}" upper="{_f(spec.upper)}" '
                   f'effort="{_f(model.servo.stall_torque)}" velocity="{_f(spec.velocity_limit)}"/>',
-                  f'    <dynamics damping="{_f(model.servo.viscous_friction)}" '
-                  f'friction="{_f(model.servo.coulomb_friction)}"/>', '  </joint>',
+                  f'    <dynamics damping="{_f(model.joint_viscous[j - 1])}" '
+                  f'friction="{_f(model.joint_coulomb[j - 1])}"/>', '  </joint>',
                   f'  <link name="{link}">']
         if link in masses:
             lines += _inertial(masses[link])

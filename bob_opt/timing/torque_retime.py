@@ -69,7 +69,7 @@ def _constraint(dyn, x0: np.ndarray):
             c_aug = np.hstack([c + beta * root**2, -c + beta * root**2])
             m = a_aug.shape[1]
             F = np.eye(m)
-            g = np.full(m, limit)
+            g = np.tile(np.broadcast_to(limit, (a.shape[1],)), 2)  # per joint, both signs
             return canlinear_colloc_to_interpolate(a_aug, b_aug, c_aug, F, g, None, None,
                                                    gridpoints, identical=True)
 
