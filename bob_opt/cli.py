@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -49,6 +50,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--configure", action="store_true", help="real arm: write Velocity Limit, "
                      "Drive Mode and Homing Offset where they do not match the arm model "
                      "(default: refuse to start)")
+    run.add_argument("--model", type=Path, default=None, metavar="FILE",
+                     help="plan, time and control with this arm model file (e.g. bob identify's "
+                     "identified.toml; default: the package's). The emulated arm stays the "
+                     "package's model (with --plant, perturbed)")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     run.add_argument("--plots", action=argparse.BooleanOptionalAction, default=None,
                      help="write the PNG plots (default: yes, but not with --plan-only)")
@@ -82,6 +87,24 @@ def _parser() -> argparse.ArgumentParser:
                      "mode: inverse dynamics with gravity and friction, PID on the error)")
     run.add_argument("--margin", type=float, default=1.0, help="stop the arm when its measured "
                      "clearance falls under this [mm] (default 1; it is also the room to brake)")
+
+    ident = sub.add_parser("identify", help="identify the arm's dynamics: run an excitation "
+                           "(velocity PID), fit the links' inertials and the joints' armature "
+                           "and friction to the measured current, write an arm model file")
+    ident.add_argument("--port", default=None, help="serial device of the real arm (default: "
+                       "the emulated arm, simulated time)")
+    ident.add_argument("--plant", type=int, default=None, metavar="SEED",
+                       help="identify an emulated arm perturbed from SEED (as bob run --plant)")
+    ident.add_argument("--model", type=Path, default=None, metavar="FILE",
+                       help="the arm model to start from (default: the package's)")
+    ident.add_argument("--seed", type=int, default=0, help="seed of the excitation's design "
+                       "(default 0)")
+    ident.add_argument("--period", type=float, default=10.0,
+                       help="the excitation's period [s] (default 10)")
+    ident.add_argument("--periods", type=int, default=2, help="periods run (default 2)")
+    ident.add_argument("--out", type=Path, default=Path("out/identify"),
+                       help="output folder: identified.toml and identify.json (default "
+                       "out/identify)")
 
     plot = sub.add_parser("plot", help="draw the arm")
     plot_sub = plot.add_subparsers(dest="what", required=True)
@@ -242,9 +265,14 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
     if args.plant is not None and (args.port is not None or args.plant < 0):
         raise InputError("--plant", "a plant seed is an integer >= 0" if args.plant < 0 else
                          "a plant is the emulated arm's: not with --port")
+    model = None
+    if args.model is not None:
+        from bob_opt.model.arm_model import load_arm_model
+
+        model = load_arm_model(args.model)
     with contextlib.ExitStack() as stack:
         start_q, bus = None, None
-        task = load_task(args.task)
+        task = load_task(args.task, model)
         if args.port is not None and not args.plan_only:
             # The real arm: opened once for the run, planned from where it stands.
             from bob_opt.control.run import joint_mode
@@ -252,7 +280,7 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
 
             recorder.stage("start-up")
             bus = DynamixelBus(BusConfig(args.port, baud=args.baud, configure=args.configure,
-                                         joint_mode=joint_mode(args.controller)))
+                                         joint_mode=joint_mode(args.controller)), task.scene.model)
             stack.callback(bus.close)
             progress(f"opening {args.port} at {args.baud} bit/s")
             with held_signals():  # start-up runs to its end (torque on), then a signal acts
@@ -331,6 +359,36 @@ def _finish_failure(recorder, task: Path, status: str, error) -> None:
                          "faults": faults})
     except RecordError:
         pass  # the disk refused even that: the exit code and stderr carry it
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    """Design, run, fit and write (:mod:`bob_opt.sysid.experiment`)."""
+    from bob_opt.model.arm_model import load_arm_model
+    from bob_opt.sysid.experiment import identify, write
+
+    if args.plant is not None and (args.port is not None or args.plant < 0):
+        raise InputError("--plant", "a plant seed is an integer >= 0" if args.plant < 0 else
+                         "a plant is the emulated arm's: not with --port")
+    if not args.period > 0 or args.periods < 1:
+        raise InputError("--period" if not args.period > 0 else "--periods",
+                         "must be > 0 s" if not args.period > 0 else "must be >= 1")
+    model = load_arm_model(args.model)
+    args.out.mkdir(parents=True, exist_ok=True)  # before anything moves: --out writable
+    if not os.access(args.out, os.W_OK):
+        raise InputError("--out", f"{args.out} is not writable")
+
+    def progress(text: str) -> None:
+        print(f"bob: {text}", file=sys.stderr, flush=True)
+
+    result = identify(model, plant=args.plant, port=args.port, seed=args.seed, progress=progress,
+                      period=args.period, periods=args.periods)
+    model_path, figures_path = write(result, args.out, args.port or "emulated")
+    f = result.found
+    print(f"identified {len(f.base)} base parameters ({int(f.well_identified().sum())} within 2 % "
+          f"standard deviation) from {f.samples} samples; RMS residual "
+          f"{', '.join(f'{r * 1000:.1f}' for r in f.rms)} mN m; wrote {model_path} and "
+          f"{figures_path} (use it with bob run --model {model_path})")
+    return 0
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
@@ -656,7 +714,7 @@ def _main(argv: Sequence[str] | None) -> int:
 
     handlers = {"run": _cmd_run, "plot": _cmd_plot, "meshes": _cmd_meshes,
                 "emulator": _cmd_emulator, "export": _cmd_export, "view": _cmd_view, "studio": _cmd_studio,
-                "teach": _cmd_teach, "bench": _cmd_bench}
+                "teach": _cmd_teach, "bench": _cmd_bench, "identify": _cmd_identify}
     try:
         return handlers[args.command](args)
     except BobError as exc:

@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1] / "bob_opt"
 #: becomes a scene and steps, and Task.plan plans them); report reads the task's figures.
 LAYERS = ("errors", "_validate", "_cache", "_lazy", "_geometry", "_sampling", "_toml",
           "model", "kinematics", "ik", "collision", "physics", "scene", "planning", "timing",
-          "verify", "hardware", "emulator", "control", "tasks", "report", "bench", "cli",
+          "verify", "hardware", "emulator", "control", "sysid", "tasks", "report", "bench", "cli",
           "__init__")
 
 #: (importer, imported): files. To be removed by the one-way pipeline work (issue 26):

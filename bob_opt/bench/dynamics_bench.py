@@ -55,11 +55,14 @@ def hard_cases(model=None) -> dict:
     return {"slow move (0.05 rad/s)": slow, "full reach": reach}
 
 
-def track(traj, controller: str, dynamics=None, config: ExecutorConfig | None = None) -> dict:
-    """Run ``traj`` on a fresh emulated arm in simulated time; its tracking figures."""
+def track(traj, controller: str, dynamics=None, config: ExecutorConfig | None = None,
+          plant: dict | None = None) -> dict:
+    """Run ``traj`` on a fresh emulated arm (``plant``: a perturbed one, as
+    :meth:`Plant.to_dict`) in simulated time; its tracking figures. ``dynamics``: what
+    computed torque uses (default: the arm model's)."""
     mode = joint_mode(controller)
     q0 = tuple(traj.position(0.0))
-    with EmulatorProcess(EmulatorConfig(q0=q0)) as emu:
+    with EmulatorProcess(EmulatorConfig(q0=q0, plant=plant)) as emu:
         bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode), clock=emu.clock).open()
         try:
             ctl = ComputedTorque(dynamics or ArmDynamics(bus.model)) if mode == ct.MODE_CURRENT else None

@@ -85,7 +85,10 @@ class ExecutionRecord:
     """Every control cycle of one execution; arrays have one row per cycle.
 
     ``t`` [s] is the trajectory's time of each cycle; ``start`` the bus clock's time at
-    the trajectory's t = 0, so ``start + t`` is on the bus clock."""
+    the trajectory's t = 0, so ``start + t`` is on the bus clock. ``v`` [rad/s] is each
+    cycle's Present Velocity, ``current`` [A] its Present Current where the bus reads
+    it (:attr:`bob_opt.hardware.config.BusConfig.read_current`), else None; on a stale
+    cycle both are the last good read's."""
 
     t: np.ndarray
     q_des: np.ndarray
@@ -97,6 +100,8 @@ class ExecutionRecord:
     gripper: np.ndarray
     duration: float
     start: float = 0.0
+    v: np.ndarray | None = None
+    current: np.ndarray | None = None
 
     @property
     def overruns(self) -> int:
@@ -139,6 +144,7 @@ def _clip(x: np.ndarray, lo, hi) -> np.ndarray:
 class _Recorder:
     def __init__(self, sink: CycleSink | None = None) -> None:
         self.rows: list[tuple] = []
+        self.measured: list[tuple] = []
         self.sink = sink
 
     def started(self, t0: float) -> None:
@@ -160,10 +166,15 @@ class _Recorder:
             return ExecutionRecord(np.zeros(0), empty, empty, empty, empty, empty,
                                    np.zeros(0, bool), np.zeros(0), duration, start)
         cols = list(zip(*self.rows))
+        v = current = None
+        if len(self.measured) == len(self.rows):
+            v = np.array([m[0] for m in self.measured])
+            if all(m[1] is not None for m in self.measured):
+                current = np.array([m[1] for m in self.measured])
         return ExecutionRecord(np.array(cols[0]), np.array(cols[1]), np.array(cols[2]),
                                np.array(cols[3]), np.array(cols[4]), np.array(cols[5]),
                                np.array(cols[6], dtype=bool), np.array(cols[7]), duration,
-                               start)
+                               start, v, current)
 
 
 def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
@@ -273,6 +284,7 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
                 g_pos = float(gripper(t))
                 bus.write_gripper(g_pos)
             rec.add(t, q_des, state.q, v_ff, v_cmd, e, state.stale, g_pos)
+            rec.measured.append((state.v, state.current))
             e_prev, t_prev = e, t
             if t >= duration:
                 if np.abs(e).max() <= cfg.goal_tolerance:

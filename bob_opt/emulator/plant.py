@@ -174,3 +174,25 @@ def plant_for(value, model: ArmModel) -> Plant | None:
     if isinstance(value, dict):
         return Plant.from_dict(value)
     return draw(value, model)
+
+
+def as_model(plant: Plant, model: ArmModel) -> ArmModel:
+    """The plant written as an arm model: each link's mass and inertia scaled and its
+    centre shifted, each joint's armature, viscous and (moving) Coulomb friction scaled,
+    as the emulated arm applies them. What a perfect identification would find; what it
+    cannot say: stiction, the servos' torque constants, the encoders' noise and the
+    payload."""
+    from dataclasses import replace
+
+    masses = list(model.masses)
+    for k, (factor, shift) in enumerate(zip(plant.link_mass, plant.com_shift)):
+        m = masses[k]
+        com = (float(m.com[0] + shift[0]), float(m.com[1] + shift[1]), float(m.com[2] + shift[2]))
+        masses[k] = replace(m, mass=m.mass * factor, com=com,
+                            inertia=tuple(float(i * factor) for i in m.inertia))
+    joints = tuple(replace(j, armature=float(a * plant.armature[i]),
+                           viscous_friction=float(v * plant.viscous[i]),
+                           coulomb_friction=float(c * plant.coulomb[i]))
+                   for i, (j, a, v, c) in enumerate(zip(model.joints, model.joint_armature,
+                                                        model.joint_viscous, model.joint_coulomb)))
+    return replace(model, masses=tuple(masses), joints=joints)

@@ -52,6 +52,9 @@ STALL_CHECK = 0.5
 #: Present Velocity (4) + Present Position (4): what a cycle reads from each joint.
 PRESENT_BLOCK = (A["present_velocity"], 8)
 _PRESENT = struct.Struct("<ii")
+#: With :attr:`BusConfig.read_current`: Present Current (2) before them.
+CURRENT_BLOCK = (A["present_current"], 10)
+_CURRENT = struct.Struct("<hii")
 
 
 class DynamixelBus:
@@ -73,7 +76,8 @@ class DynamixelBus:
         self.latency = self._latency()
         self.port.latency_ms = self.latency * 1000.0
         self.packet = Packets()
-        self._read = SyncRead(self.port, self.packet, *PRESENT_BLOCK)
+        self._block = CURRENT_BLOCK if config.read_current else PRESENT_BLOCK
+        self._read = SyncRead(self.port, self.packet, *self._block)
         for i in self.joint_ids:
             self._read.addParam(i)
         self._read_watchdog = SyncRead(self.port, self.packet, A["bus_watchdog"], 1)
@@ -311,7 +315,7 @@ class DynamixelBus:
             attempt += 1
             result = self._io(read)
             self._alerts()
-            ok = [self._read.isAvailable(i, *PRESENT_BLOCK) for i in self.joint_ids]
+            ok = [self._read.isAvailable(i, *self._block) for i in self.joint_ids]
             self._replies.append((self.clock.now(), sum(ok), len(ok)))
             if all(ok):
                 break
@@ -323,11 +327,17 @@ class DynamixelBus:
         if self.config.watchdog and stall > STALL_CHECK * self.config.watchdog:
             self._check_watchdogs(stall)
         if all(ok):
-            raw = [_PRESENT.unpack(bytes(self._read.data_dict[i])) for i in self.joint_ids]
+            current = None
+            if self.config.read_current:
+                raw = [_CURRENT.unpack(bytes(self._read.data_dict[i])) for i in self.joint_ids]
+                current = self.units.amps_from_current_units([r[0] for r in raw])
+                raw = [r[1:] for r in raw]
+            else:
+                raw = [_PRESENT.unpack(bytes(self._read.data_dict[i])) for i in self.joint_ids]
             vel = [r[0] for r in raw]
             ticks = [r[1] for r in raw]
             state = BusState(self.units.rad_from_ticks(ticks),
-                             self.units.rad_s_from_velocity_units(vel), now, False)
+                             self.units.rad_s_from_velocity_units(vel), now, False, current)
             self._last_good, self._fail_since = state, None
             self.cycles += 1
             return state
@@ -342,7 +352,7 @@ class DynamixelBus:
             raise BusError(f"servo {bad}: no valid reply for {(end - self._fail_since) * 1000:.0f} "
                            f"ms: {self.lost_replies(end)} ({text}); stopped the arm", bad, text)
         self.cycles += 1
-        return BusState(self._last_good.q, self._last_good.v, now, True)
+        return BusState(self._last_good.q, self._last_good.v, now, True, self._last_good.current)
 
     def lost_replies(self, now: float, window: float = 0.1) -> str:
         """``"N of M replies lost in the last 100 ms"`` (of the joints' cycle reads)."""

@@ -32,6 +32,9 @@ class BusConfig:
             all; firmware that has it) instead of sync read.
         configure: Write Velocity Limit, Drive Mode and Homing Offset where they do not
             match the model, instead of refusing to start.
+        read_current: Also read each joint's Present Current every cycle (two bytes
+            more per servo on the wire), into :attr:`BusState.current`: what
+            identification measures.
     """
 
     port: str
@@ -44,18 +47,21 @@ class BusConfig:
     joint_mode: int = ct.MODE_VELOCITY
     fast_sync_read: bool = False
     configure: bool = False
+    read_current: bool = False
 
 
 @dataclass(frozen=True)
 class BusState:
     """One cycle's measurement. q [rad], v [rad/s] per joint; ``stale`` when the last
     good state is standing in for a failed read; t [s] the bus clock's time when the
-    read began (:attr:`DynamixelBus.clock`)."""
+    read began (:attr:`DynamixelBus.clock`); ``current`` [A] per joint when the bus
+    reads it (:attr:`BusConfig.read_current`), else None."""
 
     q: np.ndarray
     v: np.ndarray
     t: float
     stale: bool
+    current: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

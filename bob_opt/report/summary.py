@@ -60,7 +60,7 @@ def summary(run) -> dict:
     status = "out_of_tolerance" if run.outcome == "ok" and broken else run.outcome
     out = {
         "task": plan.source, "kind": plan.kind, "tool": plan.tool, "timing": timed.method,
-        "torque_margin": timed.torque_margin,
+        "torque_margin": timed.torque_margin, "model": plan.model.source,
         "status": status, "stage": run.stage or ("planned" if run.outcome == "planned" else ""),
         "executed": run.executed, "clock": run.clock, "plant": run.plant,
         "phases": len(plan.phases),

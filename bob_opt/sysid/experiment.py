@@ -1,0 +1,192 @@
+"""``bob identify``: run an excitation on the arm, fit its dynamics, write the model file.
+
+1. :func:`bob_opt.sysid.excitation.design` chooses the motion.
+2. :func:`measure` runs it with the velocity PID on the emulated arm (a perturbed one
+   with ``plant``) or on the real arm (``port``), reading Present Position, Velocity and
+   Current every cycle. On the real arm the motion is preceded by a move from where the
+   arm is to the excitation's centre. Every way out ends with the arm commanded to rest
+   (the bus's close); Ctrl-C stops it.
+3. :func:`samples` turns the record into fitting samples: stale cycles dropped, the
+   signals put on a uniform grid, low-passed forwards and backwards (no lag) with the
+   same filter, the acceleration the filtered velocity's derivative, the torque the
+   current times the model's torque constant.
+4. :func:`bob_opt.physics.identify.fit` identifies the parameters, and
+   :func:`identified_model` writes them into a copy of the model: each link's mass,
+   centre of mass and inertia, each joint's armature and friction.
+
+What the identified figures mean: the torque is measured as current times the model's
+torque constant, so a servo whose real constant differs shows up in its joint's
+parameters; a model identified this way commands the currents the arm needs, which is
+what the computed-torque controller uses it for.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from bob_opt.control.executor import ExecutionRecord
+from bob_opt.errors import InputError
+from bob_opt.model.arm_model import ArmModel, LinkMass
+from bob_opt.physics.identify import LINKS, Identified, Regressor, body_inertial, fit
+from bob_opt.sysid.excitation import Excitation, design
+
+#: [Hz] The low-pass filter's cutoff on the measured signals.
+CUTOFF = 4.0
+#: [s] Cut from each end of the record after filtering (the filter's edges).
+TRIM = 0.5
+
+
+def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | None = None,
+            progress: Callable[[str], None] = lambda _: None) -> ExecutionRecord:
+    """Run ``excitation`` on the arm and record it, Present Current included."""
+    from bob_opt.control.executor import execute
+    from bob_opt.control.stop import stop_on_signals
+    from bob_opt.emulator import EmulatorConfig
+    from bob_opt.emulator.process import EmulatorProcess
+    from bob_opt.hardware.bus import BusConfig, DynamixelBus
+    from bob_opt.timing import time_path
+    from bob_opt.timing.limits import JointLimits
+
+    traj = excitation.trajectory()
+    with stop_on_signals() as stop:
+        if port is None:
+            from bob_opt.emulator.plant import plant_for
+
+            drawn = plant_for(plant, model)
+            config = EmulatorConfig(q0=tuple(excitation.q0), plant=None if drawn is None
+                                    else drawn.to_dict())
+            with EmulatorProcess(config) as emu:
+                bus = DynamixelBus(BusConfig(emu.port, latency=0.003, read_current=True), model,
+                                   clock=emu.clock).open()
+                try:
+                    progress(f"running the {traj.duration:.0f} s excitation on the emulated arm "
+                             f"(simulated time{'' if drawn is None else f', plant {drawn.seed}'})")
+                    return execute(bus, traj, stop=stop)
+                finally:
+                    bus.close()
+        if plant is not None:
+            raise InputError("--plant", "a perturbed plant is the emulated arm's; not with --port")
+        bus = DynamixelBus(BusConfig(port, read_current=True), model).open()
+        try:
+            here = bus.read_state().q
+            if np.abs(here - excitation.q0).max() > 0.02:
+                approach = time_path(np.array([here, excitation.q0]), "toppra",
+                                     JointLimits.from_model(model, scale=0.5))
+                progress(f"moving to the excitation's start ({approach.duration:.1f} s)")
+                execute(bus, approach, stop=stop)
+            progress(f"running the {traj.duration:.0f} s excitation on the arm at {port}")
+            return execute(bus, traj, stop=stop)
+        finally:
+            bus.close()
+
+
+def samples(record: ExecutionRecord, model: ArmModel, cutoff: float = CUTOFF,
+            trim: float = TRIM) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(q, qd, qdd, tau), each (n, 4), from a record with currents."""
+    from scipy.signal import butter, filtfilt
+
+    if record.current is None or record.v is None:
+        raise InputError("record", "it has no Present Current: run with read_current")
+    good = ~record.stale
+    t = record.t[good]
+    if len(t) < 50:
+        raise InputError("record", f"only {len(t)} good cycles")
+    dt = float(np.median(np.diff(t)))
+    grid = np.arange(t[0], t[-1], dt)
+
+    def on_grid(x):
+        return np.column_stack([np.interp(grid, t, x[good][:, j]) for j in range(x.shape[1])])
+
+    b, a = butter(4, cutoff * 2 * dt)
+    q = filtfilt(b, a, on_grid(record.q), axis=0)
+    qd = filtfilt(b, a, on_grid(record.v), axis=0)
+    tau = filtfilt(b, a, on_grid(record.current), axis=0) * model.servo.torque_constant
+    qdd = np.gradient(qd, dt, axis=0)
+    keep = (grid >= grid[0] + trim) & (grid <= grid[-1] - trim)
+    return q[keep], qd[keep], qdd[keep], tau[keep]
+
+
+def identified_model(model: ArmModel, found: Identified) -> ArmModel:
+    """``model`` with the identified links (mass, centre, inertia about the centre, in
+    the base frame's axes at q = 0) and joints (armature, viscous, Coulomb friction)."""
+    import mujoco
+
+    pi = found.pi
+    by_frame = {m.frame: m for m in model.masses}
+    masses = []
+    for k, link in enumerate(LINKS):
+        m, c, diag, quat = body_inertial(pi[10 * k: 10 * k + 10])
+        flat = np.zeros(9)
+        mujoco.mju_quat2Mat(flat, quat)
+        R = flat.reshape(3, 3)
+        Ic = R @ np.diag(diag) @ R.T
+        masses.append(LinkMass(link, float(m), (float(c[0]), float(c[1]), float(c[2])),
+                               (float(Ic[0, 0]), float(Ic[1, 1]), float(Ic[2, 2]),
+                                float(Ic[0, 1]), float(Ic[0, 2]), float(Ic[1, 2]))))
+    masses += [m for f, m in by_frame.items() if f not in LINKS]
+    n = len(LINKS) * 10
+    joints = tuple(replace(j, armature=float(pi[n + 3 * i]), viscous_friction=float(pi[n + 3 * i + 1]),
+                           coulomb_friction=float(pi[n + 3 * i + 2]))
+                   for i, j in enumerate(model.joints))
+    return replace(model, masses=tuple(masses), joints=joints, source="<identified>")
+
+
+@dataclass(frozen=True)
+class IdentifyResult:
+    """What ``bob identify`` found: the fit, the model it gives, the run it came from."""
+
+    excitation: Excitation
+    record: ExecutionRecord
+    found: Identified
+    model: ArmModel
+    plant: dict | None
+
+
+def identify(model: ArmModel, plant=None, port: str | None = None, seed: int = 0,
+             progress: Callable[[str], None] = lambda _: None, **design_args) -> IdentifyResult:
+    """Design, run and fit (see the module's steps)."""
+    from bob_opt.emulator.plant import plant_for
+
+    progress("designing the excitation")
+    ex = design(model, seed=seed, **design_args)
+    record = measure(ex, model, plant=plant, port=port, progress=progress)
+    progress(f"fitting {len(record.t)} cycles")
+    found = fit(Regressor(model), *samples(record, model))
+    drawn = plant_for(plant, model) if port is None else None
+    return IdentifyResult(ex, record, found, identified_model(model, found),
+                          None if drawn is None else drawn.to_dict())
+
+
+def write(result: IdentifyResult, out: Path, source: str) -> tuple[Path, Path]:
+    """``out/identified.toml`` (the model file) and ``out/identify.json`` (the figures)."""
+    from bob_opt.model.writing import model_toml
+
+    out.mkdir(parents=True, exist_ok=True)
+    f = result.found
+    where = "the emulated arm" if source == "emulated" else f"the arm at {source}"
+    if result.plant is not None:
+        where += f" (plant seed {result.plant.get('seed')})"
+    header = (f"{result.model.name}, identified by bob identify on {where}: links' inertials, "
+              f"joints' armature\nand friction fitted to {f.samples} torque samples "
+              f"(RMS residual {', '.join(f'{r * 1000:.1f}' for r in f.rms)} mN m per joint).")
+    model_path, figures_path = out / "identified.toml", out / "identify.json"
+    model_path.write_text(model_toml(result.model, header))
+    ex = result.excitation
+    figures = {
+        "source": source, "plant": result.plant, "samples": f.samples,
+        "excitation": {"q0": ex.q0.tolist(), "period_s": ex.period, "periods": ex.periods,
+                       "harmonics": int(ex.a.shape[1]), "condition": ex.condition},
+        "condition": f.condition, "rms_residual_nm": f.rms.tolist(),
+        "base": [{"name": d, "value": float(v), "least_squares": float(ls), "std": float(s)}
+                 for d, v, ls, s in zip(f.basis.describe(f.names), f.base, f.base_ls, f.base_std)],
+        "parameters": dict(zip(f.names, f.pi.tolist())),
+    }
+    figures_path.write_text(json.dumps(figures, indent=1, default=lambda x: None
+                                       if isinstance(x, float) and math.isnan(x) else x))
+    return model_path, figures_path

@@ -1,0 +1,97 @@
+"""``bob identify``: the excitation keeps to the limits and clear of the table, the
+bus reads the current, and identification on a known emulated plant recovers it
+(simulated time)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from bob_opt.collision.motion import MotionChecker
+from bob_opt.collision.world import CollisionWorld
+from bob_opt.emulator.plant import as_model, draw
+from bob_opt.errors import InputError
+from bob_opt.model.arm_model import default_model
+from bob_opt.physics.identify import Regressor
+from bob_opt.scene.library import pick_and_place_scene
+from bob_opt.sysid.excitation import design
+
+from test_bench import _bob
+
+
+@pytest.fixture(scope="module")
+def model():
+    return default_model()
+
+
+@pytest.fixture(scope="module")
+def excitation(model):
+    return design(model, seed=0, candidates=6)
+
+
+def test_the_excitation_keeps_to_the_limits_and_starts_and_ends_at_rest(model, excitation):
+    q, qd, qdd = excitation.sample(np.linspace(0.0, excitation.duration, 4001))
+    assert np.all(q >= model.lower) and np.all(q <= model.upper)
+    assert np.all(np.abs(qd) <= 0.9 * model.timing_velocity + 1e-9)
+    assert np.all(np.abs(qdd) <= 0.9 * model.acceleration_limit + 1e-9)
+    # each joint uses a good part of what it may: the excitation is not timid
+    assert np.all(np.abs(qd).max(axis=0) >= 0.3 * model.timing_velocity)
+    for k in (0, -1):
+        assert np.allclose(q[k], excitation.q0, atol=1e-12)
+        assert np.allclose(qd[k], 0.0, atol=1e-12) and np.allclose(qdd[k], 0.0, atol=1e-9)
+    world = CollisionWorld(model, obstacles=pick_and_place_scene(()))
+    assert MotionChecker(world, margin=0.009).path_free(q[::5])
+    # the executor's trajectory is the series
+    traj = excitation.trajectory()
+    t = np.linspace(0.0, excitation.duration, 999)
+    assert np.abs(traj.position(t) - excitation.sample(t)[0]).max() < 1e-9
+    assert np.isfinite(excitation.condition) and excitation.condition < 30
+
+
+def test_the_excitation_is_seeded_and_refuses_a_colliding_centre(model, excitation):
+    again = design(model, seed=0, candidates=6)
+    assert np.array_equal(again.a, excitation.a) and np.array_equal(again.b, excitation.b)
+    with pytest.raises(InputError, match="excitation centre"):
+        design(model, q0=(0.0, 1.4, 1.2, 1.0), candidates=1)  # the tip in the table
+
+
+def test_identify_refuses_bad_arguments_in_one_line(tmp_path):
+    code, out, err = _bob("identify", "--plant", "-1", "--out", tmp_path)
+    assert code == 2 and "--plant" in err and "Traceback" not in err
+    code, out, err = _bob("identify", "--plant", "2", "--port", "/dev/null", "--out", tmp_path)
+    assert code == 2 and "not with --port" in err
+    code, out, err = _bob("run", "tasks/buzz_wire.toml", "--plan-only", "--model",
+                          tmp_path / "missing.toml")
+    assert code != 0 and "missing.toml" in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_identification_on_a_known_plant_recovers_it_and_its_model_file_runs(model, tmp_path):
+    """A perturbed plant whose servos have the model's torque constant (what it cannot
+    tell from the dynamics): the fit finds the plant, not the model file."""
+    from bob_opt.sysid.experiment import identify, write
+
+    plant = replace(draw(7, model), torque_scale=(1.0,) * 5)
+    result = identify(model, plant=plant, candidates=6)
+    found = result.found
+    assert result.record.current is not None and not result.record.stale.any()
+    truth = Regressor(as_model(plant, model)).nominal
+    expected, nominal = found.basis.of(truth), found.basis.of(Regressor(model).nominal)
+    seen = found.well_identified()
+    assert seen.sum() >= 15
+    assert np.all(np.abs(found.base[seen] - expected[seen]) <= 0.1 * np.abs(expected[seen]))
+    # the fit is nearer the plant than the model file is, parameter by parameter
+    assert (np.abs(found.base - expected)[seen] < np.abs(nominal - expected)[seen]).mean() > 0.7
+    for j in range(1, 5):
+        for kind in ("viscous", "coulomb"):
+            k = found.names.index(f"joint{j}.{kind}")
+            assert abs(found.pi[k] - truth[k]) <= 0.2 * truth[k], (j, kind)
+    model_path, figures_path = write(result, tmp_path, "emulated")
+    code, out, err = _bob("run", "tasks/buzz_wire.toml", "--model", model_path, "--plant", "7",
+                          "--controller", "computed-torque", "--out", tmp_path / "run",
+                          "--no-plots", "--no-replay")
+    assert code == 0, err
+    import json
+
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    assert report["status"] == "ok" and report["model"] == str(model_path)
