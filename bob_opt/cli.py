@@ -68,6 +68,9 @@ def _parser() -> argparse.ArgumentParser:
     teach.add_argument("--baud", type=int, default=DEFAULT_BAUD,
                        help=f"bus rate [bit/s] with --port (default {DEFAULT_BAUD})")
     teach.add_argument("--tool", default="standard", help="the tool on the arm (default standard)")
+    teach.add_argument("--model", type=Path, default=None, metavar="FILE",
+                       help="the arm model that holds it weightless (e.g. bob identify's "
+                       "identified.toml; default: the package's)")
     teach.add_argument("--out", type=Path, default=Path("out/taught.toml"),
                        help="the task-file fragment to write")
 
@@ -181,6 +184,17 @@ def _parser() -> argparse.ArgumentParser:
                        help="the task file to time (default tasks/pick_and_place.toml)")
     start.add_argument("--repeat", type=int, default=5, help="processes per quick figure")
     start.add_argument("--runs", type=int, default=3, help="processes per run figure")
+    idb = bench_sub.add_parser("identify", help="bob identify on perturbed emulated arms: "
+                               "the fit against each plant, and computed torque with the "
+                               "nominal, identified and true dynamics (simulated time)")
+    idb.add_argument("--plants", type=int, default=20, help="perturbed plants (default 20)")
+    idb.add_argument("--seed", type=int, default=0, help="the first plant's seed (default 0)")
+    idb.add_argument("--same-torque-constants", action="store_true",
+                     help="plants whose servos keep the model's torque constant")
+    idb.add_argument("--out", type=Path, default=Path("out/bench_identify"),
+                     help="output folder (default out/bench_identify); its cases.jsonl keeps "
+                     "every finished case, and a rerun computes only the missing ones")
+    add_options(idb)
     rob = bench_sub.add_parser("robustness", help="the shipped tasks x controllers x timings on "
                                "perturbed emulated arms (bob run --plant), simulated time")
     rob.add_argument("--plants", type=int, default=5, help="perturbed plants (default 5)")
@@ -192,6 +206,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="timing methods (default: toppra toppra-torque toppra-jerk)")
     rob.add_argument("--controllers", nargs="+", default=None, metavar="CONTROLLER",
                      help="controllers (default: velocity-pid computed-torque)")
+    rob.add_argument("--model", type=Path, default=None, metavar="FILE",
+                     help="plan and control with this arm model file (e.g. bob identify's); "
+                     "the plants are still drawn around the package's")
     rob.add_argument("--torque-margins", nargs="+", type=float, default=None, metavar="SHARE",
                      help="toppra-torque at each of these margins, in (0, 1] (default: 0.7)")
     rob.add_argument("--out", type=Path, default=Path("out/bench_robustness"),
@@ -434,10 +451,10 @@ def _cmd_teach(args: argparse.Namespace) -> int:
     from bob_opt.control.teach import hold_weightless, task_fragment, waypoint
     from bob_opt.hardware import control_table as ct
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
-    from bob_opt.model.arm_model import default_model
+    from bob_opt.model.arm_model import load_arm_model
     from bob_opt.physics.dynamics import ArmDynamics
 
-    model = default_model()
+    model = load_arm_model(args.model)
     tool = model.tool(args.tool).name
     emu = None
     with contextlib.ExitStack() as stack:
@@ -651,8 +668,18 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             gens = ("report", "hard") if args.generator == "both" else (args.generator,)
             plan_bench.run(n_layouts=args.layouts, seed=args.seed, generators=gens,
                            budget=args.budget)
+    elif args.what == "identify":
+        from bob_opt.bench import identify_bench
+
+        for name, value, low in (("--plants", args.plants, 1), ("--seed", args.seed, 0),
+                                 ("--jobs", args.jobs, 1)):
+            if value < low:
+                raise InputError(name, f"must be >= {low}")
+        identify_bench.run(plants=args.plants, seed=args.seed, out=args.out, jobs=args.jobs,
+                           ray=args.ray, torque_constants=not args.same_torque_constants)
     elif args.what == "robustness":
         from bob_opt.bench import robustness_bench as rb
+        from bob_opt.model.arm_model import load_arm_model
         from bob_opt.timing.methods import RUN_TIMINGS, check_torque_margin
 
         for name, value, low in (("--plants", args.plants, 0), ("--seed", args.seed, 0),
@@ -669,9 +696,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                 raise InputError(name, f"unknown {bad[0]!r}; expected one of {', '.join(known)}")
             chosen[name] = tuple(given) if given else default
         margins = [check_torque_margin(m, "--torque-margins") for m in args.torque_margins or ()]
+        model_file = None
+        if args.model is not None:
+            load_arm_model(args.model)  # a bad file: its one-line error now, before any case
+            model_file = str(args.model.resolve())
         rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
                tasks=chosen["--tasks"], timings=chosen["--timings"],
-               controllers=chosen["--controllers"], torque_margins=margins or [None], ray=args.ray)
+               controllers=chosen["--controllers"], torque_margins=margins or [None], ray=args.ray,
+               model=model_file)
     elif args.what == "timing":
         if args.bless:
             from bob_opt.bench.golden import write_golden

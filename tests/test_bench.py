@@ -95,6 +95,8 @@ def test_robustness_cases_and_their_summary():
     todo = rb.cases(3, seed=10, tasks=("square",), timings=("toppra",))
     assert len(todo) == 2 * 4 and len({c.key for c in todo}) == 8
     assert [c.plant for c in todo[:4]] == [None, 10, 11, 12]
+    with_model = rb.cases(3, seed=10, tasks=("square",), timings=("toppra",), model="/m.toml")
+    assert [c.key for c in with_model] == [c.key + "/model:/m.toml" for c in todo]
     records = [{"key": c.key, "task": c.task, "timing": c.timing, "controller": c.controller,
                 "plant": c.plant, "status": s, "fault_kind": k, "tracking_rms_deg": 0.1,
                 "out_of_tolerance": ["tip_path_max_deviation_mm is 3, the task allows at most 2"]
@@ -237,3 +239,29 @@ def test_bench_dynamics_on_two_processes_is_the_serial_bench(tmp_path):
     # computed torque tracks the hard cases closer than the velocity PID does
     for case in ("slow", "reach"):
         assert pid[f"hard/{case}/computed-torque"]["rms_deg"] < pid[f"hard/{case}/velocity-pid"]["rms_deg"]
+
+
+def test_bench_identify_merges_its_plants(tmp_path, monkeypatch):
+    from bob_opt.bench import identify_bench
+
+    def canned(case):
+        k = case.plant
+        return {"key": case.key, "status": "ok", "plant": k,
+                "base": {"n": 32, "well_determined": 18 + k, "max_rel_error": 0.05 * (k + 1),
+                         "within_10pct": 18 + k - (k == 2)},
+                "friction_rel_error": {"joint1.viscous": 0.1 * (k + 1), "joint1.coulomb": 0.01},
+                "rms_residual_nm": [0.003] * 4,
+                "validation_rms_nm": {"nominal": 0.04, "identified": 0.01 * (k + 1), "plant": 0.02},
+                "tracking_rms_deg": {m: {"nominal": 0.1, "identified": 0.04 + 0.02 * k, "plant": 0.05}
+                                     for m in identify_bench.MOTIONS}}
+
+    monkeypatch.setattr(identify_bench, "run_case", canned)
+    lines = []
+    figures = identify_bench.run(plants=3, out=tmp_path, echo=lines.append)
+    text = "\n".join(lines)
+    assert "18-20 well determined" in text and "56 of 57 within 10 %" in text
+    assert "2 of 3 plants all within 20 %" in text  # friction 10 %, 20 %, 30 %
+    assert "identified / model file median 0.50, worst 0.75" in text
+    # identified / nominal: 0.4, 0.6, 0.8 -> one plant at or under half
+    assert figures["tracking"]["full reach"]["identified_over_nominal"] == pytest.approx([0.4, 0.6, 0.8])
+    assert "identified <= half of nominal on 1 of 3" in text

@@ -46,30 +46,34 @@ class Case:
     controller: str
     plant: int | None
     torque_margin: float | None = None  # toppra-torque's (None: the default)
+    model: str | None = None  # the arm model file the plan and controller use (None: the package's)
 
     @property
     def key(self) -> str:
         return f"{self.task}/{_timing(asdict(self))}/{self.controller}/" + (
-            "nominal" if self.plant is None else f"plant{self.plant}")
+            "nominal" if self.plant is None else f"plant{self.plant}") + (
+            "" if self.model is None else f"/model:{self.model}")
 
 
 def cases(plants: int, seed: int = 0, tasks: Iterable[str] = SHIPPED,
           timings: Iterable[str] = TIMINGS, controllers: Iterable[str] = CONTROLLERS,
-          nominal: bool = True, torque_margins: Iterable[float | None] = (None,)) -> list[Case]:
+          nominal: bool = True, torque_margins: Iterable[float | None] = (None,),
+          model: str | None = None) -> list[Case]:
     """The sweep: every task x timing x controller on plants ``seed .. seed + plants - 1``
     (and, with ``nominal``, on the model itself); ``toppra-torque`` at each of
     ``torque_margins`` (None: the default margin)."""
     seeds: list[int | None] = ([None] if nominal else []) + list(range(seed, seed + plants))
-    return [Case(t, m, c, p, tm) for t in tasks for m in timings
+    return [Case(t, m, c, p, tm, model) for t in tasks for m in timings
             for tm in (torque_margins if m == "toppra-torque" else (None,))
             for c in controllers for p in seeds]
 
 
 @lru_cache(maxsize=None)
-def _verified(task: str, timing: str, torque_margin: float | None):
+def _verified(task: str, timing: str, torque_margin: float | None, model: str | None = None):
+    from bob_opt.model.arm_model import load_arm_model
     from bob_opt.tasks.task import load_task
 
-    plan = load_task(TASKS_DIR / f"{task}.toml").plan()
+    plan = load_task(TASKS_DIR / f"{task}.toml", load_arm_model(model)).plan()
     return plan.time(timing, torque_margin=torque_margin).verify()
 
 
@@ -78,7 +82,7 @@ def run_case(case: Case) -> dict[str, Any]:
     exception is the case's error record, made by the sweep)."""
     t0 = time.perf_counter()
     record: dict[str, Any] = {"key": case.key, **asdict(case)}
-    verified = _verified(case.task, case.timing, case.torque_margin)
+    verified = _verified(case.task, case.timing, case.torque_margin, case.model)
     run = verified.execute(controller=case.controller, plant=case.plant, progress=False)
     report = run.report(progress=False)
     figures = report["task_figures"]
@@ -185,11 +189,14 @@ def plot(records: list[dict], path: Path) -> None:
 def run(plants: int = 5, seed: int = 0, jobs: int = 1, out: str | Path = "out/bench_robustness",
         tasks: Iterable[str] = SHIPPED, timings: Iterable[str] = TIMINGS,
         controllers: Iterable[str] = CONTROLLERS, torque_margins: Iterable[float | None] = (None,),
-        ray: str | None = None, echo: Callable[[str], None] = print) -> str:
-    """The sweep, stored, summarised and plotted in ``out``; the summary's text."""
+        ray: str | None = None, echo: Callable[[str], None] = print,
+        model: str | None = None) -> str:
+    """The sweep, stored, summarised and plotted in ``out``; the summary's text.
+    ``model``: an arm model file for the plans and the controllers (every plant is
+    still drawn around the package's)."""
     out = Path(out)
     todo = cases(plants, seed, tuple(tasks), tuple(timings), tuple(controllers),
-                 torque_margins=tuple(torque_margins))
+                 torque_margins=tuple(torque_margins), model=model)
     records = sweep(todo, out, jobs, ray, echo)
     from bob_opt.bench.sweep import write_results
 
