@@ -82,8 +82,8 @@ def run_case(case: PlantCase) -> dict:
                 for j in range(1, 5) for k in ("viscous", "coulomb")
                 for i in [found.names.index(f"joint{j}.{k}")]}
     regressor = Regressor(model)
-    q, qd, qdd, tau = samples(measure(design(model, seed=1), model, plant=plant), model)
-    use = moving(qd)
+    q, qd, qdd, tau, usable = samples(measure(design(model, seed=1), model, plant=plant), model)
+    use = moving(qd) & usable
     prediction = {label: float(np.sqrt(np.mean((regressor.torque(pi, q, qd, qdd) - tau)[use] ** 2)))
                   for label, pi in (("nominal", regressor.nominal), ("identified", found.pi),
                                     ("plant", truth))}

@@ -287,10 +287,12 @@ def moving(qd, min_speed: float = MIN_SPEED) -> np.ndarray:
     return np.abs(np.asarray(qd, dtype=float)) >= min_speed
 
 
-def fit(regressor: Regressor, q, qd, qdd, tau, prior_weight: float = 1e-6) -> Identified:
+def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
+        prior_weight: float = 1e-6) -> Identified:
     """Identify the parameters from samples (n, 4) of motion and of the joints' torque.
 
-    Rows (sample, joint) where that joint is slower than :data:`MIN_SPEED` are left out.
+    Rows (sample, joint) where that joint is slower than :data:`MIN_SPEED` are left out,
+    and those ``usable`` (n, 4) marks False.
     The consistent fit minimises the mean squared residual plus ``prior_weight`` times
     the squared, scaled distance to the model file's parameters (which decides only the
     directions the data do not).
@@ -298,7 +300,8 @@ def fit(regressor: Regressor, q, qd, qdd, tau, prior_weight: float = 1e-6) -> Id
     import casadi as ca
 
     Y, rest = regressor.matrix(q, qd, qdd)
-    keep = moving(qd).ravel()
+    keep = moving(qd) if usable is None else moving(qd) & np.asarray(usable, dtype=bool)
+    keep = keep.ravel()
     A = Y.reshape(-1, Y.shape[-1])[keep]
     b = (np.asarray(tau, dtype=float) - rest).ravel()[keep]
     if len(b) < A.shape[1]:

@@ -87,8 +87,12 @@ def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | Non
 
 
 def samples(record: ExecutionRecord, model: ArmModel, cutoff: float = CUTOFF,
-            trim: float = TRIM) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(q, qd, qdd, tau), each (n, 4), from a record with currents."""
+            trim: float = TRIM) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(q, qd, qdd, tau, usable), each (n, 4), from a record with currents. ``usable``
+    leaves out each joint's samples near where its measured velocity changes sign
+    faster than the filter passes (an oscillation about zero, or a reversal): there
+    dry friction flips with the raw velocity while the filtered one keeps its sign."""
+    from scipy.ndimage import minimum_filter1d
     from scipy.signal import butter, filtfilt
 
     if record.current is None or record.v is None:
@@ -105,11 +109,14 @@ def samples(record: ExecutionRecord, model: ArmModel, cutoff: float = CUTOFF,
 
     b, a = butter(4, cutoff * 2 * dt)
     q = filtfilt(b, a, on_grid(record.q), axis=0)
-    qd = filtfilt(b, a, on_grid(record.v), axis=0)
+    raw_v = on_grid(record.v)
+    qd = filtfilt(b, a, raw_v, axis=0)
     tau = filtfilt(b, a, on_grid(record.current), axis=0) * model.servo.torque_constant
     qdd = np.gradient(qd, dt, axis=0)
+    agree = (np.sign(raw_v) == np.sign(qd)).astype(np.int8)
+    usable = minimum_filter1d(agree, size=max(1, int(round(1.0 / (cutoff * dt)))), axis=0) > 0
     keep = (grid >= grid[0] + trim) & (grid <= grid[-1] - trim)
-    return q[keep], qd[keep], qdd[keep], tau[keep]
+    return q[keep], qd[keep], qdd[keep], tau[keep], usable[keep]
 
 
 def identified_model(model: ArmModel, found: Identified) -> ArmModel:
