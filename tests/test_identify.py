@@ -5,7 +5,7 @@ perturbed plant's torques recovers that plant."""
 import numpy as np
 import pytest
 
-from bob_opt.emulator.plant import draw
+from bob_opt.emulator.plant import as_model, draw
 from bob_opt.model.arm_model import default_model
 from bob_opt.physics.dynamics import ArmDynamics
 from bob_opt.physics.identify import (LINKS, Regressor, base_parameters, body_inertial, fit,
@@ -53,6 +53,9 @@ def test_the_regressor_is_the_stacks_inverse_dynamics(regressor):
     assert np.abs(Y @ regressor.nominal + rest - reference).max() < 1e-12
     # and linear in the parameters: another physical arm's torque is Y pi + rest too
     other = _plant_parameters(regressor, draw(3, model))
+    # (the plant as a model file says the same)
+    # (to the MJCF's 9 digits)
+    assert np.allclose(Regressor(as_model(draw(3, model), model)).nominal, other, rtol=1e-7, atol=1e-12)
     assert np.abs(regressor.torque(other, q, qd, qdd) - (Y @ other + rest)).max() < 1e-10
 
 
