@@ -390,7 +390,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         raise InputError("--period" if not args.period > 0 else "--periods",
                          "must be > 0 s" if not args.period > 0 else "must be >= 1")
     model = load_arm_model(args.model)
-    args.out.mkdir(parents=True, exist_ok=True)  # before anything moves: --out writable
+    try:  # before anything moves: --out writable
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError("--out", f"cannot make {args.out}: {exc.strerror}") from None
     if not os.access(args.out, os.W_OK):
         raise InputError("--out", f"{args.out} is not writable")
 
@@ -399,7 +402,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
     result = identify(model, plant=args.plant, port=args.port, seed=args.seed, progress=progress,
                       period=args.period, periods=args.periods)
-    model_path, figures_path = write(result, args.out, args.port or "emulated")
+    try:
+        model_path, figures_path = write(result, args.out, args.port or "emulated")
+    except OSError as exc:  # the arm is at rest by now; the fit is lost with the files
+        raise InputError("--out", f"cannot write into {args.out}: {exc.strerror}") from None
     f = result.found
     print(f"identified {len(f.base)} base parameters ({int(f.well_identified().sum())} within 2 % "
           f"standard deviation) from {f.samples} samples; RMS residual "

@@ -60,6 +60,12 @@ def test_identify_refuses_bad_arguments_in_one_line(tmp_path):
     assert code == 2 and "--plant" in err and "Traceback" not in err
     code, out, err = _bob("identify", "--plant", "2", "--port", "/dev/null", "--out", tmp_path)
     assert code == 2 and "not with --port" in err
+    code, out, err = _bob("identify", "--out", "/proc/no/such/folder")
+    assert code == 2 and "--out" in err and "Traceback" not in err
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    code, out, err = _bob("identify", "--out", blocker / "sub")
+    assert code == 2 and "--out" in err
     code, out, err = _bob("run", "tasks/buzz_wire.toml", "--plan-only", "--model",
                           tmp_path / "missing.toml")
     assert code != 0 and "missing.toml" in err and "Traceback" not in err
