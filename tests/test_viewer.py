@@ -95,6 +95,30 @@ def test_tracking_plots_and_the_outcome(server, square):
     assert "✓ tip_path_max_deviation_mm" in ok
 
 
+def test_each_judged_object_has_its_outcome_over_it_where_the_physics_left_it(server):
+    timed = bob_opt.load_task(ROOT / "tasks" / "pick_and_place.toml").plan().time("toppra")
+    names = sorted(timed.plan.scene.objects)
+    moved = np.array(timed.plan.scene.objects[names[0]].pose, dtype=float)
+    moved[:3, 3] += [0.05, -0.02, 0.0]
+    report = {"status": "out_of_tolerance", "task_figures": {"objects": [
+        {"name": names[0], "outcome": "off_target", "position_error_mm": 12.34},
+        {"name": names[1], "outcome": "missing"}]}}
+    viewer = Viewer(server, timed.plan, frames_from_run(timed, []), report,
+                    physics={"objects": {names[0]: moved.tolist()}})
+    labels = viewer.outcome_labels
+    assert set(labels) == {names[0], names[1]}
+    assert labels[names[0]].text == f"{names[0]}: off_target (12.3 mm)"
+    assert labels[names[1]].text == f"{names[1]}: missing"
+    np.testing.assert_allclose(labels[names[0]].position, moved[:3, 3] + [0, 0, 0.04], atol=1e-6)
+    start = np.asarray(timed.plan.scene.objects[names[1]].pose)[:3, 3]
+    np.testing.assert_allclose(labels[names[1]].position, start + [0, 0, 0.04], atol=1e-6)
+    assert Viewer(server, timed.plan, frames_from_run(timed, [])).outcome_labels == {}
+    # bob view of a run's folder: the report says where the physics left it
+    report["task_figures"]["objects"][0]["final_position_m"] = moved[:3, 3].tolist()
+    again = Viewer(server, timed.plan, frames_from_run(timed, []), report).outcome_labels
+    np.testing.assert_allclose(again[names[0]].position, moved[:3, 3] + [0, 0, 0.04], atol=1e-6)
+
+
 @pytest.mark.slow
 def test_the_viewer_page_shows_its_timeline_and_moves_the_arm_in_chromium(square, chromium,
                                                                          tmp_path):

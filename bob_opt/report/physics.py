@@ -131,6 +131,7 @@ def judge_objects(plan, observed: list, physics: dict, records=None) -> dict:
         objects.append({"name": name, "kind": obj.kind, "plan": plan_of(plan, name),
                         "target": plan.final_supports[name], "on_target": outcome == "on_target",
                         "outcome": outcome, "position_error_mm": error * 1000,
+                        "final_position_m": [float(x) for x in final[:3, 3]],
                         "rotation_error_deg": rotation, "yaw_error_deg": yaw, "tilt_deg": tilt,
                         "tolerance_mm": tol_mm, "tolerance_deg": tol_deg})
     out: dict = {"objects": objects,

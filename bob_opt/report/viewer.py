@@ -23,6 +23,8 @@ import numpy as np
 from bob_opt.report.replay import FPS, Frame, _Scene
 
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
+#: [m] How far above its object an outcome label floats.
+LABEL_RISE = 0.04
 
 
 class Viewer:
@@ -71,6 +73,7 @@ class Viewer:
         if report is not None:
             with gui.add_folder("Outcome"):
                 self.outcome = gui.add_markdown(outcome_markdown(report))
+        self.outcome_labels = self._outcome_labels(server.scene, report, physics)
         self.plots = self._tracking_plots(gui)
         self.show()
 
@@ -124,6 +127,28 @@ class Viewer:
     @property
     def frame(self) -> Frame:
         return self.frames[self.index]
+
+    def _outcome_labels(self, scene, report: dict | None, physics) -> dict[str, Any]:
+        """A label over each judged object, where the physics left it (``physics``, else
+        the report's ``final_position_m``, else where it started): its name, outcome and
+        position error."""
+        judged = ((report or {}).get("task_figures") or {}).get("objects") or []
+        final = (physics or {}).get("objects") or {}
+        labels = {}
+        for item in judged:
+            name = item.get("name")
+            if name not in self.plan.scene.objects:
+                continue
+            pose = np.array(final.get(name, self.plan.scene.objects[name].pose), dtype=float)
+            if name not in final and item.get("final_position_m") is not None:
+                pose[:3, 3] = item["final_position_m"]
+            error = item.get("position_error_mm")
+            text = f"{name}: {item.get('outcome', '?')}" + (
+                f" ({error:.1f} mm)" if isinstance(error, (int, float)) else "")
+            labels[name] = scene.add_label(f"/outcomes/{name}", text,
+                                           position=pose[:3, 3] + np.array([0.0, 0.0, LABEL_RISE]),
+                                           anchor="bottom-center")
+        return labels
 
     def _tracking_plots(self, gui) -> list[Any]:
         """Planned and executed angle per joint [deg] against time, where executed."""
