@@ -54,6 +54,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="plan, time and control with this arm model file (e.g. bob identify's "
                      "identified.toml; default: the package's). The emulated arm stays the "
                      "package's model (with --plant, perturbed)")
+    run.add_argument("--velocity-gains", type=int, nargs=2, default=None, metavar=("P", "I"),
+                     help="write the joints' Velocity P and I Gain at start-up (factory 100 "
+                     "1920, left as they are by default); 300 3840 holds heavier arms "
+                     "(bob bench robustness --velocity-gains)")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     run.add_argument("--plots", action=argparse.BooleanOptionalAction, default=None,
                      help="write the PNG plots (default: yes, but not with --plan-only)")
@@ -209,6 +213,8 @@ def _parser() -> argparse.ArgumentParser:
     rob.add_argument("--model", type=Path, default=None, metavar="FILE",
                      help="plan and control with this arm model file (e.g. bob identify's); "
                      "the plants are still drawn around the package's")
+    rob.add_argument("--velocity-gains", type=int, nargs=2, default=None, metavar=("P", "I"),
+                     help="the joints' Velocity P and I Gain in every run (default: the servos')")
     rob.add_argument("--torque-margins", nargs="+", type=float, default=None, metavar="SHARE",
                      help="toppra-torque at each of these margins, in (0, 1] (default: 0.7)")
     rob.add_argument("--out", type=Path, default=Path("out/bench_robustness"),
@@ -282,6 +288,7 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
     if args.plant is not None and (args.port is not None or args.plant < 0):
         raise InputError("--plant", "a plant seed is an integer >= 0" if args.plant < 0 else
                          "a plant is the emulated arm's: not with --port")
+    gains = _velocity_gains(args.velocity_gains)
     model = None
     if args.model is not None:
         from bob_opt.model.arm_model import load_arm_model
@@ -297,7 +304,8 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
 
             recorder.stage("start-up")
             bus = DynamixelBus(BusConfig(args.port, baud=args.baud, configure=args.configure,
-                                         joint_mode=joint_mode(args.controller)), task.scene.model)
+                                         joint_mode=joint_mode(args.controller),
+                                         velocity_gains=gains), task.scene.model)
             stack.callback(bus.close)
             progress(f"opening {args.port} at {args.baud} bit/s")
             with held_signals():  # start-up runs to its end (torque on), then a signal acts
@@ -327,7 +335,8 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
             recorder.stage("start-up" if bus is None else "moving")
             run = execute_plan(verified, args.port, args.baud, progress=progress,
                                realtime=args.realtime, bus=bus, margin=args.margin / 1000.0,
-                               controller=args.controller, sink=recorder, plant=args.plant)
+                               controller=args.controller, sink=recorder, plant=args.plant,
+                               velocity_gains=gains)
             if bus is not None:
                 bus.close()  # the real arm at rest, its stop read back, before the writing
                 run.stop = bus.last_stop.as_dict() if bus.last_stop is not None else run.stop
@@ -376,6 +385,16 @@ def _finish_failure(recorder, task: Path, status: str, error) -> None:
                          "faults": faults})
     except RecordError:
         pass  # the disk refused even that: the exit code and stderr carry it
+
+
+def _velocity_gains(given) -> tuple[int, int] | None:
+    """``--velocity-gains P I`` checked: two register values in 0..16383, or None."""
+    if given is None:
+        return None
+    p, i = given
+    if not all(0 <= g <= 16383 for g in (p, i)):
+        raise InputError("--velocity-gains", f"expected Velocity P and I Gain in 0..16383, got {p} {i}")
+    return int(p), int(i)
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -709,7 +728,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
                tasks=chosen["--tasks"], timings=chosen["--timings"],
                controllers=chosen["--controllers"], torque_margins=margins or [None], ray=args.ray,
-               model=model_file)
+               model=model_file, velocity_gains=_velocity_gains(args.velocity_gains))
     elif args.what == "timing":
         if args.bless:
             from bob_opt.bench.golden import write_golden

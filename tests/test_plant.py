@@ -183,3 +183,39 @@ def test_a_run_on_a_drawn_plant_reports_it_and_repeats_exactly(tmp_path):
     assert (outs[0] / "executed.csv").read_bytes() == (outs[1] / "executed.csv").read_bytes()
     assert (outs[0] / "trajectory.csv").read_bytes() == (outs[2] / "trajectory.csv").read_bytes()
     assert (outs[0] / "executed.csv").read_bytes() != (outs[2] / "executed.csv").read_bytes()
+
+
+def test_velocity_gains_are_written_to_the_joints_at_start_up_and_checked():
+    from bob_opt.emulator.process import EmulatorProcess
+    from bob_opt.hardware.bus import BusConfig, DynamixelBus
+    from bob_opt.hardware.settings import A
+
+    with pytest.raises(InputError, match="velocity gains"):
+        BusConfig("/dev/null", velocity_gains=(300, 20000))
+    for gains, expected in ((None, (100, 1920)), ((300, 3840), (300, 3840))):
+        with EmulatorProcess(EmulatorConfig()) as emu:
+            bus = DynamixelBus(BusConfig(emu.port, latency=0.003, velocity_gains=gains),
+                               clock=emu.clock).open()
+            try:
+                for i in bus.ids:
+                    raw = bus.read_registers(i, A["velocity_i_gain"], 4, "velocity gains")
+                    i_gain, p_gain = int.from_bytes(raw[:2], "little"), int.from_bytes(raw[2:], "little")
+                    # the gripper keeps its own: it runs in current-based position mode
+                    assert (p_gain, i_gain) == (expected if i != bus.gripper_id else (100, 1920))
+            finally:
+                bus.close()
+
+
+@pytest.mark.slow
+def test_stiffer_velocity_loops_hold_a_heavier_plant_to_the_square(tmp_path):
+    """Plant 5 (joint 2's armature x1.32): with the servos' factory velocity gains the
+    velocity PID lets the square's tip stray past its 2 mm; with 300 / 3840 it holds."""
+    import bob_opt
+
+    verified = bob_opt.load_task("tasks/square.toml").plan().time("toppra").verify()
+    factory = verified.execute(plant=5, progress=False).report(progress=False)
+    stiff = verified.execute(plant=5, progress=False, velocity_gains=(300, 3840)).report(progress=False)
+    assert factory["status"] == "out_of_tolerance"
+    assert stiff["status"] == "ok"
+    assert (stiff["task_figures"]["tip_path_max_deviation_mm"]
+            < factory["task_figures"]["tip_path_max_deviation_mm"] - 0.5)

@@ -47,23 +47,26 @@ class Case:
     plant: int | None
     torque_margin: float | None = None  # toppra-torque's (None: the default)
     model: str | None = None  # the arm model file the plan and controller use (None: the package's)
+    velocity_gains: tuple[int, int] | None = None  # the joints' Velocity P and I Gain
+
 
     @property
     def key(self) -> str:
         return f"{self.task}/{_timing(asdict(self))}/{self.controller}/" + (
             "nominal" if self.plant is None else f"plant{self.plant}") + (
-            "" if self.model is None else f"/model:{self.model}")
+            "" if self.model is None else f"/model:{self.model}") + (
+            "" if self.velocity_gains is None else "/vgain:{}-{}".format(*self.velocity_gains))
 
 
 def cases(plants: int, seed: int = 0, tasks: Iterable[str] = SHIPPED,
           timings: Iterable[str] = TIMINGS, controllers: Iterable[str] = CONTROLLERS,
           nominal: bool = True, torque_margins: Iterable[float | None] = (None,),
-          model: str | None = None) -> list[Case]:
+          model: str | None = None, velocity_gains: tuple[int, int] | None = None) -> list[Case]:
     """The sweep: every task x timing x controller on plants ``seed .. seed + plants - 1``
     (and, with ``nominal``, on the model itself); ``toppra-torque`` at each of
     ``torque_margins`` (None: the default margin)."""
     seeds: list[int | None] = ([None] if nominal else []) + list(range(seed, seed + plants))
-    return [Case(t, m, c, p, tm, model) for t in tasks for m in timings
+    return [Case(t, m, c, p, tm, model, velocity_gains) for t in tasks for m in timings
             for tm in (torque_margins if m == "toppra-torque" else (None,))
             for c in controllers for p in seeds]
 
@@ -83,7 +86,8 @@ def run_case(case: Case) -> dict[str, Any]:
     t0 = time.perf_counter()
     record: dict[str, Any] = {"key": case.key, **asdict(case)}
     verified = _verified(case.task, case.timing, case.torque_margin, case.model)
-    run = verified.execute(controller=case.controller, plant=case.plant, progress=False)
+    run = verified.execute(controller=case.controller, plant=case.plant, progress=False,
+                           velocity_gains=case.velocity_gains)
     report = run.report(progress=False)
     figures = report["task_figures"]
     record.update(
@@ -190,13 +194,14 @@ def run(plants: int = 5, seed: int = 0, jobs: int = 1, out: str | Path = "out/be
         tasks: Iterable[str] = SHIPPED, timings: Iterable[str] = TIMINGS,
         controllers: Iterable[str] = CONTROLLERS, torque_margins: Iterable[float | None] = (None,),
         ray: str | None = None, echo: Callable[[str], None] = print,
-        model: str | None = None) -> str:
+        model: str | None = None, velocity_gains: tuple[int, int] | None = None) -> str:
     """The sweep, stored, summarised and plotted in ``out``; the summary's text.
     ``model``: an arm model file for the plans and the controllers (every plant is
     still drawn around the package's)."""
     out = Path(out)
     todo = cases(plants, seed, tuple(tasks), tuple(timings), tuple(controllers),
-                 torque_margins=tuple(torque_margins), model=model)
+                 torque_margins=tuple(torque_margins), model=model,
+                 velocity_gains=velocity_gains)
     records = sweep(todo, out, jobs, ray, echo)
     from bob_opt.bench.sweep import write_results
 

@@ -167,7 +167,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
                  progress: Progress = True, emulator_config=None,
                  realtime: bool = False, bus=None, configure: bool = False,
                  margin: float = 0.001, stop=None, controller: str = "velocity-pid",
-                 sink=None, plant=None) -> Run:
+                 sink=None, plant=None, velocity_gains: tuple[int, int] | None = None) -> Run:
     """Run the phases of ``verified`` (a :class:`~bob_opt.verify.plan.VerifiedPlan`) on
     ``bus`` (an open bus, left open), else on the real arm at ``port``, else on the
     emulated arm (started here; in simulated time unless ``realtime``). SIGINT and
@@ -196,6 +196,8 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
         plant: The emulated arm's physics where it is not the arm model
             (:mod:`bob_opt.emulator.plant`): a seed to draw one, a ``Plant``, or None.
             The plan and the controller keep the model. Not with ``port`` or ``bus``.
+        velocity_gains: The joints' Velocity P and I Gain to write at start-up
+            (:attr:`bob_opt.hardware.config.BusConfig.velocity_gains`; not with ``bus``).
     """
     from bob_opt.control import execute
     from bob_opt.control.stop import stop_on_signals
@@ -239,9 +241,11 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
                     emu = EmulatorProcess(config)
                     clock_kind = "real" if config.realtime else "simulated"
                     bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003,
+                                                 velocity_gains=velocity_gains,
                                                  joint_mode=mode), model, clock=emu.clock)
                 else:
                     bus = DynamixelBus(BusConfig(port, baud=baud, configure=configure,
+                                                 velocity_gains=velocity_gains,
                                                  joint_mode=mode), model)
                 progress(f"opening {bus.config.port} at {baud} bit/s ({clock_kind} time)")
                 bus.open()

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bob_opt.errors import InputError
 from bob_opt.hardware import control_table as ct
 
 
@@ -35,6 +36,10 @@ class BusConfig:
         read_current: Also read each joint's Present Current every cycle (two bytes
             more per servo on the wire), into :attr:`BusState.current`: what
             identification measures.
+        velocity_gains: (Velocity P Gain, Velocity I Gain) register values the joints'
+            own velocity loop gets at start-up (RAM: reset at power-up), or None to
+            leave the servos' (factory 100 and 1920). Raised, they hold a heavier arm
+            to its velocity more tightly (``bob bench robustness --velocity-gains``).
     """
 
     port: str
@@ -48,6 +53,14 @@ class BusConfig:
     fast_sync_read: bool = False
     configure: bool = False
     read_current: bool = False
+    velocity_gains: tuple[int, int] | None = None
+
+    def __post_init__(self) -> None:
+        if self.velocity_gains is not None:
+            p, i = self.velocity_gains
+            if not all(isinstance(g, int) and 0 <= g <= 16383 for g in (p, i)):
+                raise InputError("velocity gains", f"expected two register values in "
+                                 f"0..16383, got {self.velocity_gains!r}")
 
 
 @dataclass(frozen=True)

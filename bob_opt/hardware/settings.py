@@ -67,6 +67,8 @@ def wanted_settings(bus, dxl_id: int, found: dict[str, int]
     gripper = dxl_id == bus.gripper_id
     own = {"operating_mode": bus.config.gripper_mode if gripper else bus.config.joint_mode,
            "return_delay_time": 0}
+    if bus.config.velocity_gains is not None and not gripper:
+        own["velocity_p_gain"], own["velocity_i_gain"] = bus.config.velocity_gains
     if gripper:
         own["current_limit"] = bus.units.current_units_from_amps(bus.model.gripper.current_limit)
     differs = {k: v for k, v in own.items() if found[k] != v}
