@@ -101,3 +101,11 @@ def test_identification_on_a_known_plant_recovers_it_and_its_model_file_runs(mod
 
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["status"] == "ok" and report["model"] == str(model_path)
+
+
+def test_the_real_arms_approach_to_the_excitation_is_checked_before_it_moves(model):
+    from bob_opt.sysid.experiment import check_approach
+
+    check_approach(model, model.rest_pose, (0.0, -0.35, 0.25, 0.35))  # folded to forward: clear
+    with pytest.raises(InputError, match="nothing moved"):
+        check_approach(model, (0.0, 1.4, 1.2, 1.0), (0.0, -0.35, 0.25, 0.35))  # from the table

@@ -76,6 +76,7 @@ def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | Non
         try:
             here = bus.read_state().q
             if np.abs(here - excitation.q0).max() > 0.02:
+                check_approach(model, here, excitation.q0)
                 approach = time_path(np.array([here, excitation.q0]), "toppra",
                                      JointLimits.from_model(model, scale=0.5))
                 progress(f"moving to the excitation's start ({approach.duration:.1f} s)")
@@ -84,6 +85,23 @@ def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | Non
             return execute(bus, traj, stop=stop)
         finally:
             bus.close()
+
+
+def check_approach(model: ArmModel, here, q0, clearance: float = 0.01) -> None:
+    """Refuse a straight joint move from ``here`` to the excitation's start that would
+    come within ``clearance`` [m] of the table or of the arm itself."""
+    from bob_opt.collision.motion import MotionChecker
+    from bob_opt.collision.world import CollisionWorld
+    from bob_opt.scene.library import pick_and_place_scene
+
+    checker = MotionChecker(CollisionWorld(model, obstacles=pick_and_place_scene(())),
+                            margin=clearance)
+    if not checker.motion_free(np.asarray(here, dtype=float), np.asarray(q0, dtype=float)):
+        raise InputError("the arm", f"the straight move from where it stands "
+                         f"({np.round(here, 2).tolist()} rad) to the excitation's start "
+                         f"({np.round(q0, 2).tolist()} rad) comes within "
+                         f"{clearance * 1000:.0f} mm of the table or of itself; move it nearer "
+                         f"the start first (nothing moved)")
 
 
 def samples(record: ExecutionRecord, model: ArmModel, cutoff: float = CUTOFF,
