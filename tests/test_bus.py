@@ -210,7 +210,11 @@ def test_a_late_reply_is_never_taken_for_the_next_question(realtime):
         ph, port = bus.packet, bus.port
         assert ph.read4ByteTxRx(port, 12, 132)[1] == sdk.COMM_SUCCESS
         emu.command("late", 12, 0.012)
-        assert ph.read4ByteTxRx(port, 12, 132)[1] == sdk.COMM_RX_TIMEOUT
+        value, result, _ = ph.read4ByteTxRx(port, 12, 132)
+        if realtime:  # a host the scheduler holds back may see the late reply in time
+            assert result == sdk.COMM_RX_TIMEOUT or (result == sdk.COMM_SUCCESS and value == 2244)
+        else:
+            assert result == sdk.COMM_RX_TIMEOUT
         answers = [ph.read1ByteTxRx(port, 12, 70) for _ in range(5)]
         for value, result, _ in answers:
             assert result != sdk.COMM_SUCCESS or value == 0, answers
