@@ -9,7 +9,7 @@ from bob_opt.emulator.plant import as_model, draw
 from bob_opt.model.arm_model import default_model
 from bob_opt.physics.dynamics import ArmDynamics
 from bob_opt.physics.identify import (LINKS, Regressor, base_parameters, body_inertial, fit,
-                                      inertial_vector, pseudo_inertia)
+                                      from_pseudo_inertia, inertial_vector, pseudo_inertia)
 
 NOISE = 0.005  # [N m] on the torque samples: about one Present Current unit
 
@@ -57,6 +57,12 @@ def test_the_regressor_is_the_stacks_inverse_dynamics(regressor):
     # (to the MJCF's 9 digits)
     assert np.allclose(Regressor(as_model(draw(3, model), model)).nominal, other, rtol=1e-7, atol=1e-12)
     assert np.abs(regressor.torque(other, q, qd, qdd) - (Y @ other + rest)).max() < 1e-10
+
+
+def test_the_pseudo_inertia_and_its_parameters_are_one_description(regressor):
+    for k in range(len(LINKS)):
+        pi = regressor.nominal[10 * k: 10 * k + 10]
+        assert np.allclose(from_pseudo_inertia(pseudo_inertia(pi)), pi, rtol=1e-12, atol=1e-18)
 
 
 def test_base_parameters_carry_all_the_regressor_sees(regressor):

@@ -32,7 +32,6 @@ class ArmDynamics:
 
         if not 0.0 < margin <= 1.0:
             raise ValueError(f"margin must be in (0, 1], got {margin}")
-        self._mj = mujoco
         self.model, self.tool, self.payload, self.margin = model, tool, float(payload), float(margin)
         pose = np.eye(4) if payload_pose is None else np.asarray(payload_pose, dtype=float)
         xml = mjcf.build_mjcf(model, {"tool": tool, "obstacles": [], "objects": []},
@@ -56,17 +55,7 @@ class ArmDynamics:
         q, qd, qdd = (np.asarray(x, dtype=float) for x in (q, qd, qdd))
         shape = np.broadcast_shapes(q.shape, qd.shape, qdd.shape)
         q, qd, qdd = (np.broadcast_to(x, shape).reshape(-1, 4) for x in (q, qd, qdd))
-        out = np.empty_like(q)
-        d, mj = self.data, self.mj
-        for k in range(len(q)):
-            d.qpos[self._q] = q[k]
-            d.qvel[:] = 0.0
-            d.qacc[:] = 0.0
-            d.qvel[self._d] = qd[k]
-            d.qacc[self._d] = qdd[k]
-            self._mj.mj_inverse(mj, d)
-            out[k] = d.qfrc_inverse[self._d]
-        return out.reshape(shape)
+        return inverse_rows(self.mj, self.data, self._q, self._d, q, qd, qdd).reshape(shape)
 
     def gravity(self, q) -> np.ndarray:
         """g(q) [N m], shape (..., 4): what holds the arm still (and weightless)."""
@@ -91,6 +80,25 @@ class ArmDynamics:
     def stall_ratio(self, q, qd, qdd) -> np.ndarray:
         """|needed| / stall torque, per sample and joint."""
         return np.abs(self.torque(q, qd, qdd)) / self.stall
+
+
+def inverse_rows(mj, data, qadr, dadr, q, qd, qdd) -> np.ndarray:
+    """MuJoCo's inverse dynamics (``mj_inverse``) of ``mj`` at each row of ``q``, ``qd``,
+    ``qdd`` (n, 4): the joints' generalised forces (n, 4), every other degree of freedom
+    at rest (its position as it stands in ``data``). ``qadr`` / ``dadr``: the joints'
+    position and dof addresses."""
+    import mujoco
+
+    out = np.empty_like(q)
+    for k in range(len(q)):
+        data.qpos[qadr] = q[k]
+        data.qvel[:] = 0.0
+        data.qacc[:] = 0.0
+        data.qvel[dadr] = qd[k]
+        data.qacc[dadr] = qdd[k]
+        mujoco.mj_inverse(mj, data)
+        out[k] = data.qfrc_inverse[dadr]
+    return out
 
 
 def for_phase(model: ArmModel, tool: str, phase, margin: float = DEFAULT_MARGIN) -> ArmDynamics:

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bob_opt.model.arm_model import ArmModel
+from bob_opt.physics.dynamics import inverse_rows
 
 #: A link's ten inertial parameters, in its body frame about its origin.
 INERTIAL = ("m", "mcx", "mcy", "mcz", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz")
@@ -60,15 +61,21 @@ def inertial_vector(mass: float, com, R, diag) -> np.ndarray:
     return np.array([mass, *(mass * c), Io[0, 0], Io[1, 1], Io[2, 2], Io[0, 1], Io[0, 2], Io[1, 2]])
 
 
+def centre_inertia(pi) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass, centre (3,), inertia tensor about the centre (3, 3)) of the ten parameters
+    ``pi``, by the parallel-axis rule."""
+    m = float(pi[0])
+    c = np.asarray(pi[1:4], dtype=float) / m
+    Io = _skew_inertia(pi[4:10])
+    return m, c, Io - m * (c @ c * np.eye(3) - np.outer(c, c))
+
+
 def body_inertial(pi) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """(mass, centre (3,), principal inertia (3,), quaternion wxyz (4,)) of the ten
     parameters ``pi``: MuJoCo's description of the same body."""
     import mujoco
 
-    m = float(pi[0])
-    c = np.asarray(pi[1:4], dtype=float) / m
-    Io = _skew_inertia(pi[4:10])
-    Ic = Io - m * (c @ c * np.eye(3) - np.outer(c, c))
+    m, c, Ic = centre_inertia(pi)
     diag, R = np.linalg.eigh(Ic)
     if np.linalg.det(R) < 0:
         R[:, 0] = -R[:, 0]
@@ -89,12 +96,12 @@ def pseudo_inertia(pi) -> np.ndarray:
     return J
 
 
-def from_pseudo_inertia(J) -> np.ndarray:
-    """The ten parameters of a pseudo-inertia (the inverse of :func:`pseudo_inertia`)."""
-    S = J[:3, :3]
-    Io = np.trace(S) * np.eye(3) - S
-    return np.array([J[3, 3], J[0, 3], J[1, 3], J[2, 3], Io[0, 0], Io[1, 1], Io[2, 2],
-                     Io[0, 1], Io[0, 2], Io[1, 2]])
+def from_pseudo_inertia(J) -> list:
+    """The ten parameters of a pseudo-inertia (the inverse of :func:`pseudo_inertia`),
+    as a list: of numbers for an array, of expressions for a CasADi matrix."""
+    tr = J[0, 0] + J[1, 1] + J[2, 2]
+    return [J[3, 3], J[0, 3], J[1, 3], J[2, 3], tr - J[0, 0], tr - J[1, 1], tr - J[2, 2],
+            -J[0, 1], -J[0, 2], -J[1, 2]]
 
 
 class Regressor:
@@ -143,17 +150,7 @@ class Regressor:
             self.mj.body_inertia[b], self.mj.body_iquat[b] = diag, quat
 
     def _rigid(self, q, qd, qdd) -> np.ndarray:
-        d, mj = self.data, self.mj
-        out = np.empty_like(q)
-        for k in range(len(q)):
-            d.qpos[self._qadr] = q[k]
-            d.qvel[:] = 0.0
-            d.qacc[:] = 0.0
-            d.qvel[self._dadr] = qd[k]
-            d.qacc[self._dadr] = qdd[k]
-            self._mj.mj_inverse(mj, d)
-            out[k] = d.qfrc_inverse[self._dadr]
-        return out
+        return inverse_rows(self.mj, self.data, self._qadr, self._dadr, q, qd, qdd)
 
     def torque(self, pi, q, qd, qdd) -> np.ndarray:
         """The joint torques [N m] (n, 4) of parameters ``pi`` (a physical link set)."""
@@ -188,10 +185,9 @@ class Regressor:
                 up = self._rigid(q, qd, qdd)
                 self._set(minus)
                 Y[:, :, k] = (up - self._rigid(q, qd, qdd)) / (2 * step)
-            self._set(base)
-            rest = self._rigid(q, qd, qdd) - Y[:, :, : self.n_inertial] @ base
         finally:
             self._set(base)
+        rest = self._rigid(q, qd, qdd) - Y[:, :, : self.n_inertial] @ base
         for j in range(4):
             col = self.n_inertial + 3 * j
             Y[:, j, col] = qdd[:, j]
@@ -333,11 +329,7 @@ def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
             for c in range(r, 4):
                 M[r, c] = U[idx]
                 idx += 1
-        J = M @ M.T
-        S = J[:3, :3]
-        tr = S[0, 0] + S[1, 1] + S[2, 2]
-        pis.append(ca.vertcat(J[3, 3], J[0, 3], J[1, 3], J[2, 3], tr - S[0, 0], tr - S[1, 1],
-                              tr - S[2, 2], -S[0, 1], -S[0, 2], -S[1, 2]))
+        pis.append(ca.vertcat(*from_pseudo_inertia(M @ M.T)))
         us.append(U)
         J0 = pseudo_inertia(nominal[10 * k: 10 * k + 10])
         # J = M M^T with M upper triangular: the Cholesky factor of the reversed matrix

@@ -33,7 +33,7 @@ import numpy as np
 from bob_opt.control.executor import ExecutionRecord
 from bob_opt.errors import InputError
 from bob_opt.model.arm_model import ArmModel, LinkMass
-from bob_opt.physics.identify import LINKS, Identified, Regressor, body_inertial, fit
+from bob_opt.physics.identify import LINKS, Identified, Regressor, centre_inertia, fit
 from bob_opt.sysid.excitation import Excitation, design
 
 #: [Hz] The low-pass filter's cutoff on the measured signals.
@@ -140,17 +140,11 @@ def samples(record: ExecutionRecord, model: ArmModel, cutoff: float = CUTOFF,
 def identified_model(model: ArmModel, found: Identified) -> ArmModel:
     """``model`` with the identified links (mass, centre, inertia about the centre, in
     the base frame's axes at q = 0) and joints (armature, viscous, Coulomb friction)."""
-    import mujoco
-
     pi = found.pi
     by_frame = {m.frame: m for m in model.masses}
     masses = []
     for k, link in enumerate(LINKS):
-        m, c, diag, quat = body_inertial(pi[10 * k: 10 * k + 10])
-        flat = np.zeros(9)
-        mujoco.mju_quat2Mat(flat, quat)
-        R = flat.reshape(3, 3)
-        Ic = R @ np.diag(diag) @ R.T
+        m, c, Ic = centre_inertia(pi[10 * k: 10 * k + 10])
         masses.append(LinkMass(link, float(m), (float(c[0]), float(c[1]), float(c[2])),
                                (float(Ic[0, 0]), float(Ic[1, 1]), float(Ic[2, 2]),
                                 float(Ic[0, 1]), float(Ic[0, 2]), float(Ic[1, 2]))))
