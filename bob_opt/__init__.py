@@ -32,19 +32,16 @@ from bob_opt.errors import (BobError, BusError, CollisionRisk, ExecutionError, G
                             WatchdogTripped)
 
 if TYPE_CHECKING:
-    from bob_opt.control.run import Run
+    from bob_opt.api import Plan, Run, TimedPlan, VerifiedPlan, plan
     from bob_opt.emulator.config import EmulatorConfig
     from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
     from bob_opt.ik.nlp import IKResult, solve_ik
     from bob_opt.ik.reach import ReachableRegion, reachable
     from bob_opt.kinematics.forward import forward_kinematics, frames, tool_pitch
     from bob_opt.model.arm_model import ArmModel, Tool, default_model, load_arm_model
-    from bob_opt.planning.plan import Plan, plan
     from bob_opt.planning.steps import Arc, Gripper, Line, Move, Path, Pick, Place
     from bob_opt.scene.scene import Scene
     from bob_opt.tasks.task import Task, load_task
-    from bob_opt.timing.plan import TimedPlan
-    from bob_opt.verify.plan import VerifiedPlan
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 

@@ -340,13 +340,15 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
             if bus is not None:
                 bus.close()  # the real arm at rest, its stop read back, before the writing
                 run.stop = bus.last_stop.as_dict() if bus.last_stop is not None else run.stop
+    from bob_opt.report.writer import report as write_report
+
     recorder.stage("writing")
     stopped = run.outcome == "interrupted"  # asked to stop: the record, not the pictures
     plots, replay = ((not args.plan_only if asked is None else asked) and not stopped
                      for asked in (args.plots, args.replay))
     progress(f"writing the report into {args.out}")
-    report = run.report(args.out, plots=plots, replay=replay, recorder=recorder,
-                        progress=progress)
+    report = write_report(run, args.out, plots=plots, replay=replay, recorder=recorder,
+                          progress=progress)
     line = (f"{plan.kind}: {len(plan.phases)} phases, {report['duration_s']:.1f} s of motion "
             f"({timed.method}), min clearance {report['min_clearance_m'] * 1000:.1f} mm")
     if "tracking_rms_deg" in report:
@@ -528,7 +530,7 @@ def _cmd_studio(args: argparse.Namespace) -> int:
     if not args.task.is_file():
         raise InputError(str(args.task), "no such task file")
     task = load_task(args.task)
-    from bob_opt.report.studio import serve_studio
+    from bob_opt.studio import serve_studio
 
     print(f"bob: studio for {args.task} at http://127.0.0.1:{args.port} (Ctrl-C to stop)",
           file=sys.stderr, flush=True)

@@ -136,3 +136,24 @@ def test_every_error_class_is_exported_and_nothing_shadows_the_standard_library(
     shadowing |= set(bob_opt.__all__) & (set(pathlib.__all__) | set(typing.__all__))
     assert not shadowing, shadowing
     assert bob_opt.Path.__module__ == "bob_opt.planning.steps"  # still reachable by name
+
+
+@pytest.mark.slow
+def test_the_readme_example_is_typed_stage_by_stage(tmp_path):
+    """A type checker knows each stage's value all along the README's chain (and from a
+    task file): not Any anywhere."""
+    from mypy import api
+
+    probe = tmp_path / "chain.py"
+    probe.write_text(_api_block() + "\n".join([
+        "", "reveal_type(plan)", "reveal_type(verified)", "reveal_type(run)",
+        "reveal_type(report)", "reveal_type(verified.timed)",
+        "reveal_type(bob_opt.load_task('tasks/square.toml').plan())", ""]))
+    root = README.parent
+    out, err, code = api.run([str(probe), "--config-file", str(root / "pyproject.toml"),
+                              "--cache-dir", str(tmp_path / "cache")])
+    revealed = re.findall(r'Revealed type is "([^"]+)"', out)
+    assert revealed == ["bob_opt.api.Plan", "bob_opt.api.VerifiedPlan", "bob_opt.api.Run",
+                        "dict[Any, Any]", "bob_opt.timing.plan.TimedPlan",
+                        "bob_opt.api.Plan"], out + err
+    assert code == 0 and "Success: no issues found" in out, out

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import bob_opt
-from bob_opt.control.run import execute_plan
 from bob_opt.emulator import EmulatorConfig
 from bob_opt.tasks.task import load_task
 
@@ -35,7 +34,7 @@ def _execute(plan, physics_scene=None, edit_plan=None):
     if physics_scene is not None:
         physics_scene(spec)
     config = EmulatorConfig(q0=tuple(plan.phases[0].vias[0]), scene=spec)
-    return execute_plan(verified, emulator_config=config)
+    return verified.execute(emulator_config=config)
 
 
 def _move(spec, name, dx=(0.0, 0.0, 0.0), yaw_deg=0.0):

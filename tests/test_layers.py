@@ -1,12 +1,11 @@
 """The pipeline's layering, from the source: which subpackage may import which.
 
 The order is written once, :data:`LAYERS` (lowest first): a subpackage may import those
-before it, never one after it ("upward"). The chaining methods of the README's API
-(``Plan.time``, ``TimedPlan.verify``, ``VerifiedPlan.execute``, ``Run.report``) and the
-arm model's MJCF and URDF writers still import upward, inside functions: they are
-:data:`KNOWN_UPWARD`, each named with its file. Any other upward import fails, and so
-does a known one that has gone (take it off the list), so the list only shrinks. No
-module-level import cycle is allowed at all.
+before it, never one after it ("upward"), anywhere in a file (inside functions too). The
+chaining methods of the README's API (``plan.time()``, ``.verify()``, ``.execute()``,
+``.report()``) live in ``bob_opt/api.py``, above the stages they chain, so no stage
+imports a later one. No module-level import cycle is allowed at all. The README's table
+of stages is checked against the same order.
 """
 
 from __future__ import annotations
@@ -18,22 +17,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1] / "bob_opt"
 
 #: Lowest first: the shared leaves, then the stages in the order the data goes through
-#: them, then what drives them. tasks sits above the stages it builds on (a task file
-#: becomes a scene and steps, and Task.plan plans them); report reads the task's figures.
+#: them, then what drives them. api chains the stages (bob_opt.plan(...).time().verify()
+#: .execute().report()); tasks sits above it (a task file becomes a scene and steps, and
+#: Task.plan plans them into api's Plan); the studio, the benches and the CLI drive tasks.
 LAYERS = ("errors", "_validate", "_cache", "_lazy", "_geometry", "_sampling", "_toml",
           "model", "kinematics", "ik", "collision", "physics", "scene", "planning", "timing",
-          "verify", "hardware", "emulator", "control", "sysid", "tasks", "report", "bench", "cli",
-          "__init__")
-
-#: (importer, imported): files. To be removed by the one-way pipeline work (issue 26):
-#: the chaining methods move to one API module. (model/ is a leaf: its MJCF, URDF and
-#: inverse dynamics are physics/.)
-KNOWN_UPWARD = {
-    ("planning", "timing"): {"planning/plan.py"},
-    ("timing", "verify"): {"timing/plan.py"},
-    ("verify", "control"): {"verify/plan.py"},
-    ("control", "report"): {"control/run.py"},
-}
+          "verify", "hardware", "emulator", "control", "sysid", "report", "api", "tasks",
+          "studio", "bench", "cli", "__init__")
 
 
 def _package(path: Path) -> str:
@@ -72,7 +62,7 @@ def test_every_subpackage_has_a_layer():
     assert {_package(p) for p in _sources()} <= set(LAYERS)
 
 
-def test_no_import_runs_up_the_layers_but_the_known_ones():
+def test_no_import_runs_up_the_layers():
     rank = {name: k for k, name in enumerate(LAYERS)}
     upward: dict[tuple[str, str], set[str]] = defaultdict(set)
     for path in _sources():
@@ -84,13 +74,7 @@ def test_no_import_runs_up_the_layers_but_the_known_ones():
             there = parts[1]
             if there != here and there in rank and rank[there] > rank[here]:
                 upward[(here, there)].add(str(path.relative_to(ROOT)))
-    new = {edge: files for edge, files in upward.items() if edge not in KNOWN_UPWARD}
-    assert not new, f"imports that run up the layers: {new}"
-    spread = {edge: files - KNOWN_UPWARD[edge] for edge, files in upward.items()
-              if edge in KNOWN_UPWARD and files - KNOWN_UPWARD[edge]}
-    assert not spread, f"known upward imports in new files: {spread}"
-    gone = {edge for edge in KNOWN_UPWARD if edge not in upward}
-    assert not gone, f"fixed, so take them off KNOWN_UPWARD: {gone}"
+    assert not upward, f"imports that run up the layers: {dict(upward)}"
 
 
 def test_no_module_level_import_cycle():
@@ -115,9 +99,23 @@ def test_no_module_level_import_cycle():
 
 
 def test_the_walk_finds_imports_inside_functions(tmp_path):
-    """What makes the known list honest: imports inside functions are found too."""
+    """Imports inside functions are found too (a late import is still an edge)."""
     probe = tmp_path / "probe.py"
     probe.write_text("def f():\n    from bob_opt.report.writer import write_outputs\n"
                      "import bob_opt.model\n")
     assert _imports(probe) >= {"bob_opt.report.writer", "bob_opt.model"}
     assert "bob_opt.report.writer" not in _imports(probe, top_level_only=True)
+
+
+def test_the_readmes_table_of_stages_is_in_layer_order():
+    """The README's table names every subpackage with a layer of its own (not the shared
+    leaves), each once, in :data:`LAYERS` order."""
+    readme = (ROOT.parent / "README.md").read_text(encoding="utf-8")
+    rows = [line for line in readme.splitlines() if line.startswith("| ") and "`bob_opt/" in line]
+    named = []
+    for row in rows:
+        where = row.split("|")[2]
+        first = where.split("`bob_opt/")[1].split("`")[0]
+        named.append(first.rstrip("/").removesuffix(".py"))
+    stages = [name for name in LAYERS if not name.startswith("_") and name != "errors"]
+    assert named == stages, f"README's table: {named}, layers: {stages}"

@@ -7,7 +7,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bob_opt.control.run import execute_plan
 from bob_opt.emulator import EmulatorConfig
 from bob_opt.model.arm_model import default_model
 from bob_opt.tasks.task import load_task
@@ -52,7 +51,7 @@ def _run(tmp_path, mass=0.01, model=None, physics_scene=None):
     if physics_scene is not None:
         physics_scene(spec)
     config = EmulatorConfig(q0=tuple(plan.phases[0].vias[0]), scene=spec)
-    return execute_plan(verified, emulator_config=config).report()
+    return verified.execute(emulator_config=config).report()
 
 
 def _cube(figures):

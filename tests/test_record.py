@@ -250,8 +250,8 @@ def test_ctrl_c_while_writing_is_exit_130_interrupted_with_the_figures(tiny, tmp
 @pytest.mark.parametrize("stage, target", [
     ("loading", "bob_opt.tasks.task.load_task"),
     ("planning", "bob_opt.tasks.task.Task.plan"),
-    ("timing", "bob_opt.planning.plan.Plan.time"),
-    ("verifying", "bob_opt.timing.plan.TimedPlan.verify"),
+    ("timing", "bob_opt.api.Plan.time"),
+    ("verifying", "bob_opt.api.TimedPlan.verify"),
     ("start-up", "bob_opt.emulator.process.EmulatorProcess.__init__"),
 ])
 def test_an_interrupt_at_each_stage_is_exit_130_with_the_stage(stage, target, tiny, tmp_path,

@@ -10,7 +10,7 @@ import pytest
 
 import bob_opt
 from bob_opt.report.replay import _server
-from bob_opt.report.studio import Studio
+from bob_opt.studio import Studio
 from bob_opt.tasks.task import load_task
 
 ROOT = Path(__file__).resolve().parent.parent

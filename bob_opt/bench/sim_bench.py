@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 
 from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
-from bob_opt.control.run import execute_plan
 from bob_opt.emulator import EmulatorConfig
 from bob_opt.emulator.arm import EmulatedArm
 from bob_opt.hardware import control_table as ct
@@ -54,8 +53,8 @@ def run(steps: int = 5000) -> list[dict]:
         mj_med, _ = _per_step(lambda: mujoco.mj_step(physics.mj, physics.data), steps)
         emu_med, emu_p95 = _per_step(arm.step_physics, steps)
         verified = plan.time(task.timing).verify()
-        result = execute_plan(verified, emulator_config=EmulatorConfig(q0=q0, scene=plan.scene.spec()),
-                              progress=False)
+        result = verified.execute(emulator_config=EmulatorConfig(q0=q0, scene=plan.scene.spec()),
+                                  progress=False)
         rtf = result.realtime_factor or 0.0
         row = {"task": name, "bodies": int(physics.mj.nbody), "geoms": int(physics.mj.ngeom),
                "mj_step_s": mj_med, "emulator_step_s": emu_med, "emulator_step_p95_s": emu_p95,

@@ -11,7 +11,7 @@ import numpy as np
 
 from bob_opt.bench.task_timing import TASKS_DIR
 from bob_opt.report.replay import _server
-from bob_opt.report.studio import Studio
+from bob_opt.studio import Studio
 from bob_opt.tasks.task import load_task
 
 

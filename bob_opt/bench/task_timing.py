@@ -93,7 +93,7 @@ def random_task(rng: np.random.Generator, index: int):
 
 def plan_scene(scene: tuple) -> tuple[str, list[Phase] | None, str]:
     """(name, phases or None, why not) for a scene ("shipped", name) or ("random", i, seed)."""
-    from bob_opt.planning.plan import plan
+    from bob_opt.api import plan
     from bob_opt.tasks import pick_and_place
     from bob_opt.tasks.task import load_task
 
@@ -110,7 +110,7 @@ def plan_scene(scene: tuple) -> tuple[str, list[Phase] | None, str]:
             planned = plan(layout, steps)
     except BobError as exc:
         return name, None, str(exc)
-    return name, planned.phases, ""
+    return name, list(planned.phases), ""
 
 
 def _time(phase: Phase, method: str, limits: JointLimits):

@@ -34,6 +34,8 @@ JAW_MARGIN = 0.001
 GRIP_CURRENT = 0.5
 #: [s] on the emulated arm's clock after the last phase, before the physics is read.
 SETTLE = 0.5
+
+
 @dataclass
 class Run:
     """What happened on the arm, for the verified plan it ran.
@@ -43,7 +45,8 @@ class Run:
             its last control cycle).
         faults: The fault's message, if any.
         outcome: How the motion ended: ``"ok"``, ``"fault"`` or ``"interrupted"``
-            (``"planned"``: not run). :attr:`status` is the run's status as judged.
+            (``"planned"``: not run). The run's status as judged is the report's
+            (:attr:`bob_opt.api.Run.status`).
         fault_phase: (1-based index, name) of the phase that failed, or None.
         clock: ``"simulated"`` (the emulated arm's clock), ``"real"`` or ``""`` (not run).
         motion_time: Bus-clock seconds from the first phase's start to the last's end.
@@ -85,15 +88,9 @@ class Run:
     stop: dict | None = None
     plant: dict | None = None
     fault_kind: str | None = None
-    _figures: dict | None = field(default=None, repr=False, compare=False)
-
-    @property
-    def status(self) -> str:
-        """The run's status, judged (the report's, computed in one place:
-        :func:`bob_opt.report.summary.summary`): ``outcome``, or ``"out_of_tolerance"``
-        for a motion that ended ok but broke a tolerance -- an object not where the plan
-        leaves it, a tip path off its commanded one, the task's own."""
-        return self.report()["status"]
+    #: The report's figures once judged (:func:`bob_opt.report.writer.report` keeps them
+    #: here: a run is judged once), else None.
+    judged: dict | None = field(default=None, repr=False, compare=False)
 
     @property
     def realtime_factor(self) -> float | None:
@@ -103,27 +100,6 @@ class Run:
     @property
     def plan(self):
         return self.verified.plan if self.verified is not None else None
-
-    def report(self, out=None, plots: bool = True, replay: bool = True, recorder=None,
-               progress: Progress = True) -> dict:
-        """The report's figures (:func:`bob_opt.report.summary.summary`); with ``out``, also
-        written there: trajectory.csv, executed.csv, (``plots``) the PNGs, (``replay``)
-        replay.html, the run in 3-D to play in a browser, and report.json last. With
-        ``recorder`` (the run's :class:`~bob_opt.report.record.FlightRecorder`), its
-        streamed executed.csv stands and it writes the final report.json. ``progress``
-        hears of each slow file (the plots, the replay) before it is written: a
-        callable, True (the default: a line on stderr) or False (silent)."""
-        from bob_opt.report.summary import summary
-
-        if self._figures is None:
-            self._figures = summary(self)
-        figures = self._figures
-        if out is not None:
-            from bob_opt.report.writer import write_outputs
-
-            write_outputs(out, figures, self, plots=plots, replay=replay, recorder=recorder,
-                          progress=progress_callback(progress))
-        return figures
 
 
 def gripper_schedule(phase, traj) -> Callable[[float], float]:

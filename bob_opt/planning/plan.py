@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,9 +23,6 @@ from bob_opt.planning import steps as st
 from bob_opt.planning.planner import PlannerConfig
 from bob_opt.planning.sequence import Phase, Sequence
 from bob_opt.scene.scene import Scene, SceneState
-
-if TYPE_CHECKING:  # the next stage's value, for the chain's types only
-    from bob_opt.timing.plan import TimedPlan
 
 @dataclass(frozen=True)
 class Plan:
@@ -59,13 +55,6 @@ class Plan:
     @property
     def tool(self) -> str:
         return self.scene.tool
-
-    def time(self, method: str = "toppra", *, torque_margin: float | None = None) -> TimedPlan:
-        """This plan timed by ``method``: a :class:`~bob_opt.timing.plan.TimedPlan`
-        (``torque_margin``: see :func:`~bob_opt.timing.plan.time_plan`)."""
-        from bob_opt.timing.plan import time_plan
-
-        return time_plan(self, method, torque_margin=torque_margin)
 
 
 def plan(scene: Scene, steps, start=None, config: PlannerConfig | None = None, source: str = "",

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 LINE_STEP = 0.005  # [m] between IK samples along lines and paths
 HOLD_TIME = 0.6  # [s] for the gripper to open or close
@@ -29,17 +30,17 @@ HOLD_TIME = 0.6  # [s] for the gripper to open or close
 
 @dataclass(frozen=True)
 class Move:
-    position: tuple
+    position: ArrayLike
     pitch: float | None = None
     name: str | None = None
 
 
 @dataclass(frozen=True)
 class Line:
-    position: tuple
+    position: ArrayLike
     pitch: float | None = None
     name: str | None = None
-    touching: tuple = ()
+    touching: tuple[str, ...] = ()
     drawing: bool = False
 
 
@@ -53,7 +54,7 @@ class Path:
     points: object
     pitch: object = None
     name: str | None = None
-    touching: tuple = ()
+    touching: tuple[str, ...] = ()
     drawing: bool = False
     loop: object = None
     servo: object = None
@@ -66,18 +67,19 @@ class Arc:
     ``sweep`` [rad] (counterclockwise positive), ``samples`` points linearly spaced in
     angle, at the height of ``start``."""
 
-    centre: tuple
-    start: tuple
+    centre: ArrayLike
+    start: ArrayLike
     sweep: float
     samples: int = 24
     pitch: float | None = None
     name: str | None = None
-    touching: tuple = ()
+    touching: tuple[str, ...] = ()
     drawing: bool = False
 
     def points(self) -> np.ndarray:
         start = np.asarray(self.start, dtype=float)
-        xy = arc_points(self.centre[:2], start[:2], self.sweep, self.samples)
+        xy = arc_points(np.asarray(self.centre, dtype=float)[:2], start[:2], self.sweep,
+                        self.samples)
         return np.column_stack([xy, np.full(len(xy), start[2])])
 
 
@@ -206,9 +208,9 @@ def check_step(step, k: int) -> None:
             pitch = None
         _numbers(f"{key}.step", step.step, (), m, "m", low=1e-4)
     if isinstance(step, Arc):
-        if np.ndim(step.centre) != 1 or len(step.centre) not in (2, 3):
+        if np.ndim(step.centre) != 1 or np.size(step.centre) not in (2, 3):
             raise InputError(f"{key}.centre", f"expected 2 or 3 numbers [m], got {_short(step.centre)}")
-        _numbers(f"{key}.centre", step.centre, (len(step.centre),), m, "m")
+        _numbers(f"{key}.centre", step.centre, (np.size(step.centre),), m, "m")
         _numbers(f"{key}.start", step.start, (3,), m, "m")
         _numbers(f"{key}.sweep", step.sweep, (), rad, "rad")
         if not isinstance(step.samples, (int, np.integer)) or step.samples < 2:

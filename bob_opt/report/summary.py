@@ -11,8 +11,7 @@ import numpy as np
 
 from bob_opt.report import figures as executed_figures
 from bob_opt.report import physics
-from bob_opt.tasks.task import TIP_TOLERANCE_MM
-from bob_opt.tasks.tolerance import Tolerance
+from bob_opt.planning.tolerance import TIP_TOLERANCE_MM, Tolerance
 from bob_opt.timing import motion_metrics
 
 #: A tip-path step's measured tip stays this close to its commanded path, on a plan

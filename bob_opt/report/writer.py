@@ -7,9 +7,33 @@ from typing import Callable
 
 import numpy as np
 
+from bob_opt.control.run import Progress, progress_callback
 from bob_opt.errors import RecordError
 from bob_opt.report import record
+from bob_opt.report.summary import summary
 from bob_opt.timing.trajectory import sample_times
+
+
+def report(run, out: str | Path | None = None, plots: bool = True, replay: bool = True,
+           recorder=None, progress: Progress = True) -> dict:
+    """``run``'s report (a :class:`~bob_opt.control.run.Run`): its figures
+    (:func:`bob_opt.report.summary.summary`, judged once and kept in ``run.judged``); with
+    ``out``, also written there: trajectory.csv, executed.csv, (``plots``) the PNGs,
+    (``replay``) replay.html, the run in 3-D to play in a browser, and report.json last.
+    With ``recorder`` (the run's :class:`~bob_opt.report.record.FlightRecorder`), its
+    streamed executed.csv stands and it writes the final report.json. ``progress`` hears
+    of each slow file (the plots, the replay) before it is written: a callable, True (the
+    default: a line on stderr) or False (silent).
+
+    Raises:
+        RecordError: a file could not be written (a full disk, a folder gone).
+    """
+    if run.judged is None:
+        run.judged = summary(run)
+    if out is not None:
+        write_outputs(out, run.judged, run, plots=plots, replay=replay, recorder=recorder,
+                      progress=progress_callback(progress))
+    return run.judged
 
 
 def planned_samples(timed, dt: float = 1e-3) -> dict:

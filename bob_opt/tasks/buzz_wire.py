@@ -32,7 +32,7 @@ from bob_opt.errors import UnreachableError
 from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning.steps import Gripper, Move, Path
 from bob_opt.tasks.schema import Table
-from bob_opt.tasks.tolerance import Tolerance
+from bob_opt.planning.tolerance import Tolerance
 
 PITCH = 0.0
 WIRE_STEP = 0.002  # [m] between vias along the wire

@@ -20,7 +20,7 @@ from bob_opt.collision.dimensions import PEN_LENGTH, PEN_RADIUS
 from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning.steps import Gripper, Line, Move, Path, Pick, Place, arc_points
 from bob_opt.tasks.schema import Table
-from bob_opt.tasks.tolerance import Tolerance
+from bob_opt.planning.tolerance import Tolerance
 
 PITCH = 0.0  # the pen gripper holds the pen upright with the tool axis horizontal
 

@@ -21,7 +21,7 @@ from bob_opt.errors import InputError
 from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning.steps import Gripper, Pick, Place, Step
 from bob_opt.tasks.schema import Table
-from bob_opt.tasks.tolerance import Tolerance
+from bob_opt.planning.tolerance import Tolerance
 
 REACH = 0.40  # [m] no holder centre further than this from the base axis
 MIN_RADIUS = 0.08  # [m] nor closer than this

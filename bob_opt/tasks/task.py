@@ -15,10 +15,11 @@ import numpy as np
 from bob_opt.errors import BobError
 from bob_opt.model.arm_model import ArmModel, default_model
 from bob_opt.tasks.schema import load_toml
-from bob_opt.tasks.tolerance import Tolerance
+from bob_opt.planning.tolerance import TIP_TOLERANCE_MM, Tolerance
 from bob_opt.timing.methods import RUN_TIMINGS
 
 if TYPE_CHECKING:
+    from bob_opt.api import Plan as ChainedPlan
     from bob_opt.scene.scene import Scene
 
 KINDS = ("square", "pick_and_place", "drawing", "buzz_wire", "moves")
@@ -41,10 +42,10 @@ class Task:
     figures: dict = field(default_factory=dict)
     tolerances: tuple = ()
 
-    def plan(self, start=None, config=None):
-        """Plan the steps (from ``start`` [rad], else the file's, else the default);
-        errors name this task's file."""
-        from bob_opt.planning.plan import plan
+    def plan(self, start=None, config=None) -> ChainedPlan:
+        """Plan the steps (from ``start`` [rad], else the file's, else the default): a
+        :class:`bob_opt.api.Plan`, which times itself; errors name this task's file."""
+        from bob_opt.api import plan  # (the planning stage is slow to import)
 
         try:
             return plan(self.scene, self.steps, self.start if start is None else start, config,
@@ -54,10 +55,6 @@ class Task:
                 exc.args = (f"{self.source}: {exc}",)
             raise
 
-
-#: [mm] How far the measured tip may stray from a tip-path step's commanded path (lines,
-#: paths, arcs, a square's sides), unless the task file says (``tip_tolerance_mm``).
-TIP_TOLERANCE_MM = 2.0
 
 
 def load_task(path: str | Path, model: ArmModel | None = None) -> Task:

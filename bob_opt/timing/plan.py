@@ -14,9 +14,8 @@ from bob_opt.timing.heuristics import quintic_timing
 from bob_opt.timing.limits import JointLimits
 from bob_opt.timing.trajectory import Trajectory, hold
 
-if TYPE_CHECKING:  # the next stage's value, for the chain's types only
+if TYPE_CHECKING:  # the stage before's value, for its type (planning is slow to import)
     from bob_opt.planning.plan import Plan
-    from bob_opt.verify.plan import VerifiedPlan
 
 #: The duration [s] of a phase that does not move and is not a hold.
 STILL = 0.05
@@ -41,13 +40,6 @@ class TimedPlan:
     @property
     def duration(self) -> float:
         return float(sum(tr.duration for tr in self.trajectories))
-
-    def verify(self) -> VerifiedPlan:
-        """Check every trajectory before anything moves: a
-        :class:`~bob_opt.verify.plan.VerifiedPlan`, or :class:`PlanningError`."""
-        from bob_opt.verify.plan import verify_plan
-
-        return verify_plan(self)
 
 
 def moves(phase) -> bool:

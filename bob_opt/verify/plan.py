@@ -9,8 +9,7 @@ from typing import TYPE_CHECKING
 from bob_opt.errors import PlanningError
 from bob_opt.verify.checks import Verification, verify_trajectory
 
-if TYPE_CHECKING:  # the next stage's value, for the chain's types only
-    from bob_opt.control.run import Run
+if TYPE_CHECKING:  # the stage before's value, for its type
     from bob_opt.timing.plan import TimedPlan
 
 
@@ -34,13 +33,6 @@ class VerifiedPlan:
         """The smallest planned clearance over all phases [m]."""
         found = [c.swept.min_clearance for c in self.checks if c.swept is not None]
         return float(min(found)) if found else None
-
-    def execute(self, port: str | None = None, **options) -> Run:
-        """Run it: on the emulated arm (simulated time) by default, on the real arm at
-        ``port``. Options as :func:`bob_opt.control.run.execute_plan`."""
-        from bob_opt.control.run import execute_plan
-
-        return execute_plan(self, port, **options)
 
 
 def verify_plan(timed: TimedPlan) -> VerifiedPlan:

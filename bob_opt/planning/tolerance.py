@@ -1,9 +1,14 @@
-"""A task's own tolerance on one of its executed figures: the task file states it, the
-report judges the run by it (``"status": "out_of_tolerance"``, exit code 5)."""
+"""A task's own tolerance on one of its executed figures: the task file states it, the plan
+carries it (``Plan.tolerances``), the report judges the run by it (``"status":
+"out_of_tolerance"``, exit code 5)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+#: [mm] How far the measured tip may stray from a tip-path step's commanded path (lines,
+#: paths, arcs, a square's sides), unless the task file says (``tip_tolerance_mm``).
+TIP_TOLERANCE_MM = 2.0
 
 
 @dataclass(frozen=True)

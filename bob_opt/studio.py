@@ -166,8 +166,8 @@ class Studio:
         :func:`~bob_opt.control.run.execute_plan`; ``stop`` (a
         :class:`~bob_opt.control.stop.StopRequest`, a new one by default) is what
         :meth:`stop_run` sets."""
+        from bob_opt.api import plan
         from bob_opt.control.stop import StopRequest
-        from bob_opt.planning.plan import plan
         from bob_opt.planning.steps import Move
 
         if not self.moves:
