@@ -1,4 +1,5 @@
-"""Golden regression: timing metrics on the fixed via sets may not get >5 % worse.
+"""Golden regression: timing metrics on the fixed via sets may not move, either way (they
+repeat to 1e-12: :data:`bob_opt.bench.golden.MOVED` is room for floating point only).
 
 Re-bless after an intended change with ``bob bench timing --bless``.
 """
@@ -31,8 +32,15 @@ def test_no_timing_regression():
     assert not problems, "\n".join(problems)
 
 
-def test_regression_check_catches_worse_jerk():
+def test_regression_check_catches_worse_jerk_and_a_better_duration():
     baseline = json.loads(BASELINE.read_text())
     worse = json.loads(BASELINE.read_text())
     worse["transfer_20"]["ruckig"]["integrated_squared_jerk"] *= 1.06
     assert regressions(worse, baseline) and not regressions(baseline, baseline)
+    better = json.loads(BASELINE.read_text())
+    better["transfer_20"]["toppra"]["duration"] *= 1 - 1e-3
+    (message,) = regressions(better, baseline)
+    assert "better" in message and "re-bless" in message
+    fp = json.loads(BASELINE.read_text())
+    fp["transfer_20"]["toppra"]["duration"] *= 1 + 1e-9  # another machine's rounding
+    assert not regressions(fp, baseline)

@@ -1,8 +1,8 @@
 """Regression on whole tasks: per shipped task and timing method, the committed baseline
 tests/golden/tasks.json, and per shipped task as ``bob run`` executes it, the baseline
 tests/golden/executed.json. Fails on a collision or a broken limit of a limit-aware
-method, when duration or jerk gets more than 5 % worse, when a planned clearance drops by
-more than 0.5 mm, or when an executed figure moves either way. Re-bless: ``bob bench timing --bless``."""
+method, and when any figure moves either way: a duration or jerk, a planned clearance, an
+executed figure. Re-bless: ``bob bench timing --bless``."""
 
 import json
 from pathlib import Path
@@ -38,8 +38,11 @@ def test_task_check_catches_collisions_and_limits():
     bad["square"]["ruckig"]["max_limit_ratio"] = 1.2
     bad["pick_and_place"]["quintic-scaled"]["duration"] *= 1.06
     bad["buzz_wire"]["toppra"]["min_clearance"] -= 0.0006
+    bad["buzz_wire"]["ruckig"]["min_clearance"] += 0.0001
+    bad["square"]["toppra"]["duration"] *= 0.99
     problems = task_problems(bad, baseline)
-    assert len(problems) == 4 and any("min clearance" in p for p in problems)
+    assert len(problems) == 6 and sum("min clearance" in p for p in problems) == 2
+    assert any("rose" in p for p in problems) and any("better" in p for p in problems)
     assert not task_problems(baseline, baseline)
 
 

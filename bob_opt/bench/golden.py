@@ -8,12 +8,15 @@ Three committed baselines:
 * ``tests/golden/executed.json`` -- every shipped task as ``bob run`` runs it on the
   emulated arm in simulated time: tracking, and the task's executed figures.
 
-``bob bench timing --bless`` rewrites all three after an intended change. The suite fails
-when a duration or integrated squared jerk is more than 5 % worse than its baseline, when
-a planned clearance drops by more than 0.5 mm, when a limit-aware method (quintic-scaled,
-toppra, ruckig) exceeds a limit, when any trajectory ``bob run`` could execute collides,
-or when an executed figure moves, either way, by more than :data:`EXECUTED_TOLERANCE`
-allows.
+``bob bench timing --bless`` rewrites all three after an intended change. All three are
+two-sided: timing, planning and the emulated runs are exact functions of their inputs, so
+a figure that moves either way, better as well as worse, is a changed behaviour and fails
+until it is re-blessed on purpose. The suite fails when a duration, integrated squared
+jerk or peak jerk moves by more than :data:`MOVED` (relative) from its baseline, when a
+planned clearance moves by more than :data:`CLEARANCE_MOVED`, when a limit-aware method
+(quintic-scaled, toppra, ruckig) exceeds a limit, when any trajectory ``bob run`` could
+execute collides, or when an executed figure moves by more than
+:data:`EXECUTED_TOLERANCE` allows.
 """
 
 from __future__ import annotations
@@ -21,13 +24,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from bob_opt.model.arm_model import default_model
 from bob_opt.timing import METHODS, JointLimits, motion_metrics, time_path
 from bob_opt.timing.via_sets import VIA_SETS, via_set
 
-TOLERANCE = 0.05
+#: A timing figure may move by this share of its baseline, either way: room for other
+#: machines' floating point (the figures repeat to 1e-12 here), none for behaviour.
+MOVED = 1e-4
 GOLDEN_KEYS = ("duration", "integrated_squared_jerk", "peak_jerk")
-#: A planned clearance may drop by at most this much [m] from its baseline.
-CLEARANCE_DROP = 0.0005
+#: A planned clearance may move by at most this much [m] from its baseline, either way.
+CLEARANCE_MOVED = 1e-6
+#: What a failure says to do when the change is intended.
+REBLESS = "if that is intended, re-bless (bob bench timing --bless)"
 #: Executed figures: {name: (larger is worse, allowed change)}. Emulated runs are exact
 #: in simulated time; the margins absorb floating-point differences between machines.
 EXECUTED_TOLERANCE = {
@@ -41,7 +49,7 @@ EXECUTED_TOLERANCE = {
 
 def compute_golden() -> dict:
     """{via set: {method: {duration, integrated_squared_jerk, peak_jerk}}}."""
-    limits = JointLimits.from_model()
+    limits = JointLimits.from_model(default_model())
     out: dict = {}
     for name in VIA_SETS:
         vias = via_set(name)
@@ -56,8 +64,9 @@ def compute_golden() -> dict:
     return out
 
 
-def regressions(current: dict, baseline: dict, tol: float = TOLERANCE) -> list[str]:
-    """Every figure more than ``tol`` worse (larger) than the baseline, as messages."""
+def regressions(current: dict, baseline: dict, tol: float = MOVED) -> list[str]:
+    """Every figure that moved from the baseline by more than ``tol`` of it, either way
+    (larger is worse, smaller is a change too), as messages."""
     found = []
     for name, methods in baseline.items():
         for method, figures in methods.items():
@@ -67,10 +76,11 @@ def regressions(current: dict, baseline: dict, tol: float = TOLERANCE) -> list[s
                 continue
             for key in GOLDEN_KEYS:
                 old, new = figures[key], now[key]
-                if new > old * (1.0 + tol) + 1e-12:
-                    found.append(f"{name}/{method}: {key} {new:.6g} is "
-                                 f"{(new / old - 1) * 100 if old else float('inf'):.1f} % worse "
-                                 f"than the baseline {old:.6g}")
+                if abs(new - old) > tol * abs(old) + 1e-12:
+                    share = abs(new / old - 1) * 100 if old else float("inf")
+                    how = "worse" if new > old else "better"
+                    found.append(f"{name}/{method}: {key} {new:.6g} is {share:.3g} % {how} "
+                                 f"than the baseline {old:.6g}; {REBLESS}")
     return found
 
 
@@ -103,16 +113,18 @@ def compute_task_golden(plans: dict | None = None) -> dict:
     return out
 
 
-def task_problems(current: dict, baseline: dict, tol: float = TOLERANCE) -> list[str]:
-    """Regressions against the task baseline (larger figures, smaller clearances), plus
-    collisions and broken limits."""
+def task_problems(current: dict, baseline: dict, tol: float = MOVED) -> list[str]:
+    """Changes from the task baseline (figures, either way; clearances), plus collisions
+    and broken limits."""
     found = regressions(current, baseline, tol)
     for name, methods in baseline.items():
         for method, old in methods.items():
             new = current.get(name, {}).get(method)
-            if new is not None and new["min_clearance"] < old["min_clearance"] - CLEARANCE_DROP:
-                found.append(f"{name}/{method}: min clearance {new['min_clearance'] * 1000:.2f} mm "
-                             f"fell from the baseline {old['min_clearance'] * 1000:.2f} mm")
+            if new is not None and abs(new["min_clearance"] - old["min_clearance"]) > CLEARANCE_MOVED:
+                how = "fell" if new["min_clearance"] < old["min_clearance"] else "rose"
+                found.append(f"{name}/{method}: min clearance {new['min_clearance'] * 1000:.4f} mm "
+                             f"{how} from the baseline {old['min_clearance'] * 1000:.4f} mm; "
+                             f"{REBLESS}")
     for name, methods in current.items():
         for method, f in methods.items():
             if method in LIMIT_AWARE:
@@ -173,8 +185,7 @@ def executed_problems(current: dict, baseline: dict) -> list[str]:
                              f"(allowed {allowed:g} worse)")
             elif -worse > allowed:  # two-sided: a better figure is a changed behaviour too
                 found.append(f"{name}: {key} {new[key]:.4g} against the baseline {old[key]:.4g}: "
-                             f"better by more than {allowed:g}, so the run changed; if that is "
-                             f"intended, re-bless (bob bench timing --bless)")
+                             f"better by more than {allowed:g}, so the run changed; {REBLESS}")
     return found
 
 
