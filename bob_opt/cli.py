@@ -436,9 +436,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    from bob_opt.model.arm_model import default_model
     from bob_opt.report.arm_plot import plot_arm
 
-    out = plot_arm(args.q, args.out, tool=args.tool)
+    out = plot_arm(args.q, args.out, tool=args.tool, model=default_model())
     print(f"wrote {out}")
     return 0
 
@@ -459,15 +460,16 @@ def _cmd_emulator(args: argparse.Namespace) -> int:
 
 def _cmd_meshes(args: argparse.Namespace) -> int:
     from bob_opt.collision.meshes import MESH_DIR, stale_files, write_meshes
+    from bob_opt.model.arm_model import default_model
 
-    out = args.out or MESH_DIR
+    out, model = args.out or MESH_DIR, default_model()
     if args.check:
-        stale = stale_files(out)
+        stale = stale_files(out, model)
         for rel in stale:
             print(f"stale: {out / rel}")
         print(f"{len(stale)} stale mesh files in {out}")
         return 1 if stale else 0
-    written = write_meshes(out)
+    written = write_meshes(out, model)
     print(f"wrote {len(written)} mesh files into {out}")
     return 0
 

@@ -7,6 +7,9 @@ import numpy as np
 from bob_opt.collision import geometry
 from bob_opt.collision.world import CollisionWorld, Obstacle
 from bob_opt.scene.library import pick_and_place_scene, pose
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 
 def thin_plate(x0=0.20, x1=0.33, thickness=0.001, height=0.30) -> Obstacle:
@@ -15,7 +18,7 @@ def thin_plate(x0=0.20, x1=0.33, thickness=0.001, height=0.30) -> Obstacle:
 
 
 def pick_world(**kwargs) -> CollisionWorld:
-    return CollisionWorld(obstacles=pick_and_place_scene(), **kwargs)
+    return CollisionWorld(MODEL, obstacles=pick_and_place_scene(), **kwargs)
 
 
 def block(name, x, y, z, size) -> Obstacle:

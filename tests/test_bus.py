@@ -13,13 +13,16 @@ from bob_opt.emulator.process import EmulatorProcess
 from bob_opt.errors import BusError, HardwareError, TrackingError
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
+from bob_opt.model.arm_model import default_model
 from bob_opt.timing import time_path
+
+MODEL = default_model()
 
 IDS = (11, 12, 13, 14, 15)
 
 
 def _bus(emu, **kw):
-    return DynamixelBus(BusConfig(emu.port, latency=0.003, **kw), clock=emu.clock).open()
+    return DynamixelBus(BusConfig(emu.port, latency=0.003, **kw), MODEL, clock=emu.clock).open()
 
 
 def reference_move(q0, scale=1.0):
@@ -251,7 +254,7 @@ def test_without_the_quiet_line_the_late_reply_would_be_taken(monkeypatch):
 
 def test_wrong_model_and_missing_port():
     with pytest.raises(BusError, match="cannot open"):
-        DynamixelBus(BusConfig("/dev/does-not-exist")).open()
+        DynamixelBus(BusConfig("/dev/does-not-exist"), MODEL).open()
 
 
 # ----------------------------------------------------------------- start-up
@@ -329,15 +332,15 @@ def test_the_adapter_latency_timer_is_read_warned_about_and_used(tmp_path, monke
     monkeypatch.setattr(bus_module, "SYSFS_USB_SERIAL", str(sysfs))
     assert bus_module.adapter_latency(str(port)) == 0.016
     with caplog.at_level("WARNING"):
-        bus = DynamixelBus(BusConfig(str(port)))
+        bus = DynamixelBus(BusConfig(str(port)), MODEL)
     assert bus.latency == 0.016 and bus.port.latency_ms == 16.0
     assert "echo 1 | sudo tee" in caplog.text and "ttyUSB0/latency_timer" in caplog.text
     (sysfs / "ttyUSB0" / "latency_timer").write_text("1\n")
     caplog.clear()
     with caplog.at_level("WARNING"):
-        assert DynamixelBus(BusConfig(str(port))).latency == 0.001
+        assert DynamixelBus(BusConfig(str(port)), MODEL).latency == 0.001
     assert caplog.text == ""
-    assert DynamixelBus(BusConfig("/dev/pts/999")).latency == bus_module.DEFAULT_LATENCY
+    assert DynamixelBus(BusConfig("/dev/pts/999"), MODEL).latency == bus_module.DEFAULT_LATENCY
 
 
 # ----------------------------------------------------------------- Fast Sync Read and the gripper

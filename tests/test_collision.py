@@ -10,6 +10,9 @@ from bob_opt.errors import InputError
 from bob_opt.timing import time_path
 
 from scenes import block, pick_world, thin_plate
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 
 def test_home_is_free_in_the_pick_scene():
@@ -33,18 +36,18 @@ def test_touching_the_table_names_the_pair():
 def test_cube_between_open_fingers_is_clear_but_closed_fingers_touch():
     cube = block("cube", 0.17, 0.0, 0.08, 0.025)
     q = inverse_kinematics([0.17, 0.0, 0.08], np.pi / 2)
-    open_world = CollisionWorld(obstacles=[cube], opening=0.04)
+    open_world = CollisionWorld(MODEL, obstacles=[cube], opening=0.04)
     assert not open_world.in_collision(q).colliding
     assert open_world.clearance(q).distance == pytest.approx(0.0075, abs=1e-4)
-    closed = CollisionWorld(obstacles=[cube], opening=0.02)
+    closed = CollisionWorld(MODEL, obstacles=[cube], opening=0.02)
     assert set(closed.in_collision(q).pairs) == {("finger_left", "cube"), ("finger_right", "cube")}
-    allowed = CollisionWorld(obstacles=[cube], opening=0.02,
+    allowed = CollisionWorld(MODEL, obstacles=[cube], opening=0.02,
                              allowed=[("finger_left", "cube"), ("finger_right", "cube")])
     assert not allowed.in_collision(q).colliding
 
 
 def test_self_collision_is_reported(model):
-    world = CollisionWorld()
+    world = CollisionWorld(MODEL)
     # Fold the wrist back: the gripper into the upper arm.
     q = np.array([0.0, 0.2, 1.35, 2.0])
     res = world.in_collision(q)
@@ -88,7 +91,7 @@ def test_clearance_is_the_true_minimum(rng, model):
 
 def test_bad_allowed_name():
     with pytest.raises(InputError, match="unknown body 'wall'"):
-        CollisionWorld(allowed=[("tool", "wall")])
+        CollisionWorld(MODEL, allowed=[("tool", "wall")])
 
 
 # ----------------------------------------------------------------- swept checks
@@ -97,14 +100,14 @@ def test_bad_allowed_name():
 def test_thin_obstacle_between_clear_ends_is_found():
     """MoveIt's continuous-collision test: both ends miss a thin plate, the motion
     between them passes through it."""
-    world = CollisionWorld(obstacles=[thin_plate()])
+    world = CollisionWorld(MODEL, obstacles=[thin_plate()])
     qa, qb = np.array([0.3, 0, 0, 0]), np.array([-0.3, 0, 0, 0])
     assert not world.in_collision(qa).colliding and not world.in_collision(qb).colliding
     res = check_path(world, [qa, qb])
     assert not res.ok and res.contact_pair[1] == "plate"
     assert 0.0 < res.contact_index < 1.0
     # moved out of the way, the same motion is clear
-    res = check_path(CollisionWorld(obstacles=[thin_plate(x0=0.40, x1=0.5)]), [qa, qb])
+    res = check_path(CollisionWorld(MODEL, obstacles=[thin_plate(x0=0.40, x1=0.5)]), [qa, qb])
     assert res.ok and res.min_clearance > 0.03  # base to upper arm, 32 mm
 
 
@@ -113,7 +116,7 @@ def test_no_tunnelling_against_dense_sampling(rng, model):
     does too, for random motions through a field of small blocks."""
     blocks = [block(f"b{k}", *rng.uniform([0.10, -0.15, 0.05], [0.25, 0.15, 0.25]), 0.006)
               for k in range(10)]
-    world = CollisionWorld(obstacles=blocks)
+    world = CollisionWorld(MODEL, obstacles=blocks)
     radii = motion_radii(world)
     found = tested = 0
     while tested < 25:
@@ -134,7 +137,7 @@ def test_no_tunnelling_against_dense_sampling(rng, model):
 
 def test_motion_bound_holds(rng, model):
     """No mesh vertex moves further than sum_i R_i |dq_i|."""
-    world = CollisionWorld(tool="offset")
+    world = CollisionWorld(MODEL, tool="offset")
     radii = motion_radii(world)
     for _ in range(50):
         qa = rng.uniform(model.lower, model.upper)
@@ -146,7 +149,7 @@ def test_motion_bound_holds(rng, model):
 
 
 def test_trajectory_check_reports_time():
-    world = CollisionWorld(obstacles=[thin_plate()])
+    world = CollisionWorld(MODEL, obstacles=[thin_plate()])
     traj = time_path(np.array([[0.3, 0, 0, 0], [-0.3, 0, 0, 0]]), "toppra")
     res = check_trajectory(world, traj)
     assert not res.ok and 0 < res.contact_index < traj.duration

@@ -13,6 +13,8 @@ from bob_opt.emulator.config import EmulatorConfig
 from bob_opt.hardware import control_table as ct
 from bob_opt.model.arm_model import default_model
 
+MODEL = default_model()
+
 
 def test_current_mode_firmware_gives_goal_current_as_torque():
     model = default_model()
@@ -68,7 +70,7 @@ def test_current_mode_starts_from_zero_current_and_stops_weightless():
 
     traj = hard_cases()["full reach"]
     with EmulatorProcess(EmulatorConfig(q0=tuple(traj.position(0.0)))) as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=ct.MODE_CURRENT),
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=ct.MODE_CURRENT), MODEL,
                            clock=emu.clock).open()
         try:
             writes = emu.command("writes")

@@ -13,11 +13,14 @@ from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
 from test_bus import reference_move
 from utils import cpu_load
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 
 def _run_reference_move(config=None):
     with EmulatorProcess(config) as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), MODEL, clock=emu.clock).open()
         rec = execute(bus, reference_move(bus.read_state().q, 0.6))
         writes = emu.command("sync_writes")
         bus.close()
@@ -47,7 +50,7 @@ def test_simulated_time_is_not_wall_time():
     """A host that sleeps on the wall clock moves no simulated time; one that sleeps on
     the bus clock moves it exactly, and the physics runs through it."""
     with EmulatorProcess() as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), MODEL, clock=emu.clock).open()
         t0 = emu.command("state")["t"]
         time.sleep(0.2)
         assert emu.command("state")["t"] == t0
@@ -72,7 +75,7 @@ def test_realtime_emulator_stall_invents_no_faults():
     goal velocities: when it resumes it takes them in before catching up its physics,
     so the 200 ms Bus Watchdog does not trip and the joint keeps moving."""
     with EmulatorProcess(EmulatorConfig(realtime=True)) as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, watchdog=0.2)).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, watchdog=0.2), MODEL).open()
         for _ in range(10):
             bus.read_state()
             bus.write_velocities([0.5, 0.0, 0.0, 0.0])
@@ -97,7 +100,7 @@ def test_realtime_emulator_too_slow_for_its_physics_still_answers():
         # a USB adapter's default 16 ms in each reply's timeout: a busy machine's
         # scheduling delays fit in it; a reply held back until the physics catches up
         # (the fault this guards against) never comes at all
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.016)).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.016), MODEL).open()
         bus.read_state()
         emu.command("burden", 0.0015)
         t0, t_sim0 = time.perf_counter(), emu.command("state")["t"]
@@ -125,7 +128,7 @@ def test_a_write_without_reply_reaches_the_arm_before_the_next_command_or_read()
 
     goal = ct.BY_NAME["goal_velocity"].address
     with EmulatorProcess() as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), MODEL, clock=emu.clock).open()
         bus.read_state()
         bus.write_velocities([0.5, 0.0, 0.0, 0.0])
         t_write = bus.clock.now()

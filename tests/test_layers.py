@@ -119,3 +119,54 @@ def test_the_readmes_table_of_stages_is_in_layer_order():
         named.append(first.rstrip("/").removesuffix(".py"))
     stages = [name for name in LAYERS if not name.startswith("_") and name != "errors"]
     assert named == stages, f"README's table: {named}, layers: {stages}"
+
+
+#: The API's entry points that choose the default arm model when given none: {name: (the
+#: model's parameter, its position)}. Inside the library every call passes one, so that a
+#: model given at the top (``--model FILE``, ``Scene(model=...)``) is the one used all
+#: the way down. The CLI picks the model a run uses, and the benches measure the
+#: default arm: they may leave it to the default.
+ENTRY_POINTS = {"forward_kinematics": ("model", 2), "frames": ("model", 2),
+                "inverse_kinematics": ("model", 4), "solve_closed_form": ("model", 4),
+                "solve_ik": ("model", 4), "Scene": ("model", 1), "reachable": ("where", 0),
+                "load_task": ("model", 1), "time_path": ("limits", 2)}
+
+
+def test_the_library_passes_its_model_to_the_entry_points_that_default_it():
+    import inspect
+
+    from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
+    from bob_opt.ik.nlp import solve_ik
+    from bob_opt.ik.reach import reachable
+    from bob_opt.kinematics.forward import forward_kinematics, frames
+    from bob_opt.scene.scene import Scene
+    from bob_opt.tasks.task import load_task
+    from bob_opt.timing import time_path
+
+    for name, func in [("forward_kinematics", forward_kinematics), ("frames", frames),
+                       ("inverse_kinematics", inverse_kinematics),
+                       ("solve_closed_form", solve_closed_form), ("solve_ik", solve_ik),
+                       ("Scene", Scene.__init__), ("reachable", reachable),
+                       ("load_task", load_task), ("time_path", time_path)]:
+        params = [p for p in inspect.signature(func).parameters if p != "self"]
+        key, index = ENTRY_POINTS[name]
+        assert params.index(key) == index and \
+            inspect.signature(func).parameters[key].default is None, name
+    missing = []
+    for path in _sources():
+        if _package(path) in ("cli", "bench"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.Call):
+                continue
+            func = node.func
+            name = func.id if isinstance(func, ast.Name) else \
+                func.attr if isinstance(func, ast.Attribute) else None
+            if name not in ENTRY_POINTS:
+                continue
+            key, index = ENTRY_POINTS[name]
+            if len(node.args) > index or any(isinstance(a, ast.Starred) for a in node.args) \
+                    or any(k.arg in (key, None) for k in node.keywords):
+                continue
+            missing.append(f"{path.relative_to(ROOT)}:{node.lineno} {name}(...) without {key}")
+    assert not missing, "\n".join(missing)

@@ -10,12 +10,15 @@ from bob_opt.collision.meshes import (GEOMETRY_TOLERANCE, MESH_DIR, generate, ge
                                      load_mesh, stale_files, write_meshes)
 from bob_opt.collision.world import Attachment, CollisionWorld
 from bob_opt.errors import InputError
+from bob_opt.model.arm_model import default_model
 
-GENERATED = generate()
+MODEL = default_model()
+
+GENERATED = generate(MODEL)
 
 
 def test_committed_meshes_match_fresh_generation():
-    assert stale_files(MESH_DIR) == []
+    assert stale_files(MESH_DIR, MODEL) == []
 
 
 def test_another_triangulation_of_the_same_solid_is_fresh():
@@ -45,7 +48,7 @@ def test_a_changed_design_is_stale(change, tmp_path):
         mesh = trimesh.Trimesh(v, mesh.faces, process=False)
     assert geometry_difference(GENERATED[rel], mesh) > GEOMETRY_TOLERANCE
     (tmp_path / "meshes" / rel).write_bytes(trimesh.exchange.stl.export_stl(mesh))
-    assert rel in stale_files(tmp_path / "meshes")
+    assert rel in stale_files(tmp_path / "meshes", MODEL)
 
 
 def test_write_meshes_keeps_a_file_of_the_same_solid(tmp_path):
@@ -59,9 +62,9 @@ def test_write_meshes_keeps_a_file_of_the_same_solid(tmp_path):
     broken = tmp_path / "meshes" / "robot" / "link1.stl"
     broken.write_bytes(trimesh.exchange.stl.export_stl(GENERATED["robot/link1.stl"].copy()
                                                        .apply_scale(1.01)))
-    written = write_meshes(tmp_path / "meshes")
+    written = write_meshes(tmp_path / "meshes", MODEL)
     assert written == [broken, tmp_path / "meshes" / "spheres.json"]  # its cover renewed
-    assert stale_files(tmp_path / "meshes") == []
+    assert stale_files(tmp_path / "meshes", MODEL) == []
     for path, data in before.items():
         if path != broken:
             assert path.read_bytes() == data, path
@@ -94,7 +97,7 @@ def _finger_pads(world, q):
 
 @pytest.mark.parametrize("tool", ["standard", "offset"])
 def test_gripper_tip_is_between_the_fingers(tool, rng, model):
-    world = CollisionWorld(tool=tool, opening=0.03)
+    world = CollisionWorld(MODEL, tool=tool, opening=0.03)
     qs = np.vstack([np.zeros(4), rng.uniform(model.lower, model.upper, (20, 4))])
     for q in qs:
         mid, (left, right) = _finger_pads(world, q)
@@ -106,7 +109,7 @@ def test_gripper_tip_is_between_the_fingers(tool, rng, model):
 
 def test_buzzer_loop_centred_on_tip(rng, model):
     for angle in (0.0, 0.7, -1.2):
-        world = CollisionWorld(tool="buzzer", buzzer_angle=angle)
+        world = CollisionWorld(MODEL, tool="buzzer", buzzer_angle=angle)
         idx = world.body_names.index("buzzer_loop")
         for q in np.vstack([np.zeros(4), rng.uniform(model.lower, model.upper, (10, 4))]):
             T = world.body_transforms(q)[idx]
@@ -119,7 +122,7 @@ def test_pen_runs_between_the_jaws(rng, model):
     """The held pen (tip at the tool tip, standing on it) sits in the jaws' gap."""
     import fcl
 
-    world = CollisionWorld(tool="pen", attached=Attachment("held_pen", geometry.pen()))
+    world = CollisionWorld(MODEL, tool="pen", attached=Attachment("held_pen", geometry.pen()))
     i_tool, i_pen = world.body_names.index("tool"), world.body_names.index("held_pen")
     for q in np.vstack([np.zeros(4), rng.uniform(model.lower, model.upper, (5, 4))]):
         world._place(world.body_transforms(q), [i_tool, i_pen])
@@ -157,7 +160,7 @@ def test_missing_mesh_file_is_named(tmp_path):
     shutil.copytree(MESH_DIR, tmp_path / "meshes")
     (tmp_path / "meshes" / "robot" / "link3.stl").unlink()
     with pytest.raises(InputError, match="link3.stl"):
-        CollisionWorld(mesh_dir=tmp_path / "meshes")
+        CollisionWorld(MODEL, mesh_dir=tmp_path / "meshes")
 
 
 def test_corrupt_mesh_file_is_named(tmp_path):
@@ -166,11 +169,11 @@ def test_corrupt_mesh_file_is_named(tmp_path):
     shutil.copytree(MESH_DIR, tmp_path / "meshes")
     (tmp_path / "meshes" / "tools" / "standard.stl").write_bytes(b"solid broken\nfacet nonsense")
     with pytest.raises(InputError, match="standard.stl"):
-        CollisionWorld(mesh_dir=tmp_path / "meshes")
+        CollisionWorld(MODEL, mesh_dir=tmp_path / "meshes")
 
 
 @pytest.mark.slow
 def test_generated_in_memory_without_mesh_dir(tmp_path):
-    world = CollisionWorld(mesh_dir=tmp_path / "absent")
+    world = CollisionWorld(MODEL, mesh_dir=tmp_path / "absent")
     assert not world.in_collision(np.zeros(4)).colliding
     assert isinstance(GENERATED["robot/base.stl"], trimesh.Trimesh)

@@ -15,12 +15,15 @@ from bob_opt.kinematics.forward import forward_kinematics
 from bob_opt.scene.library import pose
 
 from test_bus import reference_move
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 
 @pytest.fixture
 def arm():
     with EmulatorProcess() as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), MODEL, clock=emu.clock).open()
         yield emu, bus
         bus.close()
 
@@ -31,11 +34,11 @@ def test_an_obstacle_the_plan_did_not_know_stops_the_arm_before_contact(arm, mar
     covers the arm's braking (5 mm at this speed) it comes to rest clear of the box."""
     emu, bus = arm
     traj = reference_move(bus.read_state().q, 0.3)
-    empty = CollisionWorld(tool="standard", obstacles=[Obstacle("table", geometry.table())])
+    empty = CollisionWorld(MODEL, tool="standard", obstacles=[Obstacle("table", geometry.table())])
     # a 3 cm cube right where the tip passes half-way through the motion
     tip = forward_kinematics(traj.position(traj.duration / 2), "standard")[:3, 3]
     box = Obstacle("box", geometry.cube(0.03), pose(*tip))
-    world = CollisionWorld(tool="standard", obstacles=[Obstacle("table", geometry.table()), box])
+    world = CollisionWorld(MODEL, tool="standard", obstacles=[Obstacle("table", geometry.table()), box])
     planned = min(empty.clearance(q).distance for q in traj.sample(dt=0.01).position)
     assert world.clearance(traj.position(0.0)).distance > 0.01  # clear at the start
     monitor = ClearanceMonitor(world, traj, planned, margin=margin)
@@ -60,7 +63,7 @@ def test_a_tip_far_from_its_plan_stops_the_arm(arm):
     q0 = bus.read_state().q
     traj = reference_move(q0, 0.3)
     other = reference_move(q0, 0.5)  # the plan the monitor knows goes elsewhere
-    world = CollisionWorld(tool="standard", obstacles=[Obstacle("table", geometry.table())])
+    world = CollisionWorld(MODEL, tool="standard", obstacles=[Obstacle("table", geometry.table())])
     monitor = ClearanceMonitor(world, other, planned_clearance=0.004)
     assert monitor.tip_limit == pytest.approx(0.003)  # planned clearance - margin
     with pytest.raises(CollisionRisk) as exc:
@@ -74,7 +77,7 @@ def test_the_monitor_queries_often_enough_never_to_skip_a_clearance():
     first one found, less the margin: the swept check's own bound, on the measured path."""
     from bob_opt.collision.swept import motion_radii
 
-    world = CollisionWorld(tool="standard", obstacles=[Obstacle("table", geometry.table())])
+    world = CollisionWorld(MODEL, tool="standard", obstacles=[Obstacle("table", geometry.table())])
     traj = reference_move(np.array([0.0, -1.05, 0.35, 0.70]), 1.0)
     monitor = ClearanceMonitor(world, traj, margin=0.001, every=1000)
     t = np.arange(0.0, traj.duration, 0.0015)

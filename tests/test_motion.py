@@ -10,6 +10,9 @@ from bob_opt.collision.swept import check_path
 from bob_opt.errors import InputError
 from scenes import pick_world, thin_plate
 from bob_opt.collision.world import CollisionWorld
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +70,7 @@ def test_motion_free_keeps_its_threshold_and_blocked_means_near_contact(world, c
 
 
 def test_a_thin_plate_cannot_be_passed_through():
-    world = CollisionWorld(obstacles=[thin_plate()])
+    world = CollisionWorld(MODEL, obstacles=[thin_plate()])
     checker = MotionChecker(world)
     a, b = np.array([-0.6, 0.3, 0.0, 0.3]), np.array([0.6, 0.3, 0.0, 0.3])
     assert checker.free(a) and checker.free(b)
@@ -86,4 +89,4 @@ def test_bad_input_is_named(world):
     with pytest.raises(InputError, match="qb"):
         checker.motion_free(np.zeros(4), np.full(4, np.inf))
     with pytest.raises(InputError, match="sphere covers"):
-        MotionChecker(CollisionWorld(spheres=False))
+        MotionChecker(CollisionWorld(MODEL, spheres=False))

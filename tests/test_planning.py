@@ -17,6 +17,8 @@ from bob_opt.planning.grid import object_bounds, obstacle_layer, tip_to_grid
 from bob_opt.planning.rrt import RRTConfig
 from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
 
+MODEL = default_model()
+
 WALL = Obstacle("wall", geometry._box([-0.02, -0.004, 0.0], [0.02, 0.004, 0.16]), pose(0.2, 0.0, 0.0))
 
 
@@ -103,7 +105,7 @@ def test_snap_distance_reported():
 
 @pytest.fixture(scope="module")
 def pick_planner():
-    return Planner(CollisionWorld(obstacles=pick_and_place_scene()))
+    return Planner(CollisionWorld(MODEL, obstacles=pick_and_place_scene()))
 
 
 def _above(h: Holder, dz: float):
@@ -125,7 +127,7 @@ def test_plans_between_holders_collision_free(pick_planner, dz):
 
 def test_low_transfer_uses_the_grid_and_stays_clear():
     """With a wall between the holders the direct segment fails and A* is needed."""
-    world = CollisionWorld(obstacles=pick_and_place_scene() + [WALL])
+    world = CollisionWorld(MODEL, obstacles=pick_and_place_scene() + [WALL])
     planner = Planner(world)
     a, b = REPORT_HOLDERS[0], REPORT_HOLDERS[1]
     qa = inverse_kinematics(_above(a, 0.02), 1.2)

@@ -14,6 +14,8 @@ from bob_opt.errors import InputError
 from bob_opt.model.arm_model import default_model
 from bob_opt.physics.mjcf import JOINTS
 
+MODEL = default_model()
+
 Q0 = np.array([0.0, -1.0, 0.3, 0.7, 0.0])
 
 
@@ -194,7 +196,7 @@ def test_velocity_gains_are_written_to_the_joints_at_start_up_and_checked():
         BusConfig("/dev/null", velocity_gains=(300, 20000))
     for gains, expected in ((None, (100, 1920)), ((300, 3840), (300, 3840))):
         with EmulatorProcess(EmulatorConfig()) as emu:
-            bus = DynamixelBus(BusConfig(emu.port, latency=0.003, velocity_gains=gains),
+            bus = DynamixelBus(BusConfig(emu.port, latency=0.003, velocity_gains=gains), MODEL,
                                clock=emu.clock).open()
             try:
                 for i in bus.ids:

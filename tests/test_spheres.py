@@ -17,6 +17,9 @@ from bob_opt.planning.astar import astar
 from bob_opt.planning.grid import GridSpec, build_grid
 
 from scenes import pick_world
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 COVERS = json.loads((MESH_DIR / SPHERE_FILE).read_text())["bodies"]
 
@@ -124,7 +127,7 @@ def test_swept_check_agrees_with_the_fcl_advancement(rng, model):
 def test_compiled_search_equals_the_python_search(model):
     from bob_opt.scene.library import pick_and_place_scene
 
-    world = CollisionWorld(obstacles=pick_and_place_scene())
+    world = CollisionWorld(MODEL, obstacles=pick_and_place_scene())
     spec = GridSpec.for_model(model)
     grid = build_grid(spec, model, world.tool, list(world.obstacles), [1.2], 0.02)
     rng = np.random.default_rng(3)
@@ -151,7 +154,7 @@ def test_an_edited_mesh_file_makes_its_cover_stale_and_is_covered_on_use(tmp_pat
     finger.write_bytes(trimesh.exchange.stl.export_stl(mesh))
     assert stale_covers(tmp_path / "meshes", rels) == ["tools/standard_finger.stl"]
     # a world on that folder covers the edited finger itself and still agrees with FCL
-    world = CollisionWorld(mesh_dir=tmp_path / "meshes")
-    plain = CollisionWorld(mesh_dir=tmp_path / "meshes", spheres=False)
+    world = CollisionWorld(MODEL, mesh_dir=tmp_path / "meshes")
+    plain = CollisionWorld(MODEL, mesh_dir=tmp_path / "meshes", spheres=False)
     qs = np.random.default_rng(5).uniform(world.model.lower, world.model.upper, (200, 4))
     assert list(world.collision_free_batch(qs)) == [not r.colliding for r in plain.in_collision_batch(qs)]

@@ -7,6 +7,9 @@ import pytest
 from bob_opt import forward_kinematics
 from bob_opt.errors import InputError, UnreachableError
 from bob_opt.tasks.square import Square, load_square_task, trace_squares
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 TASKS = Path(__file__).resolve().parent.parent / "tasks"
 
@@ -23,9 +26,9 @@ def test_square_points_lie_on_the_square():
 
 
 def test_shipped_squares_trace_within_1um():
-    task = load_square_task(TASKS / "square.toml")
+    task = load_square_task(TASKS / "square.toml", MODEL)
     assert {s.plane for s in task.squares} == {"xy", "xz", "yz"}
-    trace = trace_squares(task)
+    trace = trace_squares(task, MODEL)
     for sq, pts, q in zip(task.squares, trace.targets, trace.joints):
         tip = forward_kinematics(q, tool=task.tool)[:, :3, 3]
         assert np.abs(tip - pts).max() < 1e-6
@@ -48,7 +51,7 @@ side = 0.08
 
 
 def test_good_minimal_file(tmp_path):
-    task = load_square_task(_write(tmp_path, GOOD))
+    task = load_square_task(_write(tmp_path, GOOD), MODEL)
     assert task.tool == "standard" and task.squares[0].pitch == 0.0
 
 
@@ -64,7 +67,7 @@ def test_good_minimal_file(tmp_path):
 ])
 def test_bad_square_files_name_the_key(tmp_path, edit, key):
     with pytest.raises(InputError) as exc:
-        load_square_task(_write(tmp_path, edit))
+        load_square_task(_write(tmp_path, edit), MODEL)
     assert exc.value.field == key
     assert str(tmp_path / "sq.toml") in str(exc.value)
 
@@ -72,9 +75,9 @@ def test_bad_square_files_name_the_key(tmp_path, edit, key):
 def test_unreachable_square_names_it(tmp_path):
     path = _write(tmp_path, GOOD.replace("centre = [0.22, 0.0, 0.18]", "centre = [0.6, 0.0, 0.18]"))
     with pytest.raises(UnreachableError, match=r"squares\[0\]"):
-        trace_squares(load_square_task(path))
+        trace_squares(load_square_task(path, MODEL), MODEL)
 
 
 def test_pitch_in_degrees(tmp_path):
-    task = load_square_task(_write(tmp_path, GOOD + "pitch_deg = 30\n"))
+    task = load_square_task(_write(tmp_path, GOOD + "pitch_deg = 30\n"), MODEL)
     assert task.squares[0].pitch == pytest.approx(math.radians(30))

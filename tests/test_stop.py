@@ -27,6 +27,9 @@ from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
 from test_bus import reference_move
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 ROOT = Path(__file__).resolve().parent.parent
 GOAL_VELOCITY, TORQUE = ct.BY_NAME["goal_velocity"].address, ct.BY_NAME["torque_enable"].address
@@ -42,7 +45,7 @@ def test_an_interrupt_inside_a_reply_wait_still_stops_the_arm():
     busy -- at 20 different moments of a motion: each time the stop's writes go out, the
     servos read back zero goal velocity, torque stays on, and the record is kept."""
     with EmulatorProcess() as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), MODEL, clock=emu.clock).open()
         read = bus.port.readPort
         busy, lengths = 0, []
         for k, n_calls in enumerate(np.linspace(41, 2400, 20).astype(int)):
@@ -79,7 +82,7 @@ def test_a_second_interrupt_during_the_stop_does_not_cut_it_short():
     The stop still sends both zero writes and tries every read-back, then the first
     interrupt propagates with the record."""
     with EmulatorProcess() as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), MODEL, clock=emu.clock).open()
         read = bus.port.readPort
         calls = [0]
 
@@ -102,7 +105,7 @@ def test_a_second_interrupt_during_the_stop_does_not_cut_it_short():
 
 def test_a_stop_request_ends_the_motion_interrupted_with_its_record():
     with EmulatorProcess() as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), MODEL, clock=emu.clock).open()
         traj = reference_move(bus.read_state().q, 0.6)
         stop = StopRequest()
 

@@ -8,7 +8,10 @@ from bob_opt.emulator.process import EmulatorProcess
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
 from bob_opt.kinematics.forward import forward_kinematics
+from bob_opt.model.arm_model import default_model
 from bob_opt.physics.dynamics import ArmDynamics
+
+MODEL = default_model()
 
 Q0 = (0.0, -0.6, 0.3, 0.5)
 
@@ -17,7 +20,7 @@ def test_a_push_moves_the_weightless_arm_which_then_stays_where_it_was_let_go():
     """1 N on the tip for 0.5 s: the arm follows; 0.8 s after the hand lets go the tip
     is within 2 mm of where it was let go."""
     with EmulatorProcess(EmulatorConfig(q0=Q0)) as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=ct.MODE_CURRENT),
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=ct.MODE_CURRENT), MODEL,
                            clock=emu.clock).open()
         dyn = ArmDynamics(bus.model)
         tips = {}
@@ -42,7 +45,7 @@ def test_a_push_moves_the_weightless_arm_which_then_stays_where_it_was_let_go():
 
 def test_held_weightless_without_a_hand_the_arm_stays_put():
     with EmulatorProcess(EmulatorConfig(q0=Q0)) as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=ct.MODE_CURRENT),
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=ct.MODE_CURRENT), MODEL,
                            clock=emu.clock).open()
         try:
             q_end = hold_weightless(bus, ArmDynamics(bus.model), lambda t, q: t > 1.0)

@@ -14,7 +14,9 @@ from bob_opt.timing.via_sets import VIA_SETS, via_set
 
 from utils import assert_within_limits, one_sided
 
-LIMITS = JointLimits.from_model()
+MODEL = default_model()
+
+LIMITS = JointLimits.from_model(MODEL)
 QUINTIC = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "quintic-scaled")
 LIMITED = ("quintic-scaled", "toppra", "toppra-jerk", "topp3", "ruckig")
 #: Methods that pass near interior vias, not through them (an average over a window).
@@ -88,7 +90,7 @@ def test_named_via_sets(name, method):
         from bob_opt.timing.limits import JointLimits
         from bob_opt.timing.torque_retime import peak_load
 
-        assert motion_metrics(traj, JointLimits.servo()).within_limits(tol=1e-6, jerk=False)
+        assert motion_metrics(traj, JointLimits.servo(MODEL)).within_limits(tol=1e-6, jerk=False)
         assert peak_load(traj, ArmDynamics(default_model())) <= 1.0 + 1e-9
     elif method != "toppra":
         assert m.max_acceleration_step < 1e-6  # C2: acceleration continuous

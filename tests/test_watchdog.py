@@ -13,6 +13,9 @@ from bob_opt.errors import BusError, WatchdogTripped
 from bob_opt.hardware import control_table as ct
 
 from test_bus import _bus, reference_move
+from bob_opt.model.arm_model import default_model
+
+MODEL = default_model()
 
 GOAL_VELOCITY = ct.BY_NAME["goal_velocity"].address
 JOINTS = (11, 12, 13, 14)
@@ -151,7 +154,7 @@ def test_a_port_without_a_latency_timer_has_its_latency_measured():
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
     with EmulatorProcess() as emu:
-        bus = DynamixelBus(BusConfig(emu.port), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port), MODEL, clock=emu.clock).open()
         assert bus.latency_measured and bus.latency == pytest.approx(0.001)
         assert bus.port.latency_ms == pytest.approx(1.0)
         bus.close()

@@ -12,6 +12,7 @@ from bob_opt.control import ExecutorConfig, PIDGains, execute
 from bob_opt.errors import TrackingError
 from bob_opt.hardware import control_table as ct
 from bob_opt.hardware.bus import BusConfig, DynamixelBus
+from bob_opt.model.arm_model import default_model
 from bob_opt.emulator import EmulatorConfig
 from bob_opt.emulator.process import EmulatorProcess
 from bob_opt.timing import time_path
@@ -75,7 +76,7 @@ def _fast_figures(baud: int, seconds: float, sync_rate: float, echo) -> dict:
         return _sync_loop(bus, seconds / 10)
 
     with EmulatorProcess(EmulatorConfig(baud=baud, realtime=True)) as emu:
-        bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003)).open()
+        bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003), default_model()).open()
         loop(bus, True)
         pairs = [(loop(bus, True), loop(bus, False)) for _ in range(5)]
         bus.close()
@@ -99,7 +100,8 @@ def run(seconds: float = 5.0, echo=print) -> dict:
     for baud, latency in ((1_000_000, 0.0), (3_000_000, 0.0), (1_000_000, 0.001)):
         limit = wire_limited_rate(4, baud)
         with EmulatorProcess(EmulatorConfig(baud=baud, adapter_latency=latency, realtime=True)) as emu:
-            bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003 + latency)).open()
+            bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003 + latency),
+                               default_model()).open()
             _sync_loop(bus, 0.2)
             # five windows: the median, so that one scheduling hiccup does not decide it
             windows = [_sync_loop(bus, seconds / 5) for _ in range(5)]
@@ -136,7 +138,7 @@ def run(seconds: float = 5.0, echo=print) -> dict:
         for clock in ("simulated", "real"):
             with EmulatorProcess(EmulatorConfig(realtime=clock == "real")) as emu:
                 bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode),
-                                   clock=emu.clock).open()
+                                   default_model(), clock=emu.clock).open()
                 traj = reference_move(bus.read_state().q)
                 try:
                     rec = execute(bus, traj, cfg, position_mode=stream)

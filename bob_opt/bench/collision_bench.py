@@ -15,6 +15,7 @@ import numpy as np
 from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.ik.closed_form import inverse_kinematics, solve_closed_form
+from bob_opt.model.arm_model import default_model
 from bob_opt.scene.library import REPORT_HOLDERS, pick_and_place_scene
 
 
@@ -67,8 +68,8 @@ def _figures(world: CollisionWorld, qs: np.ndarray, path: np.ndarray) -> dict[st
 
 def run(n: int = 2000, seed: int = 0, echo=print) -> dict:
     scene = pick_and_place_scene()
-    new = CollisionWorld(tool="standard", obstacles=scene)
-    old = CollisionWorld(tool="standard", obstacles=scene, spheres=False)
+    new = CollisionWorld(default_model(), "standard", obstacles=scene)
+    old = CollisionWorld(default_model(), "standard", obstacles=scene, spheres=False)
     qs = _reachable_configs(new, n, seed)
     answers = [r.pairs for r in new.in_collision_batch(qs)]
     if answers != [r.pairs for r in old.in_collision_batch(qs)]:  # pragma: no cover

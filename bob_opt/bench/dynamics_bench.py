@@ -63,7 +63,8 @@ def track(traj, controller: str, dynamics=None, config: ExecutorConfig | None = 
     mode = joint_mode(controller)
     q0 = tuple(traj.position(0.0))
     with EmulatorProcess(EmulatorConfig(q0=q0, plant=plant)) as emu:
-        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode), clock=emu.clock).open()
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode), default_model(),
+                           clock=emu.clock).open()
         try:
             ctl = ComputedTorque(dynamics or ArmDynamics(bus.model)) if mode == ct.MODE_CURRENT else None
             rec = execute(bus, traj, config, computed_torque=ctl)

@@ -49,6 +49,7 @@ from bob_opt.collision.swept import check_path
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import BobError
 from bob_opt.ik.closed_form import solve_closed_form
+from bob_opt.model.arm_model import default_model
 from bob_opt.planning.planner import Planner, PlannerConfig, path_lengths, rrt_margin
 from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
 
@@ -155,7 +156,7 @@ def problems(generator: str, n_layouts: int, seed: int
     for k, (holders, walls) in enumerate(layouts):
         scene = pick_and_place_scene(holders) + walls
         scenes.append(scene)
-        moves += _moves(holders, CollisionWorld(obstacles=scene), k,
+        moves += _moves(holders, CollisionWorld(default_model(), obstacles=scene), k,
                         None if generator == "report" else rng)
     return scenes, moves
 
@@ -255,8 +256,8 @@ def run_generator(generator: str, n_layouts: int, seed: int, ompl: bool,
         names += [TYPICAL] + [f"OMPL {p}, fair" for p in FAIR]
     rows: dict[str, list[dict]] = {name: [] for name in names}
     for k, scene in enumerate(scenes):
-        world = CollisionWorld(obstacles=scene)
-        judge = CollisionWorld(obstacles=scene, spheres=False)
+        world = CollisionWorld(default_model(), obstacles=scene)
+        judge = CollisionWorld(default_model(), obstacles=scene, spheres=False)
         planners = {"bob_opt": Planner(world)}
         if OLD in rows:
             planners[OLD] = Planner(judge, PlannerConfig(compiled_search=False, fallback=False))
@@ -324,7 +325,7 @@ def scaling_moves(scene: list[Obstacle], n: int, seed: int) -> list[Move]:
     """``n`` moves between random tips (random pitches) whose ends are clear of
     ``scene`` (the largest of the nested scenes, so they are clear in all)."""
     rng = np.random.default_rng(seed + 1)
-    world = CollisionWorld(obstacles=scene)
+    world = CollisionWorld(default_model(), obstacles=scene)
     ends: list[tuple[np.ndarray, float, np.ndarray]] = []
     while len(ends) < 2 * n:
         r, th = rng.uniform(0.12, 0.28), rng.uniform(-1.5, 1.5)
@@ -351,8 +352,8 @@ def run_scaling(seed: int = 0, counts: tuple[int, ...] = (2, 8, 32, 128), n_move
     names = ["bob_opt"] + (["OMPL RRTConnect, fair"] if have_ompl else [])
     out: dict[str, dict[int, dict]] = {name: {} for name in names}
     for n, scene in zip(counts, scenes):
-        world = CollisionWorld(obstacles=scene)
-        judge = CollisionWorld(obstacles=scene, spheres=False)
+        world = CollisionWorld(default_model(), obstacles=scene)
+        judge = CollisionWorld(default_model(), obstacles=scene, spheres=False)
         planner = Planner(world)
         rows: dict[str, list[dict]] = {name: [] for name in names}
         for move in moves:

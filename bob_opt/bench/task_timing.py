@@ -125,7 +125,7 @@ def evaluate(phases: list[Phase], method: str, with_clearance: bool = True) -> d
     from bob_opt.timing.plan import via_schedule
     from bob_opt.verify import verify_trajectory
 
-    limits = JointLimits.from_model()
+    limits = JointLimits.from_model(default_model())
     t0 = time.perf_counter()
     timed = [(ph, _time(ph, method, limits)) for ph in phases]
     compute = time.perf_counter() - t0
@@ -328,7 +328,7 @@ def _plots(out: Path, planned: list[dict]) -> None:
     name, phases, _ = plan_scene(("shipped", "pick_and_place"))
     if phases is None:
         return
-    limits = JointLimits.from_model()
+    limits = JointLimits.from_model(default_model())
     fig, axes = plt.subplots(len(METHODS), 2, figsize=(12, 2.2 * len(METHODS)), sharex="col")
     for row_axes, method in zip(axes, METHODS):
         t_off, ts, qs, js = 0.0, [], [], []

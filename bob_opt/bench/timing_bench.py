@@ -7,12 +7,13 @@ import time
 import numpy as np
 
 from bob_opt.bench.common import time_call
+from bob_opt.model.arm_model import default_model
 from bob_opt.timing import METHODS, JointLimits, motion_metrics, quintic_spline, time_path
 from bob_opt.timing.via_sets import VIA_SETS, via_set
 
 
 def run(repeat: int = 15, sequences: int = 30, echo=print) -> dict:
-    limits = JointLimits.from_model()
+    limits = JointLimits.from_model(default_model())
     figures: dict = {}
     header = (f"{'via set':14s} {'method':22s} {'compute ms':>10s} {'duration s':>10s} "
               f"{'ISJ':>12s} {'peak jerk':>10s} {'v/a/j ratio':>17s}")
@@ -84,7 +85,7 @@ def jerk_limited_table(sequences: int = 30, seed: int = 0, echo=print) -> dict:
     sparse via sequences, and on the dense via sets (the planner's and the drawing's).
     Durations as ratios to TOPP-RA's (and toppra-jerk's to Ruckig's), compute as a ratio
     to TOPP-RA's, medians (and the worst toppra-jerk / Ruckig)."""
-    limits = JointLimits.from_model()
+    limits = JointLimits.from_model(default_model())
     dense = [via_set(n) for n in ("transfer_20", "grid_path_40", "drawing_200")]
     out: dict = {}
     echo(f"jerk-limited timing per move ({sequences} sparse sequences of 2-12 vias, seed {seed}; "

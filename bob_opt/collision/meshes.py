@@ -25,7 +25,7 @@ import trimesh
 
 from bob_opt.collision import geometry
 from bob_opt.errors import InputError
-from bob_opt.model.arm_model import ArmModel, default_model
+from bob_opt.model.arm_model import ArmModel
 
 #: meshes/ at the top of the source tree.
 MESH_DIR = Path(__file__).resolve().parents[2] / "meshes"
@@ -35,9 +35,8 @@ MESH_DIR = Path(__file__).resolve().parents[2] / "meshes"
 GEOMETRY_TOLERANCE = 1e-6
 
 
-def generate(model: ArmModel | None = None) -> dict[str, trimesh.Trimesh]:
-    """Every mesh, by its path relative to meshes/."""
-    model = model or default_model()
+def generate(model: ArmModel) -> dict[str, trimesh.Trimesh]:
+    """Every mesh of ``model``'s arm and tools, by its path relative to meshes/."""
     out: dict[str, trimesh.Trimesh] = {}
     for name, frame, mesh in geometry.robot_design(model):
         out[f"robot/{name}.stl"] = geometry.to_frame(model, model.tool_names[0], frame, mesh)
@@ -51,12 +50,12 @@ def generate(model: ArmModel | None = None) -> dict[str, trimesh.Trimesh]:
     return out
 
 
-def _stl_files(model: ArmModel | None = None) -> dict[str, bytes]:
+def _stl_files(model: ArmModel) -> dict[str, bytes]:
     """A fresh generation, as STL bytes per path relative to the mesh directory."""
     return {rel: trimesh.exchange.stl.export_stl(mesh) for rel, mesh in generate(model).items()}
 
 
-def write_meshes(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[Path]:
+def write_meshes(directory: str | Path, model: ArmModel) -> list[Path]:
     """Write every STL file whose geometry differs from a fresh generation (or is
     missing), then the sphere covers of the robot and tool files whose cover is missing
     or stale. A file that holds the same solid is left as it is, so its cover stays."""
@@ -78,7 +77,7 @@ def write_meshes(directory: str | Path = MESH_DIR, model: ArmModel | None = None
     return written
 
 
-def _robot_files(model: ArmModel | None = None) -> list[str]:
+def _robot_files(model: ArmModel) -> list[str]:
     """The files of robot bodies: the links and every tool's parts."""
     return sorted(rel for rel in generate(model) if not rel.startswith("props/"))
 
@@ -136,7 +135,7 @@ def geometry_difference(a: trimesh.Trimesh, b: trimesh.Trimesh, samples: int = 5
     return worst
 
 
-def _stale_stl(directory: Path, model: ArmModel | None = None) -> list[str]:
+def _stale_stl(directory: Path, model: ArmModel) -> list[str]:
     fresh = generate(model)
     stale = []
     for rel, mesh in fresh.items():
@@ -159,7 +158,7 @@ def _stale_stl(directory: Path, model: ArmModel | None = None) -> list[str]:
     return stale
 
 
-def stale_files(directory: str | Path = MESH_DIR, model: ArmModel | None = None) -> list[str]:
+def stale_files(directory: str | Path, model: ArmModel) -> list[str]:
     """Files in ``directory`` whose solid differs from a fresh generation's by more
     than :data:`GEOMETRY_TOLERANCE` (or that are missing), and the sphere file if a
     cover is missing or stale."""

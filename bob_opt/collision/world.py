@@ -77,7 +77,7 @@ class CollisionWorld:
 
     def __init__(
         self,
-        model: ArmModel | None = None,
+        model: ArmModel,
         tool: str | Tool = "standard",
         obstacles: Sequence[Obstacle] = (),
         allowed: Iterable[tuple[str, str]] = (),
@@ -90,7 +90,7 @@ class CollisionWorld:
         import fcl
 
         self._fcl = fcl
-        self.model = model = model or default_model()
+        self.model = model
         self.tool = tool = model.tool(tool)
         tip_frame = f"{tool.name}_tip"
         self._frame_names = ROBOT_LINKS + (tip_frame,)

@@ -21,7 +21,7 @@ from bob_opt.emulator.physics import ArmPhysics
 from bob_opt.emulator.plant import plant_for
 from bob_opt.emulator.servo import PWM_MAX, Servo
 from bob_opt.hardware import control_table as ct
-from bob_opt.model.arm_model import ArmModel, default_model
+from bob_opt.model.arm_model import ArmModel
 
 log = logging.getLogger(__name__)
 _NO_NOISE = (0.0,) * 5  # the encoders of the model itself
@@ -30,9 +30,9 @@ _NO_NOISE = (0.0,) * 5  # the encoders of the model itself
 class EmulatedArm:
     """Five servos and their physics. Joint order: the model's joints, then the gripper."""
 
-    def __init__(self, config: EmulatorConfig | None = None, model: ArmModel | None = None) -> None:
-        self.config = config or EmulatorConfig()
-        self.model = model or default_model()
+    def __init__(self, config: EmulatorConfig, model: ArmModel) -> None:
+        self.config = config
+        self.model = model
         units = self.model.servo
         self.ids = [j.servo_id for j in self.model.joints] + [self.model.gripper.servo_id]
         self.servos = {i: Servo(i, units) for i in self.ids}

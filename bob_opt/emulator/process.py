@@ -20,6 +20,7 @@ from multiprocessing.connection import Connection
 from bob_opt.emulator.arm import EmulatedArm
 from bob_opt.emulator.config import EmulatorConfig, add_fault_options, config_from_options
 from bob_opt.emulator.scheduler import serve_realtime, serve_simulated
+from bob_opt.model.arm_model import default_model
 
 
 def open_pty() -> tuple[int, int, str]:
@@ -39,7 +40,9 @@ def serve_forever(config: EmulatorConfig, conn=None, link: socket.socket | None 
     real port cannot see a simulated clock.
     """
     master, slave, path = open_pty()
-    arm = EmulatedArm(config)
+    # The emulated arm is the OpenMANIPULATOR-X of the default model file; ``config.plant``
+    # is how its physics differs (the plan and the controllers keep their own model).
+    arm = EmulatedArm(config, default_model())
     # The serving loops make no reference cycles; a collector pause of tens of ms would
     # be a bus stall the real servos never have.
     gc.collect()

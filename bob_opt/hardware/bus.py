@@ -41,7 +41,7 @@ from bob_opt.hardware.config import BusConfig, BusState, StopReport
 from bob_opt.hardware.protocol import from_le
 from bob_opt.hardware.sdk_port import _sdk, make_classes
 from bob_opt.hardware.settings import A, start_servos
-from bob_opt.model.arm_model import ArmModel, default_model
+from bob_opt.model.arm_model import ArmModel
 
 log = logging.getLogger(__name__)
 
@@ -60,9 +60,9 @@ _CURRENT = struct.Struct("<hii")
 class DynamixelBus:
     """The arm's servos on one bus. Use :meth:`open` (or as a context manager)."""
 
-    def __init__(self, config: BusConfig, model: ArmModel | None = None, clock=None) -> None:
+    def __init__(self, config: BusConfig, model: ArmModel, clock=None) -> None:
         self.config = config
-        self.model = model or default_model()
+        self.model = model
         #: Where time comes from: the wall clock, or the emulated arm's simulated clock.
         self.clock = clock if clock is not None else WallClock()
         self.joint_ids = [j.servo_id for j in self.model.joints]

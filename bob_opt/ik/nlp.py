@@ -243,7 +243,7 @@ def nlp_solver(model: ArmModel, tool: str | Tool, pitch_free: bool) -> NlpIK:
     tool = model.tool(tool)
     key = (id(model), tool.name, tool.L4, tool.L5, pitch_free)
     solver = _SOLVERS.get(key)
-    if solver is None:
+    if solver is None or solver.model is not model:  # (an entry keeps its model alive)
         solver = _SOLVERS[key] = NlpIK(model, tool, pitch_free)
     return solver
 

@@ -119,8 +119,9 @@ def _cached(model, tool, mass, pose, margin) -> ArmDynamics:
     # nearly equal one made earlier, and a result would depend on what ran before it
     at = None if pose is None else np.ascontiguousarray(pose[:3, 3], dtype=float).tobytes()
     key = (id(model), tool, mass, at, margin)
-    if key not in _CACHE:
+    hit = _CACHE.get(key)
+    if hit is None or hit.model is not model:  # (the entry keeps its model alive: belt and braces)
         if len(_CACHE) > 32:
             _CACHE.clear()
-        _CACHE[key] = ArmDynamics(model, tool, mass, pose, margin)
-    return _CACHE[key]
+        hit = _CACHE[key] = ArmDynamics(model, tool, mass, pose, margin)
+    return hit

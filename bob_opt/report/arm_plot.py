@@ -8,7 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from bob_opt.kinematics.forward import frames
-from bob_opt.model.arm_model import ArmModel, Tool, default_model
+from bob_opt.model.arm_model import ArmModel, Tool
 
 _AXIS_COLOURS = ("red", "green", "blue")  # X, Y, Z
 
@@ -22,9 +22,10 @@ def _pyplot():
     return plt
 
 
-def draw_arm(ax, q, tool: str | Tool = "standard", model: ArmModel | None = None,
-             axis_length: float = 0.025, world_axis_length: float = 0.07) -> None:
-    """Draw the links as black lines and every frame's axes (X red, Y green, Z blue)."""
+def draw_arm(ax, q, tool: str | Tool = "standard", *, model: ArmModel, axis_length: float = 0.025,
+             world_axis_length: float = 0.07) -> None:
+    """Draw ``model``'s links as black lines and every frame's axes (X red, Y green, Z
+    blue)."""
     fr = frames(q, tool, model)
     origins = fr.origins
     ax.plot(origins[:, 0], origins[:, 1], origins[:, 2], color="black", linewidth=2.5)
@@ -46,14 +47,12 @@ def _square_axes(ax, points: np.ndarray) -> None:
     ax.set_zlabel("z [m]")
 
 
-def plot_arm(q, out: str | Path, tool: str | Tool = "standard",
-             model: ArmModel | None = None) -> Path:
-    """Save a PNG of the arm at ``q`` [rad] with all its frames."""
+def plot_arm(q, out: str | Path, tool: str | Tool = "standard", *, model: ArmModel) -> Path:
+    """Save a PNG of ``model``'s arm at ``q`` [rad] with all its frames."""
     plt = _pyplot()
-    model = model or default_model()
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    draw_arm(ax, q, tool, model)
+    draw_arm(ax, q, tool, model=model)
     pts = frames(q, tool, model).origins
     _square_axes(ax, np.vstack([pts, [[0.3, 0.2, 0.35], [-0.1, -0.2, 0.0]]]))
     q = np.asarray(q, dtype=float)
@@ -66,7 +65,7 @@ def plot_arm(q, out: str | Path, tool: str | Tool = "standard",
 
 
 def plot_squares(targets: Sequence[np.ndarray], joints: Sequence[np.ndarray], out: str | Path,
-                 tool: str | Tool = "standard", model: ArmModel | None = None) -> Path:
+                 tool: str | Tool = "standard", *, model: ArmModel) -> Path:
     """Save a PNG of the traced squares: FK of the IK solutions over the targets, with
     the arm drawn at the first point of each square."""
     from bob_opt.kinematics.forward import forward_kinematics
@@ -81,7 +80,7 @@ def plot_squares(targets: Sequence[np.ndarray], joints: Sequence[np.ndarray], ou
         colour = colours[i % len(colours)]
         ax.plot(*pts.T, color=colour, linewidth=4, alpha=0.35)
         ax.plot(*tip.T, color=colour, linewidth=1.5, label=f"square {i + 1} (FK of IK)")
-        draw_arm(ax, q[0], tool, model, axis_length=0.015)
+        draw_arm(ax, q[0], tool, model=model, axis_length=0.015)
         all_pts.append(pts)
     _square_axes(ax, np.vstack(all_pts))
     ax.legend(loc="upper left")

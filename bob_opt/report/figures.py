@@ -18,7 +18,7 @@ def executed(plan, trajectories, records) -> dict:
         devs = []
         for ph, rec in zip(plan.phases, records):
             if ph.drawing and ph.ideal is not None and len(rec.q):
-                tip = forward_kinematics(rec.q, plan.tool)[:, :3, 3]
+                tip = forward_kinematics(rec.q, plan.tool, plan.model)[:, :3, 3]
                 devs.append(distance_to_polyline(tip, ph.ideal))
         if devs:
             d = np.concatenate(devs)

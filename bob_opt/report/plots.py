@@ -59,15 +59,15 @@ def run_plots(out: Path, timed, samples: dict, records) -> list[Path]:
         v = (obs.pose @ np.column_stack([obs.mesh.vertices, np.ones(len(obs.mesh.vertices))]).T).T
         ax.plot_trisurf(v[:, 0], v[:, 1], obs.mesh.faces, v[:, 2], alpha=0.35, color="tan",
                         linewidth=0)
-    tip = forward_kinematics(samples["q"][::10], plan.tool)[:, :3, 3]
+    tip = forward_kinematics(samples["q"][::10], plan.tool, plan.model)[:, :3, 3]
     ax.plot(*tip.T, color="tab:blue", lw=1.2, label="planned tip path")
     if records:
         q = np.vstack([r.q for r in records if len(r.q)])
-        tip_x = forward_kinematics(q[::5], plan.tool)[:, :3, 3]
+        tip_x = forward_kinematics(q[::5], plan.tool, plan.model)[:, :3, 3]
         ax.plot(*tip_x.T, color="tab:red", lw=0.8, label="executed tip path")
     from bob_opt.report.arm_plot import draw_arm
 
-    draw_arm(ax, plan.phases[0].vias[0], plan.tool, axis_length=0.015)
+    draw_arm(ax, plan.phases[0].vias[0], plan.tool, model=plan.model, axis_length=0.015)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -97,7 +97,7 @@ def run_plots(out: Path, timed, samples: dict, records) -> list[Path]:
 
         traced = [ph for ph in plan.phases if ph.ideal is not None]
         written.append(plot_squares([ph.ideal for ph in traced], [ph.vias for ph in traced],
-                                    out / "squares.png", tool=plan.tool))
+                                    out / "squares.png", tool=plan.tool, model=plan.model))
     return written
 
 
@@ -110,7 +110,7 @@ def _drawing_plot(plt, out: Path, plan, records) -> Path:
     first = True
     for ph, rec in zip(plan.phases, records):
         if ph.drawing and len(rec.q):
-            tip = forward_kinematics(rec.q, plan.tool)[:, :3, 3]
+            tip = forward_kinematics(rec.q, plan.tool, plan.model)[:, :3, 3]
             ax.plot(tip[:, 0], tip[:, 1], color="tab:red", lw=1,
                     label="executed pen tip" if first else None)
             first = False

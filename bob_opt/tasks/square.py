@@ -14,7 +14,7 @@ import numpy as np
 
 from bob_opt.errors import UnreachableError
 from bob_opt.ik import ELBOWS
-from bob_opt.model.arm_model import ArmModel, default_model
+from bob_opt.model.arm_model import ArmModel
 from bob_opt.tasks.schema import Table, load_toml
 
 PLANES = ("xy", "xz", "yz")
@@ -63,9 +63,8 @@ class SquareTrace:
     joints: tuple[np.ndarray, ...]  # each (n, 4) [rad]
 
 
-def parse_square_task(root: Table, model: ArmModel | None = None) -> SquareTask:
-    """Read a ``kind = "square"`` task table."""
-    model = model or default_model()
+def parse_square_task(root: Table, model: ArmModel) -> SquareTask:
+    """Read a ``kind = "square"`` task table (its tool one of ``model``'s)."""
     tool = root.string("tool", "standard", choices=model.tool_names)
     elbow = root.string("elbow", "up", choices=ELBOWS)
     squares = []
@@ -83,7 +82,7 @@ def parse_square_task(root: Table, model: ArmModel | None = None) -> SquareTask:
     return SquareTask(root.source, tool, elbow, tuple(squares))
 
 
-def load_square_task(path: str | Path, model: ArmModel | None = None) -> SquareTask:
+def load_square_task(path: str | Path, model: ArmModel) -> SquareTask:
     root = load_toml(path)
     root.string("kind", choices=("square",))
     task = parse_square_task(root, model)
@@ -91,15 +90,14 @@ def load_square_task(path: str | Path, model: ArmModel | None = None) -> SquareT
     return task
 
 
-def trace_squares(task: SquareTask, model: ArmModel | None = None) -> SquareTrace:
-    """Solve IK at every point of every square.
+def trace_squares(task: SquareTask, model: ArmModel) -> SquareTrace:
+    """Solve ``model``'s IK at every point of every square.
 
     Raises:
         UnreachableError: naming the file, the square and the failing point.
     """
     from bob_opt.ik.closed_form import inverse_kinematics
 
-    model = model or default_model()
     targets, joints = [], []
     for i, sq in enumerate(task.squares):
         pts = sq.points()

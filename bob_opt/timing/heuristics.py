@@ -104,19 +104,18 @@ def via_times(vias, allocation: str, limits: JointLimits,
     return np.concatenate([[0.0], np.cumsum(w) * total])
 
 
-def quintic_timing(vias, allocation: str = "acceleration", limits: JointLimits | None = None,
-                   scale_to_limits: bool = False, constant: float | None = None) -> Trajectory:
+def quintic_timing(vias, allocation: str, limits: JointLimits, scale_to_limits: bool = False,
+                   constant: float | None = None) -> Trajectory:
     """Time ``vias`` with the BOB report's heuristics and the C4 quintic spline.
 
     Args:
         vias: Joint configurations [rad], shape (k, n).
         allocation: ``linear``, ``velocity`` or ``acceleration``.
-        limits: Joint limits; the model's when None.
+        limits: Joint limits (:meth:`JointLimits.from_model`).
         scale_to_limits: Scale the timing uniformly so the binding limit is just met.
         constant: Total-time constant [s/rad]; from the velocity limit when None.
     """
     t0 = time.perf_counter()
-    limits = limits or JointLimits.from_model()
     v = check_vias(vias)
     if v.shape[1] != limits.n:
         raise InputError("vias", f"expected {limits.n} joints per via, got {v.shape[1]}")

@@ -151,7 +151,7 @@ def jerk_filter(traj: Trajectory, limits: JointLimits, method: str = "toppra-jer
 RUCKIG_GAIN = 0.005
 
 
-def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
+def toppra_jerk_retime(vias, limits: JointLimits) -> Trajectory:
     """The shortest of three jerk-limited timings through ``vias``: the third-order TOPP
     of TOPP-RA's path (:mod:`~bob_opt.timing.topp3`, exact on the path), TOPP-RA averaged
     (:func:`averaged`), and Ruckig's per-segment offline timing
@@ -166,7 +166,6 @@ def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
     from bob_opt.timing.topp3 import topp3_retime
 
     t_start = time.perf_counter()
-    limits = limits or JointLimits.from_model()
     best = averaged(vias, limits)
     for name, retime in (("topp3", topp3_retime), ("ruckig", ruckig_retime)):
         try:
@@ -182,13 +181,12 @@ def toppra_jerk_retime(vias, limits: JointLimits | None = None) -> Trajectory:
     return best
 
 
-def averaged(vias, limits: JointLimits | None = None) -> Trajectory:
+def averaged(vias, limits: JointLimits) -> Trajectory:
     """TOPP-RA under the velocity and acceleration limits, then the jerk-limited pass;
     the shortest over :data:`SPEED_CAPS`."""
     from bob_opt.timing.toppra_retime import toppra_retime
 
     t_start = time.perf_counter()
-    limits = limits or JointLimits.from_model()
     optimal = toppra_retime(vias, limits)
     t = np.linspace(0.0, optimal.duration, 400)
     peak = float(np.abs(optimal.velocity(t)).max())

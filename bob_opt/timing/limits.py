@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bob_opt.errors import InputError
-from bob_opt.model.arm_model import ArmModel, default_model
+from bob_opt.model.arm_model import ArmModel
 
 
 @dataclass(frozen=True)
@@ -34,18 +34,16 @@ class JointLimits:
         return self.velocity.shape[0]
 
     @classmethod
-    def from_model(cls, model: ArmModel | None = None, scale: float = 1.0) -> "JointLimits":
+    def from_model(cls, model: ArmModel, scale: float = 1.0) -> "JointLimits":
         """The model's timing limits (velocity: each joint's ``trajectory_velocity``),
         optionally all scaled by ``scale``."""
-        model = model or default_model()
         return cls(model.timing_velocity * scale, model.acceleration_limit * scale,
                    model.jerk_limit * scale)
 
     @classmethod
-    def servo(cls, model: ArmModel | None = None) -> "JointLimits":
+    def servo(cls, model: ArmModel) -> "JointLimits":
         """What bounds a torque-limited timing kinematically: each servo's own velocity
         limit; acceleration and jerk are left to the torque (bounds far above them)."""
-        model = model or default_model()
         n = model.n_joints
         velocity = np.array([j.velocity_limit for j in model.joints], dtype=float)
         return cls(velocity, np.full(n, 1e4), np.full(n, 1e7))

@@ -52,7 +52,7 @@ def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model
     """A phase's trajectory by ``method``. The quintic heuristics are scaled to the
     limits, as ``bob run`` executes them, unless ``raw`` (for comparing them as the BOB
     report used them). A phase that does not move is a hold. ``toppra-torque`` times it
-    to the torque of ``model``'s servos with ``tool`` (default: the phase world's) and
+    to the torque of ``model``'s servos with ``tool`` (default, both: the phase world's) and
     the phase's payload, within ``torque_margin`` of their speed-torque line (default
     :data:`bob_opt.physics.dynamics.DEFAULT_MARGIN`), and the servos' velocity limits."""
     from bob_opt.timing.registry import TORQUE_METHODS, timer
@@ -61,10 +61,9 @@ def time_phase(phase, method: str, limits: JointLimits, raw: bool = False, model
     if not moves(phase):
         return hold(phase.vias[0], phase.duration if phase.kind == "hold" else STILL)
     if method in TORQUE_METHODS:
-        from bob_opt.model.arm_model import default_model
         from bob_opt.physics.dynamics import DEFAULT_MARGIN, for_phase
 
-        model = model or default_model()
+        model = model or phase.world.model
         tool = tool or phase.world.tool.name
         margin = DEFAULT_MARGIN if torque_margin is None else torque_margin
         return timed_by(phase.vias, JointLimits.servo(model), for_phase(model, tool, phase, margin))

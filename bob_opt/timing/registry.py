@@ -2,10 +2,12 @@
 Trajectory``: the one place a method's name meets its code (:data:`TIMERS`; the names
 alone, for checking input without loading this, are :data:`bob_opt.timing.methods.METHODS`).
 
-``limits`` None is the arm model's joint limits (for ``toppra-torque``: the servos'
-velocity limits of the dynamics' model). ``dynamics`` is an
-:class:`~bob_opt.physics.dynamics.ArmDynamics`, the torque model ``toppra-torque`` times to
-(its margin included); the others take no dynamics.
+``limits`` are the joint limits (:meth:`~bob_opt.timing.limits.JointLimits.from_model`;
+for ``toppra-torque``, the velocities it may reach: :meth:`~bob_opt.timing.limits.
+JointLimits.servo`). ``dynamics`` is an :class:`~bob_opt.physics.dynamics.ArmDynamics`, the
+torque model ``toppra-torque`` times to (its margin included); the others take None.
+Nothing here chooses an arm model: the caller's limits and dynamics carry it
+(:func:`bob_opt.timing.time_path` is the entry point that picks the default).
 """
 
 from __future__ import annotations
@@ -24,51 +26,45 @@ if TYPE_CHECKING:
 Timer = Callable[..., "Trajectory"]
 
 
-def _limits(limits: JointLimits | None) -> JointLimits:
-    from bob_opt.timing.limits import JointLimits
-
-    return limits or JointLimits.from_model()
-
-
-def _toppra(vias, limits=None, dynamics=None) -> Trajectory:
+def _toppra(vias, limits: JointLimits, dynamics: ArmDynamics | None = None) -> Trajectory:
     from bob_opt.timing.toppra_retime import toppra_retime
 
-    return toppra_retime(vias, _limits(limits))
+    return toppra_retime(vias, limits)
 
 
-def _toppra_torque(vias, limits=None, dynamics=None) -> Trajectory:
+def _toppra_torque(vias, limits: JointLimits, dynamics: ArmDynamics | None = None) -> Trajectory:
     from bob_opt.physics.dynamics import ArmDynamics
     from bob_opt.timing.torque_retime import toppra_torque_retime
 
-    if dynamics is None:  # the bare arm with the standard tool; per phase, see time_phase
-        from bob_opt.model.arm_model import default_model
-
-        dynamics = ArmDynamics(default_model())
+    if dynamics is None:
+        raise InputError("dynamics", "toppra-torque times to the servos' torque: give the arm's "
+                                     "dynamics (an ArmDynamics of its model)")
     return toppra_torque_retime(vias, dynamics, limits)
 
 
-def _toppra_jerk(vias, limits=None, dynamics=None) -> Trajectory:
+def _toppra_jerk(vias, limits: JointLimits, dynamics: ArmDynamics | None = None) -> Trajectory:
     from bob_opt.timing.jerk_filter import toppra_jerk_retime
 
-    return toppra_jerk_retime(vias, _limits(limits))
+    return toppra_jerk_retime(vias, limits)
 
 
-def _topp3(vias, limits=None, dynamics=None) -> Trajectory:
+def _topp3(vias, limits: JointLimits, dynamics: ArmDynamics | None = None) -> Trajectory:
     from bob_opt.timing.topp3 import topp3_retime
 
-    return topp3_retime(vias, _limits(limits))
+    return topp3_retime(vias, limits)
 
 
-def _ruckig(vias, limits=None, dynamics=None) -> Trajectory:
+def _ruckig(vias, limits: JointLimits, dynamics: ArmDynamics | None = None) -> Trajectory:
     from bob_opt.timing.ruckig_retime import ruckig_retime
 
-    return ruckig_retime(vias, _limits(limits))
+    return ruckig_retime(vias, limits)
 
 
-def _quintic(allocation: str, scaled: bool, vias, limits=None, dynamics=None) -> Trajectory:
+def _quintic(allocation: str, scaled: bool, vias, limits: JointLimits,
+             dynamics: ArmDynamics | None = None) -> Trajectory:
     from bob_opt.timing.heuristics import quintic_timing
 
-    return quintic_timing(vias, allocation, _limits(limits), scale_to_limits=scaled)
+    return quintic_timing(vias, allocation, limits, scale_to_limits=scaled)
 
 
 #: name -> timer. ``quintic-*`` are the BOB report's heuristics as they are (limits not

@@ -47,13 +47,12 @@ def smooth_via_path(vias: np.ndarray, limits: JointLimits) -> Trajectory:
     return spline.time_scaled(k, scale_factor=k)
 
 
-def ruckig_retime(vias, limits: JointLimits | None = None) -> Trajectory:
+def ruckig_retime(vias, limits: JointLimits) -> Trajectory:
     """Jerk-limited trajectory through ``vias`` [rad], shape (k, n), at rest at the ends."""
     from ruckig import InputParameter, Result, Ruckig, RuckigError
     from ruckig import Trajectory as RuckigTrajectory
 
     t_start = time.perf_counter()
-    limits = limits or JointLimits.from_model()
     original = check_vias(vias)
     n = original.shape[1]
     if n != limits.n:

@@ -110,13 +110,12 @@ def _bounds(m: int, n: int) -> tuple[np.ndarray, ...]:
     return lbx, ubx, -ubg, ubg
 
 
-def topp3_retime(vias, limits: JointLimits | None = None) -> Trajectory:
+def topp3_retime(vias, limits: JointLimits) -> Trajectory:
     """The jerk-limited time-optimal rest-to-rest trajectory through ``vias`` [rad],
     (k, n), on TOPP-RA's path (see the module docstring); the minimum-jerk time law where
     the solver finds no optimum. Raises :class:`TimingError` where TOPP-RA finds no
     parametrisation."""
     t_start = time.perf_counter()
-    limits = limits or JointLimits.from_model()
     prof = toppra_profile(vias, limits, refine=_refined)
     grid, sp = prof.gridpoints, prof.spline
     m, n = len(grid) - 1, limits.n

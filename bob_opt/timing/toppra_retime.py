@@ -62,11 +62,9 @@ def gridpoints_for(s_via: np.ndarray, spacing: float = GRID_SPACING) -> np.ndarr
     return np.concatenate(pieces + [s_via[-1:]])
 
 
-def toppra_retime(vias, limits: JointLimits | None = None,
-                  spacing: float = GRID_SPACING) -> Trajectory:
+def toppra_retime(vias, limits: JointLimits, spacing: float = GRID_SPACING) -> Trajectory:
     """Time-optimal rest-to-rest trajectory through ``vias`` [rad], shape (k, n)."""
     t_start = time.perf_counter()
-    limits = limits or JointLimits.from_model()
     prof = toppra_profile(vias, limits, spacing)
     pp, t_grid = _compose(prof.spline, prof.gridpoints, prof.sd)
     return profile_trajectory(prof, pp, t_grid, "toppra", limits, False, t_start)
