@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import logging
 import os
 import sys
@@ -339,7 +340,8 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
                                velocity_gains=gains)
             if bus is not None:
                 bus.close()  # the real arm at rest, its stop read back, before the writing
-                run.stop = bus.last_stop.as_dict() if bus.last_stop is not None else run.stop
+                if bus.last_stop is not None:
+                    run = dataclasses.replace(run, stop=bus.last_stop.as_dict())
     from bob_opt.report.writer import report as write_report
 
     recorder.stage("writing")

@@ -426,6 +426,7 @@ def test_the_gripper_goal_goes_out_without_a_reply_and_grips_within_its_current_
 def test_a_grasp_that_closes_on_nothing_is_a_fault():
     from bob_opt.errors import GraspError
     from bob_opt.control.run import _check_grasp
+    from bob_opt.planning.sequence import Held
 
     class World:
         body_names = ("link4", "tool", "finger_left", "finger_right")
@@ -433,7 +434,7 @@ def test_a_grasp_that_closes_on_nothing_is_a_fault():
     class Phase:
         name = "close the gripper"
         event = ("grasp", 0.025, 0.01)
-        info = {"held": ("cube_A", None)}
+        held = Held("cube_A", 0.01, np.eye(4))
         world = World()
 
     with EmulatorProcess() as emu:
@@ -459,12 +460,13 @@ def test_the_pen_grippers_jaws_closing_on_nothing_are_a_fault():
     they stop there, drawing the full current, which the check knows from a grip."""
     from bob_opt.control.run import _check_grasp
     from bob_opt.errors import GraspError
+    from bob_opt.planning.sequence import Held
     from bob_opt.scene.scene import Scene
 
     class Phase:
         name = "take the pen: close the gripper"
         event = ("grasp", 0.012, 0.01)
-        info = {"held": ("pen", None)}
+        held = Held("pen", 0.01, np.eye(4))
         world = type("World", (), {"body_names": ("link4", "tool")})()
 
     with EmulatorProcess(EmulatorConfig(scene=Scene(tool="pen").spec())) as emu:

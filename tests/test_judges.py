@@ -142,8 +142,8 @@ def test_a_pen_never_let_go_is_out_of_tolerance(tmp_path):
     def keep_gripping(plan):
         release = next(k for k, ph in enumerate(plan.phases) if ph.event and ph.event[0] == "release")
         grip = plan.phases[release - 1].gripper
-        for ph in plan.phases[release:]:
-            ph.gripper = grip
+        for ph in plan.phases[release:]:  # (a phase is frozen: this one is forged on purpose)
+            object.__setattr__(ph, "gripper", grip)
 
     report = _execute(plan, edit_plan=keep_gripping).report()
     pen = _objects(report)["pen"]
@@ -229,8 +229,8 @@ def test_slip_is_judged_against_the_measured_tip(out_and_back):
     from bob_opt.report.physics import judge_objects
 
     plan = out_and_back
-    held = [k for k, ph in enumerate(plan.phases) if ph.info.get("held")][:2]  # grip, lift
-    rel = plan.phases[held[0]].info["held"][1]
+    held = [k for k, ph in enumerate(plan.phases) if ph.held is not None][:2]  # grip, lift
+    rel = plan.phases[held[0]].held.pose
     physics = {"objects": {n: plan.final_poses[n] for n in plan.scene.objects}}
     lag = np.array([0.03, 0.0, 0.0, 0.0])  # joint 1 behind by 30 mrad: ~5 mm at the tip
 

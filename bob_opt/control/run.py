@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -36,7 +36,7 @@ GRIP_CURRENT = 0.5
 SETTLE = 0.5
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class Run:
     """What happened on the arm, for the verified plan it ran.
 
@@ -88,9 +88,6 @@ class Run:
     stop: dict | None = None
     plant: dict | None = None
     fault_kind: str | None = None
-    #: The report's figures once judged (:func:`bob_opt.report.writer.report` keeps them
-    #: here: a run is judged once), else None.
-    judged: dict | None = field(default=None, repr=False, compare=False)
 
     @property
     def realtime_factor(self) -> float | None:
@@ -106,7 +103,7 @@ def gripper_schedule(phase, traj) -> Callable[[float], float]:
     """The gripper servo goal [rad] over the phase: constant, or (buzzer) per via."""
     from bob_opt.timing.plan import via_schedule
 
-    servo = phase.info.get("servo")
+    servo = phase.servo
     if servo is None:
         goal = float(phase.gripper)
         return lambda t: goal
@@ -337,7 +334,7 @@ def _check_grasp(bus, phase) -> dict:
     gripper = bus.model.gripper
     opening = gripper.opening_for_position(position)
     _, width, _ = phase.event
-    name = phase.info.get("held", ("the object",))[0]
+    name = phase.held.name if phase.held is not None else "the object"
     least = GRIP_CURRENT * gripper.current_limit
     if "finger_left" in getattr(phase.world, "body_names", ()):  # fingers: they stop on it
         why = ("closed on nothing" if opening < EMPTY_GRASP else

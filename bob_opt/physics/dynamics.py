@@ -103,12 +103,11 @@ def inverse_rows(mj, data, qadr, dadr, q, qd, qdd) -> np.ndarray:
 
 def for_phase(model: ArmModel, tool: str, phase, margin: float = DEFAULT_MARGIN) -> ArmDynamics:
     """The dynamics of a plan's ``phase``: ``tool``, and the object it holds
-    (``phase.info["payload"]``)."""
-    payload = phase.info.get("payload")
-    if payload is None:
+    (``phase.held``: its mass at its pose in the tip frame)."""
+    held = phase.held
+    if held is None:
         return _cached(model, tool, 0.0, None, margin)
-    mass, tip_to_held = payload
-    return _cached(model, tool, float(mass), np.asarray(tip_to_held, dtype=float), margin)
+    return _cached(model, tool, float(held.mass), np.asarray(held.pose, dtype=float), margin)
 
 
 _CACHE: dict = {}

@@ -21,7 +21,7 @@ from bob_opt.ik.reach import reachable
 from bob_opt.kinematics.forward import forward_kinematics, tool_pitch
 from bob_opt.planning import steps as st
 from bob_opt.planning.planner import PlannerConfig
-from bob_opt.planning.sequence import Phase, Sequence
+from bob_opt.planning.sequence import Held, Phase, Sequence
 from bob_opt.scene.scene import Scene, SceneState
 
 @dataclass(frozen=True)
@@ -33,8 +33,7 @@ class Plan:
         figures: Task figures for the report. tolerances: The task's own Tolerance s.
         final_poses: Where each object should be at the end (4x4, base frame), and
             ``final_supports`` on what. A phase that ends with an object in the gripper
-            says which, and where relative to the tip: ``phase.info["held"]``, and
-            its mass with the same pose, ``phase.info["payload"]`` (for its dynamics).
+            says which, its mass and where relative to the tip: ``phase.held``.
     """
 
     scene: Scene
@@ -138,8 +137,8 @@ class _Builder:
         first = len(self.seq.phases)
         self._add(step, k)
         if self.state.held is not None and not isinstance(step, (st.Pick, st.Place)):
-            for phase in self.seq.phases[first:]:
-                _hold(phase, self.scene.objects[self.state.held], self.state.tip_to_held)
+            for k in range(first, len(self.seq.phases)):
+                _hold(self.seq, k, self.scene.objects[self.state.held], self.state.tip_to_held)
 
     def _add(self, step, k: int) -> None:
         seq = self.seq
@@ -162,7 +161,7 @@ class _Builder:
                 self.loop = float(np.asarray(loop)[-1])
             servo = getattr(step, "servo", None)
             if servo is not None:
-                phase.info["servo"] = np.asarray(servo, dtype=float)
+                seq.amend(-1, servo=np.asarray(servo, dtype=float))
         elif isinstance(step, st.Gripper):
             if step.loop is not None:
                 self.loop = float(step.loop)
@@ -208,8 +207,8 @@ class _Builder:
                  g.position_for_opening(max(obj.grip_opening, g.closed_opening)),
                  event=("grasp", obj.width, obj.mass))
         seq.line(f"{label}lift", lift, above, step.pitch)
-        for phase in seq.phases[-2:]:  # in the fingers at the end of the grip and the lift
-            _hold(phase, obj, state.tip_to_held)
+        for k in (-2, -1):  # in the fingers at the end of the grip and the lift
+            _hold(seq, k, obj, state.tip_to_held)
         self.pick = step
 
     def _place(self, step: st.Place, k: int) -> None:
@@ -234,8 +233,8 @@ class _Builder:
         seq.move(f"{label}transfer to above {dst.name}", self.world(True), above, pitch)
         land = self.world(True, [(obj.name, dst.name)])
         seq.line(f"{label}descend", land, tip, pitch)
-        for phase in seq.phases[-2:]:
-            _hold(phase, obj, held)
+        for k in (-2, -1):
+            _hold(seq, k, obj, held)
         seq.hold(f"{label}open the gripper", land, self.model.gripper.open_position,
                  event=("release",))
         state.poses[obj.name] = forward_kinematics(seq.q, scene.tool, self.model) @ state.tip_to_held
@@ -280,7 +279,7 @@ def _tip_for_object(centre: np.ndarray, object_in_tip: np.ndarray, pitch: float)
     return centre - Rz @ Ry @ object_in_tip
 
 
-def _hold(phase, obj, tip_to_held) -> None:
-    """Mark ``phase`` as ending with ``obj`` in the gripper at ``tip_to_held``."""
-    phase.info["held"] = (obj.name, np.array(tip_to_held, dtype=float))
-    phase.info["payload"] = (float(obj.mass), np.array(tip_to_held, dtype=float))
+def _hold(seq: Sequence, index: int, obj, tip_to_held) -> None:
+    """Mark phase ``index`` of ``seq`` as ending with ``obj`` in the gripper at
+    ``tip_to_held``."""
+    seq.amend(index, held=Held(obj.name, float(obj.mass), np.array(tip_to_held, dtype=float)))

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -31,10 +31,30 @@ from bob_opt.planning.steps import HOLD_TIME, LINE_STEP
 MAX_PATH_LENGTH = 5.0  # [m] a sanity bound on one tip path
 
 
-@dataclass
+@dataclass(frozen=True)
+class Held:
+    """An object in the gripper: its scene ``name``, its ``mass`` [kg] (for the phase's
+    dynamics) and its ``pose`` in the tool tip's frame (4x4)."""
+
+    name: str
+    mass: float
+    pose: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class Phase:
     """One piece of a task. ``vias`` [rad] (m, 4); ``gripper`` goal [rad] at the servo;
-    ``loop`` the buzzer loop angle [rad] per via (buzzer tool only)."""
+    ``loop`` the buzzer loop angle [rad] per via (buzzer tool only).
+
+    Attributes:
+        event: ``("grasp", width [m], mass [kg])`` or ``("release",)`` at the phase's end.
+        planned: The planner's result for a ``move``.
+        ideal: The tip points [m] the phase should follow (strokes, the wire).
+        min_clearance: The planned clearance [m] of a ``line`` or ``path`` (its swept check).
+        servo: The gripper servo's goal [rad] per via, where it changes along the phase
+            (the buzzer's loop), else None: ``gripper`` throughout.
+        held: What the gripper holds at the phase's end, else None.
+    """
 
     name: str
     kind: str
@@ -44,11 +64,13 @@ class Phase:
     duration: float = 0.0  # hold phases
     loop: np.ndarray | None = None
     drawing: bool = False
-    event: tuple | None = None  # ("grasp", width [m], mass [kg]) or ("release",)
+    event: tuple | None = None
     planning_time: float = 0.0
     planned: object = None
-    ideal: np.ndarray | None = None  # tip points [m] the phase should follow (strokes, wire)
-    info: dict = field(default_factory=dict)
+    ideal: np.ndarray | None = None
+    min_clearance: float | None = None
+    servo: np.ndarray | None = None
+    held: Held | None = None
 
 
 class Sequence:
@@ -130,8 +152,7 @@ class Sequence:
             raise PlanningError(f"{name}: {check.contact} on the way")
         phase = Phase(name, "line" if len(points) == 2 else "path", q, world, self.gripper,
                       loop=loop_arr, drawing=drawing, planning_time=time.perf_counter() - t0,
-                      ideal=points)
-        phase.info["min_clearance"] = check.min_clearance
+                      ideal=points, min_clearance=check.min_clearance)
         return self._add(phase)
 
     def hold(self, name: str, world: CollisionWorld, gripper: float | None = None,
@@ -142,6 +163,14 @@ class Sequence:
         phase = Phase(name, "hold", self.q[None, :].copy(), world, self.gripper,
                       duration=duration, event=event)
         return self._add(phase)
+
+    def amend(self, index: int, **changes) -> Phase:
+        """Phase ``index`` (negative: from the end) with ``changes`` (as
+        :func:`dataclasses.replace`), in place of the one there: a phase is frozen once
+        made, so what the steps learn later (what it holds, the servo's schedule) comes
+        in through here, before the plan is made."""
+        phase = self.phases[index] = replace(self.phases[index], **changes)
+        return phase
 
     def _add(self, phase: Phase) -> Phase:
         self.phases.append(phase)

@@ -52,7 +52,7 @@ def plan_of(plan, name: str) -> str:
     if (plan.final_supports.get(name) != obj.support
             or not np.allclose(plan.final_poses[name], obj.pose, atol=1e-9)):
         return "moved"
-    held = any(ph.info.get("held", ("",))[0] == name for ph in plan.phases)
+    held = any(ph.held is not None and ph.held.name == name for ph in plan.phases)
     return "returned" if held else "untouched"
 
 
@@ -92,17 +92,18 @@ def judge_objects(plan, observed: list, physics: dict, records=None) -> dict:
     in_hand: dict[str, np.ndarray] = {}  # each held object's pose in the tip's frame when first held
     for k, poses in observed:
         phase = plan.phases[k]
-        held = phase.info.get("held")
-        if held is not None and held[0] in poses and trouble[held[0]] is None:
+        held = phase.held.name if phase.held is not None else None
+        if held is not None and held in poses and trouble[held] is None:
             measured = records is not None and k < len(records) and len(records[k].q)
             q = records[k].q[-1] if measured else phase.vias[-1]
             tip = forward_kinematics(q, plan.tool, plan.model)
-            rel = np.linalg.inv(tip) @ np.asarray(poses[held[0]])
-            first = in_hand.setdefault(held[0], rel)
+            rel = np.linalg.inv(tip) @ np.asarray(poses[held])
+            first = in_hand.setdefault(held, rel)
             if np.linalg.norm(rel[:3, 3] - first[:3, 3]) > SLIP:
-                trouble[held[0]] = "slipped"
+                trouble[held] = "slipped"
         if phase.event and phase.event[0] == "release" and k > 0:
-            let_go = plan.phases[k - 1].info.get("held", ("",))[0]  # held until this phase
+            before_phase = plan.phases[k - 1].held  # held until this phase
+            let_go = before_phase.name if before_phase is not None else ""
             before = dict(observed).get(k - 1, {})
             if let_go in before and let_go not in released:
                 released[let_go] = np.asarray(before[let_go])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from pathlib import Path
 from typing import Callable
 
@@ -14,10 +15,14 @@ from bob_opt.report.summary import summary
 from bob_opt.timing.trajectory import sample_times
 
 
+#: Each run's figures, judged once (a run is frozen: they cannot change).
+_JUDGED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def report(run, out: str | Path | None = None, plots: bool = True, replay: bool = True,
            recorder=None, progress: Progress = True) -> dict:
     """``run``'s report (a :class:`~bob_opt.control.run.Run`): its figures
-    (:func:`bob_opt.report.summary.summary`, judged once and kept in ``run.judged``); with
+    (:func:`bob_opt.report.summary.summary`, judged once per run); with
     ``out``, also written there: trajectory.csv, executed.csv, (``plots``) the PNGs,
     (``replay``) replay.html, the run in 3-D to play in a browser, and report.json last.
     With ``recorder`` (the run's :class:`~bob_opt.report.record.FlightRecorder`), its
@@ -28,12 +33,13 @@ def report(run, out: str | Path | None = None, plots: bool = True, replay: bool 
     Raises:
         RecordError: a file could not be written (a full disk, a folder gone).
     """
-    if run.judged is None:
-        run.judged = summary(run)
+    figures = _JUDGED.get(run)
+    if figures is None:
+        figures = _JUDGED[run] = summary(run)
     if out is not None:
-        write_outputs(out, run.judged, run, plots=plots, replay=replay, recorder=recorder,
+        write_outputs(out, figures, run, plots=plots, replay=replay, recorder=recorder,
                       progress=progress_callback(progress))
-    return run.judged
+    return figures
 
 
 def planned_samples(timed, dt: float = 1e-3) -> dict:
