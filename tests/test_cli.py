@@ -82,4 +82,4 @@ def test_every_argument_of_every_command_has_help():
                 out.append(f"{path} {'/'.join(action.option_strings) or action.dest}")
         return out
 
-    assert missing(cli._parser(), "bob") == []
+    assert missing(cli.parser(), "bob") == []
