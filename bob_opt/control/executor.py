@@ -36,6 +36,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from bob_opt.control.laws import ComputedTorqueLaw, ControlLaw, PositionStream, VelocityPID
 from bob_opt.control.stop import StopRequest
 from bob_opt.errors import Interrupted, TrackingError
 from bob_opt.timing.trajectory import Trajectory
@@ -136,11 +137,6 @@ class CycleSink(Protocol):
     def flush(self) -> None: ...
 
 
-def _clip(x: np.ndarray, lo, hi) -> np.ndarray:
-    """np.clip's values (NaN stays NaN) at a fifth of its per-call cost, every cycle."""
-    return np.minimum(np.maximum(x, lo), hi)
-
-
 class _Recorder:
     def __init__(self, sink: CycleSink | None = None) -> None:
         self.rows: list[tuple] = []
@@ -181,7 +177,8 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             gripper: Callable[[float], float] | None = None,
             position_mode: bool = False, stop: StopRequest | None = None,
             monitor: Callable[[float, np.ndarray], None] | None = None,
-            computed_torque=None, sink: CycleSink | None = None) -> ExecutionRecord:
+            computed_torque=None, sink: CycleSink | None = None,
+            law: ControlLaw | None = None) -> ExecutionRecord:
     """Run ``traj`` on ``bus`` (a :class:`~bob_opt.hardware.bus.DynamixelBus`).
 
     Args:
@@ -198,6 +195,8 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
             the same way; the stop holds the arm weightless (``bus.hold_currents``).
         sink: Each cycle, as it is recorded (:class:`CycleSink`): the run's record on
             disk while the arm moves.
+        law: The control law (:mod:`bob_opt.control.laws`); None: from ``computed_torque``
+            and ``position_mode``, else the velocity PID of ``config.gains``.
 
     Raises:
         TrackingError: start, path, goal or time tolerance broken, or the host stalled
@@ -211,10 +210,10 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
     stops the bus when the run is over.
     """
     cfg = config or ExecutorConfig()
-    g = cfg.gains
-    kp, ki, kd = (np.asarray(x, dtype=float) for x in (g.kp, g.ki, g.kd))
-    i_lim = np.asarray(g.integral_limit, dtype=float)
-    v_lim = bus.model.velocity_limit
+    if law is None:
+        law = (ComputedTorqueLaw(computed_torque) if computed_torque is not None else
+               PositionStream() if position_mode else
+               VelocityPID(cfg.gains, bus.model.velocity_limit))
     n = traj.n_joints
     duration = traj.duration
     time_limit = cfg.time_factor * duration + cfg.time_margin
@@ -230,11 +229,8 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
                 f"refusing to start: joint {worst + 1} is {start_err[worst]:+.3f} rad from the "
                 f"trajectory's first point (start tolerance {cfg.start_tolerance} rad)",
                 "start", worst + 1, float(start_err[worst]))
-        if computed_torque is not None:
-            bus.hold_currents = computed_torque.hold
+        law.begin(bus, traj, start_err)
         bus.arm_watchdog()  # every servo armed and read back before streaming
-        integral = np.zeros(n)
-        e_prev = start_err
         t0 = clock.now()
         rec.started(t0)
         t_prev = 0.0
@@ -260,32 +256,14 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
                     "path", worst + 1, float(e[worst]))
             if monitor is not None and not state.stale:
                 monitor(t, state.q)
-            if computed_torque is not None:
-                # On a stale state the feedback would act on old data: feedforward only.
-                q_m, v_m = (q_des, traj.velocity(t)) if state.stale else (state.q, state.v)
-                v_cmd = computed_torque.torque(q_m, v_m, q_des, traj.velocity(t), traj.acceleration(t),
-                                               None if state.stale else t)
-                bus.write_currents(computed_torque.currents(v_cmd))
-            elif position_mode:
-                v_cmd = v_ff
-                bus.write_positions(q_des)
-            elif state.stale:
-                # The bus is holding the last good state in for a failed read: feedback
-                # on it would only wind up. Follow the plan open-loop until data returns.
-                v_cmd = _clip(v_ff, -v_lim, v_lim)
-                bus.write_velocities(v_cmd)
-            else:
-                integral = _clip(integral + e * dt, -i_lim, i_lim)
-                v_cmd = v_ff + kp * e + ki * integral + kd * (e - e_prev) / dt
-                v_cmd = _clip(v_cmd, -v_lim, v_lim)
-                bus.write_velocities(v_cmd)
+            v_cmd = law.command(bus, traj, t, dt, state, q_des, v_ff, e)
             g_pos = np.nan
             if gripper is not None:
                 g_pos = float(gripper(t))
                 bus.write_gripper(g_pos)
             rec.add(t, q_des, state.q, v_ff, v_cmd, e, state.stale, g_pos)
             rec.measured.append((state.v, state.current))
-            e_prev, t_prev = e, t
+            t_prev = t
             if t >= duration:
                 if np.abs(e).max() <= cfg.goal_tolerance:
                     break
@@ -308,8 +286,5 @@ def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
         except KeyboardInterrupt:
             pass  # a second interrupt, during the stop: the stop went on; raise the first
         raise
-    if computed_torque is not None:  # done: hold it weightless where it should be; the
-        bus.write_currents(computed_torque.hold(traj.position(duration)))  # run goes on
-    else:
-        bus.stop()
+    law.end(bus, traj)  # (computed torque: held weightless where it should be, for the next phase)
     return rec.build(duration, n, t0)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import logging
 import struct
 from collections import deque
+from typing import Callable
 
 import numpy as np
 
@@ -95,7 +96,7 @@ class DynamixelBus:
         self.current_limit_units = self.units.current_units_from_amps(self.units.stall_current)
         #: Current mode: the joint currents [A] (4,) that hold the arm weightless at q
         #: (gravity only), written by stop(); None: zero.
-        self.hold_currents = None
+        self.hold_currents: Callable[[np.ndarray], np.ndarray] | None = None
         self.velocity_limit_units = int(self.units.velocity_units_from_rad_s(
             self.model.velocity_limit.min()))
         g = self.model.gripper
