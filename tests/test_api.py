@@ -150,7 +150,8 @@ def test_the_readme_example_is_typed_stage_by_stage(tmp_path):
         "reveal_type(report)", "reveal_type(verified.timed)",
         "reveal_type(bob_opt.load_task('tasks/square.toml').plan())", ""]))
     root = README.parent
-    out, err, code = api.run([str(probe), "--config-file", str(root / "pyproject.toml"),
+    out, err, code = api.run([str(probe), str(root / "tests" / "test_laws.py"),  # a Bus of its own
+                              "--config-file", str(root / "pyproject.toml"),
                               "--cache-dir", str(tmp_path / "cache")])
     revealed = re.findall(r'Revealed type is "([^"]+)"', out)
     assert revealed == ["bob_opt.api.Plan", "bob_opt.api.VerifiedPlan", "bob_opt.api.Run",

@@ -15,7 +15,7 @@ from bob_opt.hardware.control_table import DEFAULT_BAUD
 
 def add_parser(sub) -> None:
     """The subcommand's arguments, on ``sub`` (the ``bob`` parser's subparsers)."""
-    from bob_opt.control.modes import CONTROLLERS
+    from bob_opt.control.modes import CONTROLLERS, MONITOR_MARGIN
 
     run = sub.add_parser("run", help="plan, verify, execute and report a task file (tasks/*.toml)")
     run.add_argument("task", type=Path, help="the task file (TOML), e.g. tasks/pick_and_place.toml")
@@ -56,8 +56,9 @@ def add_parser(sub) -> None:
     run.add_argument("--controller", default="velocity-pid", choices=CONTROLLERS,
                      help="velocity-pid (velocity mode, the default) or computed-torque (current "
                      "mode: inverse dynamics with gravity and friction, PID on the error)")
-    run.add_argument("--margin", type=float, default=1.0, help="stop the arm when its measured "
-                     "clearance falls under this [mm] (default 1; it is also the room to brake)")
+    run.add_argument("--margin", type=float, default=MONITOR_MARGIN * 1000,
+                     help=f"stop the arm when its measured clearance falls under this [mm] "
+                     f"(default {MONITOR_MARGIN * 1000:g}; it is also the room to brake)")
 
 
 def main(args: argparse.Namespace) -> int:

@@ -39,6 +39,7 @@ import numpy as np
 from bob_opt.control.laws import ComputedTorqueLaw, ControlLaw, PositionStream, VelocityPID
 from bob_opt.control.stop import StopRequest
 from bob_opt.errors import Interrupted, TrackingError
+from bob_opt.hardware.interface import Bus
 from bob_opt.timing.trajectory import Trajectory
 
 #: A control cycle longer than this [s] is an overrun (counted, reported).
@@ -173,13 +174,14 @@ class _Recorder:
                                start, v, current)
 
 
-def execute(bus, traj: Trajectory, config: ExecutorConfig | None = None,
+def execute(bus: Bus, traj: Trajectory, config: ExecutorConfig | None = None,
             gripper: Callable[[float], float] | None = None,
             position_mode: bool = False, stop: StopRequest | None = None,
             monitor: Callable[[float, np.ndarray], None] | None = None,
             computed_torque=None, sink: CycleSink | None = None,
             law: ControlLaw | None = None) -> ExecutionRecord:
-    """Run ``traj`` on ``bus`` (a :class:`~bob_opt.hardware.bus.DynamixelBus`).
+    """Run ``traj`` on ``bus`` (a :class:`~bob_opt.hardware.interface.Bus`: a
+    :class:`~bob_opt.hardware.bus.DynamixelBus`).
 
     Args:
         gripper: Gripper goal position [rad] as a function of time [s], or None.

@@ -18,25 +18,25 @@ import numpy as np
 if TYPE_CHECKING:
     from bob_opt.control.computed_torque import ComputedTorque
     from bob_opt.control.executor import PIDGains
-    from bob_opt.hardware.bus import DynamixelBus
     from bob_opt.hardware.config import BusState
+    from bob_opt.hardware.interface import Bus
     from bob_opt.timing.trajectory import Trajectory
 
 
 class ControlLaw(Protocol):
     """What the executor commands each cycle of one trajectory."""
 
-    def begin(self, bus: DynamixelBus, traj: Trajectory, error: np.ndarray) -> None:
+    def begin(self, bus: Bus, traj: Trajectory, error: np.ndarray) -> None:
         """Before the first cycle: the start's tracking error ``error`` [rad]."""
 
-    def command(self, bus: DynamixelBus, traj: Trajectory, t: float, dt: float,
+    def command(self, bus: Bus, traj: Trajectory, t: float, dt: float,
                 state: BusState, q_des: np.ndarray, v_ff: np.ndarray,
                 error: np.ndarray) -> np.ndarray:
         """Write this cycle's command for time ``t`` [s] (``dt`` since the last) from
         ``state``; returns what the record keeps as ``v_cmd`` (rad/s, or N m)."""
         ...
 
-    def end(self, bus: DynamixelBus, traj: Trajectory) -> None:
+    def end(self, bus: Bus, traj: Trajectory) -> None:
         """After a trajectory that ended well: leave the arm as the next phase needs it."""
 
 
@@ -57,11 +57,11 @@ class VelocityPID:
         self.integral = np.zeros(len(self.kp))
         self.e_prev = np.zeros(len(self.kp))
 
-    def begin(self, bus: DynamixelBus, traj: Trajectory, error: np.ndarray) -> None:
+    def begin(self, bus: Bus, traj: Trajectory, error: np.ndarray) -> None:
         self.integral = np.zeros(traj.n_joints)
         self.e_prev = error
 
-    def command(self, bus: DynamixelBus, traj: Trajectory, t: float, dt: float,
+    def command(self, bus: Bus, traj: Trajectory, t: float, dt: float,
                 state: BusState, q_des: np.ndarray, v_ff: np.ndarray,
                 error: np.ndarray) -> np.ndarray:
         if state.stale:
@@ -75,7 +75,7 @@ class VelocityPID:
         self.e_prev = error
         return v_cmd
 
-    def end(self, bus: DynamixelBus, traj: Trajectory) -> None:
+    def end(self, bus: Bus, traj: Trajectory) -> None:
         bus.stop()
 
 
@@ -83,16 +83,16 @@ class PositionStream:
     """The baseline: q_des streamed as Goal Position (the joints in position mode); the
     record's ``v_cmd`` is the feedforward."""
 
-    def begin(self, bus: DynamixelBus, traj: Trajectory, error: np.ndarray) -> None:
+    def begin(self, bus: Bus, traj: Trajectory, error: np.ndarray) -> None:
         pass
 
-    def command(self, bus: DynamixelBus, traj: Trajectory, t: float, dt: float,
+    def command(self, bus: Bus, traj: Trajectory, t: float, dt: float,
                 state: BusState, q_des: np.ndarray, v_ff: np.ndarray,
                 error: np.ndarray) -> np.ndarray:
         bus.write_positions(q_des)
         return v_ff
 
-    def end(self, bus: DynamixelBus, traj: Trajectory) -> None:
+    def end(self, bus: Bus, traj: Trajectory) -> None:
         bus.stop()
 
 
@@ -104,10 +104,10 @@ class ComputedTorqueLaw:
     def __init__(self, controller: ComputedTorque) -> None:
         self.controller = controller
 
-    def begin(self, bus: DynamixelBus, traj: Trajectory, error: np.ndarray) -> None:
+    def begin(self, bus: Bus, traj: Trajectory, error: np.ndarray) -> None:
         bus.hold_currents = self.controller.hold
 
-    def command(self, bus: DynamixelBus, traj: Trajectory, t: float, dt: float,
+    def command(self, bus: Bus, traj: Trajectory, t: float, dt: float,
                 state: BusState, q_des: np.ndarray, v_ff: np.ndarray,
                 error: np.ndarray) -> np.ndarray:
         # On a stale state the feedback would act on old data: feedforward only.
@@ -117,5 +117,5 @@ class ComputedTorqueLaw:
         bus.write_currents(self.controller.currents(torque))
         return torque
 
-    def end(self, bus: DynamixelBus, traj: Trajectory) -> None:
+    def end(self, bus: Bus, traj: Trajectory) -> None:
         bus.write_currents(self.controller.hold(traj.position(traj.duration)))

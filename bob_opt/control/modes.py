@@ -1,5 +1,6 @@
-"""The joint controllers by name, and the servo Operating Mode each needs (light: the
-command line builds its options from here without loading the control loop)."""
+"""The joint controllers by name, the servo Operating Mode each needs, and the run's
+defaults the command line offers (light: it builds its options from here without
+loading the control loop)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,9 @@ from bob_opt.errors import InputError
 
 #: The joint controllers ``execute_plan`` and ``bob run --controller`` offer.
 CONTROLLERS = ("velocity-pid", "computed-torque")
+#: [m] The clearance monitor stops the arm when its measured clearance falls under this
+#: (``execute_plan(margin=)``, ``bob run --margin`` in mm); it is also the room to brake.
+MONITOR_MARGIN = 0.001
 
 
 def joint_mode(controller: str) -> int:

@@ -32,6 +32,7 @@ import numpy as np
 
 from bob_opt._geometry import distance_to_segments, polyline_segments
 from bob_opt.collision.swept import motion_radii
+from bob_opt.control.modes import MONITOR_MARGIN
 from bob_opt.errors import CollisionRisk
 from bob_opt.kinematics.forward import FrameEvaluator
 
@@ -60,7 +61,7 @@ class ClearanceMonitor:
     """
 
     def __init__(self, world, trajectory, planned_clearance: float = math.inf,
-                 margin: float = 0.001, every: int = 10, tip_limit: float = 0.010,
+                 margin: float = MONITOR_MARGIN, every: int = 10, tip_limit: float = 0.010,
                  loop: Callable[[float], float] | None = None) -> None:
         self.world = world
         self.trajectory = trajectory

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from bob_opt.control.modes import joint_mode
+from bob_opt.control.modes import MONITOR_MARGIN, joint_mode
 from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted, TrackingError
 from bob_opt.hardware import control_table as ct
 from bob_opt.physics.mjcf import JAW_TRAVEL
@@ -139,7 +139,7 @@ def progress_callback(progress: Progress) -> Callable[[str], None]:
 def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
                  progress: Progress = True, emulator_config=None,
                  realtime: bool = False, bus=None, configure: bool = False,
-                 margin: float = 0.001, stop=None, controller: str = "velocity-pid",
+                 margin: float = MONITOR_MARGIN, stop=None, controller: str = "velocity-pid",
                  sink=None, plant=None, velocity_gains: tuple[int, int] | None = None) -> Run:
     """Run the phases of ``verified`` (a :class:`~bob_opt.verify.plan.VerifiedPlan`) on
     ``bus`` (an open bus, left open), else on the real arm at ``port``, else on the
