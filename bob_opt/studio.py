@@ -344,9 +344,9 @@ def _point3(p) -> tuple[float, float, float]:
 
 def serve_studio(task, port: int = 8080, ready=None, stop=None) -> None:
     """Serve the studio at http://127.0.0.1:``port`` until Ctrl-C or ``stop`` is set."""
-    from bob_opt.report.replay import _server
+    from bob_opt.report.replay import viewer_server
 
-    server = _server(port)
+    server = viewer_server(port)
     studio: Studio | None = None
     try:
         studio = Studio(server, task)

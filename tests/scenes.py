@@ -14,7 +14,7 @@ MODEL = default_model()
 
 def thin_plate(x0=0.20, x1=0.33, thickness=0.001, height=0.30) -> Obstacle:
     """A 1 mm plate standing in the x-z plane, right in front of the arm."""
-    return Obstacle("plate", geometry._box([x0, -thickness / 2, 0.0], [x1, thickness / 2, height]))
+    return Obstacle("plate", geometry.box_between([x0, -thickness / 2, 0.0], [x1, thickness / 2, height]))
 
 
 def pick_world(**kwargs) -> CollisionWorld:

@@ -425,7 +425,7 @@ def test_the_gripper_goal_goes_out_without_a_reply_and_grips_within_its_current_
 
 def test_a_grasp_that_closes_on_nothing_is_a_fault():
     from bob_opt.errors import GraspError
-    from bob_opt.control.run import _check_grasp
+    from bob_opt.control.run import check_grasp
     from bob_opt.planning.sequence import Held
 
     class World:
@@ -442,14 +442,14 @@ def test_a_grasp_that_closes_on_nothing_is_a_fault():
         bus.write_gripper(bus.model.gripper.closed_position)
         bus.clock.sleep(0.6)
         with pytest.raises(GraspError) as exc:
-            _check_grasp(bus, Phase())
+            check_grasp(bus, Phase())
         assert "closed on nothing" in str(exc.value) and exc.value.opening < 0.002
         # as a planned grasp closes: to 2 mm under the cube's width, on nothing
         g = bus.model.gripper
         bus.write_gripper(g.position_for_opening(0.023))
         bus.clock.sleep(0.6)
         with pytest.raises(GraspError) as exc:
-            _check_grasp(bus, Phase())
+            check_grasp(bus, Phase())
         message = str(exc.value)
         assert "cube_A" in message and "25.0 mm" in message and "before the lift" in message
         assert exc.value.opening == pytest.approx(0.023, abs=5e-4)
@@ -458,7 +458,7 @@ def test_a_grasp_that_closes_on_nothing_is_a_fault():
 def test_the_pen_grippers_jaws_closing_on_nothing_are_a_fault():
     """The pen gripper's jaws travel 4 mm to their end stops: with no pen between them
     they stop there, drawing the full current, which the check knows from a grip."""
-    from bob_opt.control.run import _check_grasp
+    from bob_opt.control.run import check_grasp
     from bob_opt.errors import GraspError
     from bob_opt.planning.sequence import Held
     from bob_opt.scene.scene import Scene
@@ -474,5 +474,5 @@ def test_the_pen_grippers_jaws_closing_on_nothing_are_a_fault():
         bus.write_gripper(bus.model.gripper.closed_position)
         bus.clock.sleep(0.6)
         with pytest.raises(GraspError, match="closed its jaws on nothing: the jaws closed 4"):
-            _check_grasp(bus, Phase())
+            check_grasp(bus, Phase())
         bus.close()

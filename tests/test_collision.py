@@ -69,20 +69,10 @@ def test_batch_matches_single(rng, model):
 
 def test_clearance_is_the_true_minimum(rng, model):
     """Branch-and-bound clearance equals a brute-force minimum over all checked pairs."""
-    import fcl
-
     world = pick_world()
     for q in rng.uniform(model.lower * 0.6, model.upper * 0.6, (25, 4)):
         c = world.clearance(q)
-        T = world.body_transforms(q)
-        world._place(T, range(len(world._robot)))
-        brute = np.inf
-        for i, j in world._rs_pairs:
-            brute = min(brute, fcl.distance(world._robot[i].obj, world._obstacles[j][1],
-                                            fcl.DistanceRequest(), fcl.DistanceResult()))
-        for i, j in world._rr_pairs:
-            brute = min(brute, fcl.distance(world._robot[i].obj, world._robot[j].obj,
-                                            fcl.DistanceRequest(), fcl.DistanceResult()))
+        brute = world.exact_clearance(q)
         if brute <= 0:
             assert c.distance <= 0
         else:
@@ -139,12 +129,13 @@ def test_motion_bound_holds(rng, model):
     """No mesh vertex moves further than sum_i R_i |dq_i|."""
     world = CollisionWorld(MODEL, tool="offset")
     radii = motion_radii(world)
+    corners = world.robot_corners()
     for _ in range(50):
         qa = rng.uniform(model.lower, model.upper)
         qb = qa + rng.normal(0, 0.05, 4)
         Ta, Tb = world.body_transforms(qa), world.body_transforms(qb)
-        moved = max(np.linalg.norm((Tb[i] @ b.corners.T - Ta[i] @ b.corners.T)[:3], axis=0).max()
-                    for i, b in enumerate(world._robot))
+        moved = max(np.linalg.norm((Tb[i] @ c.T - Ta[i] @ c.T)[:3], axis=0).max()
+                    for i, c in enumerate(corners))
         assert moved <= np.abs(qb - qa) @ radii + 1e-12
 
 

@@ -25,7 +25,7 @@ def test_inverse_dynamics_matches_the_emulated_arm_and_our_kinematics():
     zero = np.zeros(4)
     for q in rng.uniform(model.lower, model.upper, size=(20, 4)):
         physics.set_joints(q)
-        np.testing.assert_allclose(dyn.rigid(q, zero, zero), physics.data.qfrc_bias[physics._dadr], atol=1e-12)
+        np.testing.assert_allclose(dyn.rigid(q, zero, zero), physics.data.qfrc_bias[physics.joint_dofs], atol=1e-12)
     heavy = ArmDynamics(model, payload=0.1)
     for q in rng.uniform(model.lower, model.upper, size=(20, 4)):
         F = frames(q, model.tool("standard"), model)

@@ -170,3 +170,24 @@ def test_the_library_passes_its_model_to_the_entry_points_that_default_it():
                 continue
             missing.append(f"{path.relative_to(ROOT)}:{node.lineno} {name}(...) without {key}")
     assert not missing, "\n".join(missing)
+
+
+def test_no_subpackage_imports_another_ones_private_names():
+    """A leading underscore is private to its subpackage (the shared leaves, bob_opt/_*.py,
+    are public to all): no import of ``_name`` from another subpackage."""
+    found = []
+    for path in _sources():
+        here = _package(path)
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (isinstance(node, ast.ImportFrom) and node.module
+                    and node.module.startswith("bob_opt.")):
+                continue
+            parts = node.module.split(".")
+            if parts[1] == here:
+                continue
+            private = [a.name for a in node.names if a.name.startswith("_")
+                       and not a.name.startswith("__")]
+            private += [p for p in parts[2:] if p.startswith("_") and not p.startswith("__")]
+            if private:
+                found.append(f"{path.relative_to(ROOT)}: {node.module} {private}")
+    assert not found, "\n".join(found)

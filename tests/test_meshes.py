@@ -86,10 +86,11 @@ def _finger_pads(world, q):
     """World centres of the two fingers' pads, FINGER_OVERHANG back from their ends."""
     T = world.body_transforms(q)
     names = world.body_names
+    corners = world.robot_corners()
     centres = []
     for label in ("finger_left", "finger_right"):
-        body = world._robot[names.index(label)]
-        lo, hi = body.corners[:, :3].min(axis=0), body.corners[:, :3].max(axis=0)
+        box = corners[names.index(label)]
+        lo, hi = box[:, :3].min(axis=0), box[:, :3].max(axis=0)
         pad = np.array([hi[0] - geometry.FINGER_OVERHANG, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2])
         centres.append((T[names.index(label)] @ np.append(pad, 1.0))[:3])
     return (centres[0] + centres[1]) / 2, centres
@@ -113,21 +114,16 @@ def test_buzzer_loop_centred_on_tip(rng, model):
         idx = world.body_names.index("buzzer_loop")
         for q in np.vstack([np.zeros(4), rng.uniform(model.lower, model.upper, (10, 4))]):
             T = world.body_transforms(q)[idx]
-            ring = world._robot[idx]
-            centre = (T @ np.append(ring.corners[:, :3].mean(axis=0), 1.0))[:3]
+            ring = world.robot_corners()[idx]
+            centre = (T @ np.append(ring[:, :3].mean(axis=0), 1.0))[:3]
             np.testing.assert_allclose(centre, forward_kinematics(q, "buzzer")[:3, 3], atol=1e-6)
 
 
 def test_pen_runs_between_the_jaws(rng, model):
     """The held pen (tip at the tool tip, standing on it) sits in the jaws' gap."""
-    import fcl
-
     world = CollisionWorld(MODEL, tool="pen", attached=Attachment("held_pen", geometry.pen()))
-    i_tool, i_pen = world.body_names.index("tool"), world.body_names.index("held_pen")
     for q in np.vstack([np.zeros(4), rng.uniform(model.lower, model.upper, (5, 4))]):
-        world._place(world.body_transforms(q), [i_tool, i_pen])
-        d = fcl.distance(world._robot[i_tool].obj, world._robot[i_pen].obj,
-                         fcl.DistanceRequest(), fcl.DistanceResult())
+        d = world.distance_between(q, "tool", "held_pen")
         assert d == pytest.approx(geometry.PEN_PLAY, abs=2e-5)
 
 

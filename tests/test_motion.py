@@ -4,7 +4,7 @@ check's guarantee for motions (tested against FCL itself, densely)."""
 import numpy as np
 import pytest
 
-from bob_opt.bench.collision_bench import _reachable_configs
+from bob_opt.bench.collision_bench import reachable_configs
 from bob_opt.collision.motion import MotionChecker
 from bob_opt.collision.swept import check_path
 from bob_opt.errors import InputError
@@ -22,7 +22,7 @@ def world():
 
 @pytest.fixture(scope="module")
 def configs(world):
-    return _reachable_configs(world, 600, seed=3)
+    return reachable_configs(world, 600, seed=3)
 
 
 def test_free_is_fcls_answer_for_every_configuration(world, configs):

@@ -53,13 +53,13 @@ def test_gravity_torque_is_minus_the_gradient_of_the_potential():
         physics.set_joints(q)
         h = 1e-6
         grad = np.array([(potential(q + h * e) - potential(q - h * e)) / (2 * h) for e in np.eye(4)])
-        np.testing.assert_allclose(physics.data.qfrc_bias[physics._dadr], grad, atol=finger)
+        np.testing.assert_allclose(physics.data.qfrc_bias[physics.joint_dofs], grad, atol=finger)
 
 
 def test_gravity_pulls_a_level_arm_down():
     physics = ArmPhysics(default_model(), np.zeros(5))
     physics.set_joints(np.zeros(4))
-    tau = physics.data.qfrc_bias[physics._dadr]
+    tau = physics.data.qfrc_bias[physics.joint_dofs]
     # stretched out level (q = 0), joints 2-4 all carry mass beyond them; the base none
     assert abs(tau[0]) < 1e-12
     assert np.all(np.abs(tau[1:]) > 0.05)

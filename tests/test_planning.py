@@ -19,7 +19,7 @@ from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, 
 
 MODEL = default_model()
 
-WALL = Obstacle("wall", geometry._box([-0.02, -0.004, 0.0], [0.02, 0.004, 0.16]), pose(0.2, 0.0, 0.0))
+WALL = Obstacle("wall", geometry.box_between([-0.02, -0.004, 0.0], [0.02, 0.004, 0.16]), pose(0.2, 0.0, 0.0))
 
 
 def _grid(obstacles, pitches=(1.2,), model=None, spec=None):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import bob_opt
-from bob_opt.report.replay import _server
+from bob_opt.report.replay import viewer_server
 from bob_opt.studio import Studio
 from bob_opt.tasks.task import load_task
 
@@ -23,7 +23,7 @@ def task():
 
 @pytest.fixture
 def studio(task):
-    server = _server()
+    server = viewer_server()
     yield Studio(server, task)
     server.stop()
 

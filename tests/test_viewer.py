@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import bob_opt
-from bob_opt.report.replay import FPS, _server, frames_from_run
+from bob_opt.report.replay import FPS, frames_from_run, viewer_server
 from bob_opt.report.viewer import Viewer, outcome_markdown
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,7 +27,7 @@ def square():
 
 @pytest.fixture
 def server():
-    server = _server()
+    server = viewer_server()
     yield server
     server.stop()
 

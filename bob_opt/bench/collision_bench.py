@@ -19,7 +19,7 @@ from bob_opt.model.arm_model import default_model
 from bob_opt.scene.library import REPORT_HOLDERS, pick_and_place_scene
 
 
-def _reachable_configs(world: CollisionWorld, n: int, seed: int) -> np.ndarray:
+def reachable_configs(world: CollisionWorld, n: int, seed: int) -> np.ndarray:
     """Configurations over the scene's workspace: tips above the table near the holders."""
     rng = np.random.default_rng(seed)
     out: list[np.ndarray] = []
@@ -70,7 +70,7 @@ def run(n: int = 2000, seed: int = 0, echo=print) -> dict:
     scene = pick_and_place_scene()
     new = CollisionWorld(default_model(), "standard", obstacles=scene)
     old = CollisionWorld(default_model(), "standard", obstacles=scene, spheres=False)
-    qs = _reachable_configs(new, n, seed)
+    qs = reachable_configs(new, n, seed)
     answers = [r.pairs for r in new.in_collision_batch(qs)]
     if answers != [r.pairs for r in old.in_collision_batch(qs)]:  # pragma: no cover
         raise AssertionError("the sphere-bounded world and FCL disagree")

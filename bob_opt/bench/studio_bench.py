@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from bob_opt.bench.task_timing import TASKS_DIR
-from bob_opt.report.replay import _server
+from bob_opt.report.replay import viewer_server
 from bob_opt.studio import Studio
 from bob_opt.tasks.task import load_task
 
@@ -22,7 +22,7 @@ def run(n: int = 20, seed: int = 0, task_file: str | Path | None = None, echo=pr
     drawn (sent to the page), server side."""
 
     task = load_task(task_file or TASKS_DIR / "pick_and_place.toml")
-    server = _server()
+    server = viewer_server()
     try:
         studio = Studio(server, task)
         rng = np.random.default_rng(seed)

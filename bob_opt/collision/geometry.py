@@ -73,10 +73,11 @@ def _tagged(mesh: trimesh.Trimesh, tag: str) -> trimesh.Trimesh:
 def box(size) -> trimesh.Trimesh:
     """A box of ``size`` (3,) [m] centred on its origin."""
     size = np.asarray(size, float)
-    return _box(-size / 2, size / 2)
+    return box_between(-size / 2, size / 2)
 
 
-def _box(lo, hi) -> trimesh.Trimesh:
+def box_between(lo, hi) -> trimesh.Trimesh:
+    """An axis-aligned box from corner ``lo`` to corner ``hi`` [m] (3,), tagged as a box."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     mesh = trimesh.creation.box(extents=hi - lo,
                                 transform=trimesh.transformations.translation_matrix((lo + hi) / 2))
@@ -140,7 +141,7 @@ def _servo(axis_xyz, axis_dir: str, body_dir: str) -> trimesh.Trimesh:
     k, sign = "xyz".index(body_dir[1]), (1.0 if body_dir[0] == "+" else -1.0)
     near, far = c[k] - sign * XM430_AXIS_FROM_END, c[k] + sign * (h - XM430_AXIS_FROM_END)
     lo[k], hi[k] = min(near, far), max(near, far)
-    return _box(lo, hi)
+    return box_between(lo, hi)
 
 
 def robot_design(model: ArmModel) -> list[tuple[str, str, trimesh.Trimesh]]:
@@ -155,26 +156,26 @@ def robot_design(model: ArmModel) -> list[tuple[str, str, trimesh.Trimesh]]:
     s = d / 2  # half depth of a servo along its axis: the brackets sit just outside it
 
     base = _join(
-        _box([-0.045, -0.04, 0.0], [0.035, 0.04, PLATE]),
-        _box([-h + XM430_AXIS_FROM_END, -w / 2, PLATE], [XM430_AXIS_FROM_END, w / 2, z1 - 0.001]),
+        box_between([-0.045, -0.04, 0.0], [0.035, 0.04, PLATE]),
+        box_between([-h + XM430_AXIS_FROM_END, -w / 2, PLATE], [XM430_AXIS_FROM_END, w / 2, z1 - 0.001]),
     )
     link1 = _join(
-        _box([-0.012, -0.012, z1], [0.012, 0.012, zs - h + XM430_AXIS_FROM_END + 0.012]),
+        box_between([-0.012, -0.012, z1], [0.012, 0.012, zs - h + XM430_AXIS_FROM_END + 0.012]),
         _servo(shoulder, "y", "-z"),
     )
     link2 = _join(
-        _box([-0.010, s, zs - 0.012], [arm.L2 + 0.010, s + PLATE, elbow[2] - 0.020]),
-        _box([-0.010, -s - PLATE, zs - 0.012], [arm.L2 + 0.010, -s, elbow[2] - 0.020]),
+        box_between([-0.010, s, zs - 0.012], [arm.L2 + 0.010, s + PLATE, elbow[2] - 0.020]),
+        box_between([-0.010, -s - PLATE, zs - 0.012], [arm.L2 + 0.010, -s, elbow[2] - 0.020]),
         _servo(elbow, "y", "-z"),
     )
     link3 = _join(
-        _box([elbow[0] - 0.012, s, elbow[2] - 0.010], [wrist[0] - h + 0.013, s + PLATE, elbow[2] + 0.010]),
-        _box([elbow[0] - 0.012, -s - PLATE, elbow[2] - 0.010], [wrist[0] - h + 0.013, -s, elbow[2] + 0.010]),
+        box_between([elbow[0] - 0.012, s, elbow[2] - 0.010], [wrist[0] - h + 0.013, s + PLATE, elbow[2] + 0.010]),
+        box_between([elbow[0] - 0.012, -s - PLATE, elbow[2] - 0.010], [wrist[0] - h + 0.013, -s, elbow[2] + 0.010]),
         _servo(wrist, "y", "-x"),
     )
     link4 = _join(
-        _box([wrist[0] - 0.010, s, wrist[2] - 0.012], [wrist[0] + 0.022, s + PLATE, wrist[2] + 0.012]),
-        _box([wrist[0] - 0.010, -s - PLATE, wrist[2] - 0.012], [wrist[0] + 0.022, -s, wrist[2] + 0.012]),
+        box_between([wrist[0] - 0.010, s, wrist[2] - 0.012], [wrist[0] + 0.022, s + PLATE, wrist[2] + 0.012]),
+        box_between([wrist[0] - 0.010, -s - PLATE, wrist[2] - 0.012], [wrist[0] + 0.022, -s, wrist[2] + 0.012]),
     )
     return [("base", "base", base), ("link1", "link1", link1), ("link2", "link2", link2),
             ("link3", "link3", link3), ("link4", "link4", link4)]
@@ -194,7 +195,7 @@ def tool_design(model: ArmModel, tool: Tool) -> dict[str, trimesh.Trimesh]:
     w, h, d = XM430
     # The gripper servo (ID 15) along the tool axis, horn towards the tip.
     servo_lo = wrist[0] + 0.024
-    servo = _box([servo_lo, -w / 2, wrist[2] - d / 2], [servo_lo + h, w / 2, wrist[2] + d / 2])
+    servo = box_between([servo_lo, -w / 2, wrist[2] - d / 2], [servo_lo + h, w / 2, wrist[2] + d / 2])
     palm_x = servo_lo + h
     parts: dict[str, trimesh.Trimesh] = {}
     if tool.name == "buzzer":
@@ -215,11 +216,11 @@ def tool_design(model: ArmModel, tool: Tool) -> dict[str, trimesh.Trimesh]:
         gap = PEN_RADIUS + PEN_PLAY
         parts["body"] = _join(
             servo,
-            _box([palm_x, -0.025, wrist[2] - 0.012], [palm_x + 0.006, 0.025, wrist[2] + 0.012]),
-            _box([palm_x, -0.025, jaw_z[0]], [palm_x + 0.006, 0.025, wrist[2] - 0.012]),
-            _tagged(_box([palm_x + 0.006, gap, jaw_z[0]],
+            box_between([palm_x, -0.025, wrist[2] - 0.012], [palm_x + 0.006, 0.025, wrist[2] + 0.012]),
+            box_between([palm_x, -0.025, jaw_z[0]], [palm_x + 0.006, 0.025, wrist[2] - 0.012]),
+            _tagged(box_between([palm_x + 0.006, gap, jaw_z[0]],
                          [tip[0] + PEN_RADIUS + 0.004, gap + 0.006, jaw_z[1]]), "jaw_left"),
-            _tagged(_box([palm_x + 0.006, -gap - 0.006, jaw_z[0]],
+            _tagged(box_between([palm_x + 0.006, -gap - 0.006, jaw_z[0]],
                          [tip[0] + PEN_RADIUS + 0.004, -gap, jaw_z[1]]), "jaw_right"),
         )
         return parts
@@ -231,10 +232,10 @@ def tool_design(model: ArmModel, tool: Tool) -> dict[str, trimesh.Trimesh]:
     if length < 0.025:
         raise InputError(f"tools.{tool.name}.L4", "too short for the gripper servo and fingers")
     finger_lo = finger_hi - length
-    palm = _box([palm_x, -0.030, min(tip[2], wrist[2]) - 0.012],
+    palm = box_between([palm_x, -0.030, min(tip[2], wrist[2]) - 0.012],
                 [palm_end, 0.030, max(tip[2], wrist[2]) + 0.012])
     parts["body"] = _join(servo, palm)
-    parts["finger"] = _box([finger_lo, -thick / 2, tip[2] - height / 2],
+    parts["finger"] = box_between([finger_lo, -thick / 2, tip[2] - height / 2],
                            [finger_hi, thick / 2, tip[2] + height / 2])
     return parts
 
@@ -251,13 +252,13 @@ def to_frame(model: ArmModel, tool: str | Tool, frame: str, mesh: trimesh.Trimes
 def cube(edge: float = 0.025) -> trimesh.Trimesh:
     """A wooden cube, origin at its centre."""
     e = positive(edge, "cube.edge")
-    return _box([-e / 2] * 3, [e / 2] * 3)
+    return box_between([-e / 2] * 3, [e / 2] * 3)
 
 
 def cube_holder(width: float = 0.035, height: float = 0.03) -> trimesh.Trimesh:
     """A cube holder: a square stand, origin at the centre of its foot (top at z = height)."""
     wd, ht = positive(width, "holder.width"), positive(height, "holder.height")
-    return _box([-wd / 2, -wd / 2, 0.0], [wd / 2, wd / 2, ht])
+    return box_between([-wd / 2, -wd / 2, 0.0], [wd / 2, wd / 2, ht])
 
 
 def pen(length: float = PEN_LENGTH, radius: float = PEN_RADIUS) -> trimesh.Trimesh:
@@ -273,11 +274,11 @@ def pen_holder(inner: float = 0.016, height: float = 0.05, wall: float = 0.003) 
     a = positive(inner, "pen_holder.inner") / 2
     ht, t = positive(height, "pen_holder.height"), positive(wall, "pen_holder.wall")
     return _join(
-        _box([-a - t, -a - t, 0.0], [a + t, a + t, t]),
-        _box([-a - t, -a - t, t], [-a, a + t, ht]),
-        _box([a, -a - t, t], [a + t, a + t, ht]),
-        _box([-a, -a - t, t], [a, -a, ht]),
-        _box([-a, a, t], [a, a + t, ht]),
+        box_between([-a - t, -a - t, 0.0], [a + t, a + t, t]),
+        box_between([-a - t, -a - t, t], [-a, a + t, ht]),
+        box_between([a, -a - t, t], [a + t, a + t, ht]),
+        box_between([-a, -a - t, t], [a, -a, ht]),
+        box_between([-a, a, t], [a, a + t, ht]),
     )
 
 
@@ -286,14 +287,14 @@ def whiteboard(width: float = 0.20, depth: float = 0.30, thickness: float = 0.00
     thickness); width along x, depth along y."""
     wd, dp = positive(width, "whiteboard.width"), positive(depth, "whiteboard.depth")
     th = positive(thickness, "whiteboard.thickness")
-    return _box([-wd / 2, -dp / 2, 0.0], [wd / 2, dp / 2, th])
+    return box_between([-wd / 2, -dp / 2, 0.0], [wd / 2, dp / 2, th])
 
 
 def table(size_x: float = 1.0, size_y: float = 1.0, thickness: float = 0.02) -> trimesh.Trimesh:
     """The table, origin at the centre of its top surface (z = 0 is the table top)."""
     sx, sy = positive(size_x, "table.size_x"), positive(size_y, "table.size_y")
     th = positive(thickness, "table.thickness")
-    return _box([-sx / 2, -sy / 2, -th], [sx / 2, sy / 2, 0.0])
+    return box_between([-sx / 2, -sy / 2, -th], [sx / 2, sy / 2, 0.0])
 
 
 def tube(points, radius: float = 0.0015, sections: int = 12) -> trimesh.Trimesh:

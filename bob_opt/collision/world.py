@@ -213,6 +213,38 @@ class CollisionWorld:
         n_rs = len(self._rs_pairs)
         return values[..., :n_rs], values[..., n_rs:]
 
+    def robot_corners(self) -> list[np.ndarray]:
+        """Each robot body's bounding-box corners (8, 4), homogeneous, in its own frame
+        (posed by :meth:`body_transforms`), in the order of :attr:`robot_names`."""
+        return [b.corners.copy() for b in self._robot]
+
+    def exact_clearance(self, q) -> float:
+        """The smallest distance [m] over every checked pair at ``q`` (<= 0 in contact),
+        by FCL on each pair, nothing culled or bounded: the brute force that
+        :meth:`clearance` and the sphere bounds answer faster, for testing them. Slow."""
+        T = self.body_transforms(q)
+        self._place(T, range(len(self._robot)))
+        fcl = self._fcl
+        others = ([(i, self._obstacles[j][1]) for i, j in self._rs_pairs]
+                  + [(i, self._robot[j].obj) for i, j in self._rr_pairs])
+        return min((fcl.distance(self._robot[i].obj, other, fcl.DistanceRequest(),
+                                 fcl.DistanceResult()) for i, other in others), default=np.inf)
+
+    def distance_between(self, q, a: str, b: str) -> float:
+        """The distance [m] between the bodies named ``a`` and ``b`` at ``q`` by FCL,
+        whether or not the pair is checked (an allowed contact included)."""
+        names = self.body_names
+        for name in (a, b):
+            if name not in names:
+                raise InputError("body", f"no body named {name!r}; there are {', '.join(names)}")
+        T = self.body_transforms(q)
+        n = len(self._robot)
+        self._place(T, range(n))
+        objs = [r.obj for r in self._robot] + [o[1] for o in self._obstacles]
+        fcl = self._fcl
+        return float(fcl.distance(objs[names.index(a)], objs[names.index(b)],
+                                  fcl.DistanceRequest(), fcl.DistanceResult()))
+
     def robot_meshes(self) -> list:
         """Each robot body's mesh, in its own frame (posed by :meth:`body_transforms`),
         in the order of :attr:`robot_names`."""

@@ -264,7 +264,7 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
                     observed.append((k, emu.command("physics")["objects"]))
                 if ph.event and ph.event[0] == "grasp":
                     try:
-                        grasps.append(_check_grasp(bus, ph))
+                        grasps.append(check_grasp(bus, ph))
                     except ExecutionError:
                         fault_phase = (k + 1, ph.name)
                         raise
@@ -322,7 +322,7 @@ def _controller(plan, phase):
     return ComputedTorque(for_phase(plan.model, plan.tool, phase))
 
 
-def _check_grasp(bus, phase) -> dict:
+def check_grasp(bus, phase) -> dict:
     """After a grasp: the fingers' opening and the gripper's current, read from the
     servo (so it works the same on a real arm). Holding the object means the fingers
     stopped on it -- the opening within :data:`GRASP_WIDTH_TOLERANCE` of its width --

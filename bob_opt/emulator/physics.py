@@ -61,7 +61,8 @@ class ArmPhysics:
             self.mj.opt.gravity[:] = 0.0
         self._joints = [self.mj.joint(name) for name in mjcf.JOINTS]
         self._qadr = [int(j.qposadr[0]) for j in self._joints]
-        self._dadr = [int(j.dofadr[0]) for j in self._joints]
+        #: Each arm joint's DOF address in ``mj`` and ``data`` (qvel, qfrc_*), in joint order.
+        self.joint_dofs = [int(j.dofadr[0]) for j in self._joints]
         if not friction:
             self.mj.dof_frictionloss[:] = 0.0
             self.mj.dof_damping[:] = 0.0
@@ -73,7 +74,7 @@ class ArmPhysics:
         self.plant = plant if plant is not None and not plant.is_nominal else None
         if self.plant is not None:
             self._perturb(self.plant)
-        self._friction_on = self.mj.dof_frictionloss[self._dadr].copy()
+        self._friction_on = self.mj.dof_frictionloss[self.joint_dofs].copy()
         g = model.gripper
         self._g = g
         drive = next((n for n in ("finger_left", "jaw_left", "buzzer_loop")
@@ -101,7 +102,7 @@ class ArmPhysics:
         self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
         self._qfrc_applied, self._frictionloss = self.data.qfrc_applied, self.mj.dof_frictionloss
         self._qsel = _selector(self._qadr)
-        self._dsel = _selector(self._dadr)
+        self._dsel = _selector(self.joint_dofs)
         self._ctrl_values = [0.0] * len(self._ctrl)
         self._held = [True] * 4  # each joint's friction is its torque-on one (the model's)
         self._applied = False  # qfrc_applied holds a push
@@ -135,7 +136,7 @@ class ArmPhysics:
                 mj.body_mass[b] *= plant.payload
                 mj.body_inertia[b] *= plant.payload
         drop = []
-        for k, d in enumerate(self._dadr):
+        for k, d in enumerate(self.joint_dofs):
             mj.dof_armature[d] *= plant.armature[k]
             mj.dof_damping[d] *= plant.viscous[k]
             coulomb = mj.dof_frictionloss[d] * plant.coulomb[k]
@@ -161,7 +162,7 @@ class ArmPhysics:
         self.data.qpos[self._qadr] = np.asarray(q, dtype=float)
         self.data.qvel[:] = 0.0
         if v is not None:
-            self.data.qvel[self._dadr] = np.asarray(v, dtype=float)
+            self.data.qvel[self.joint_dofs] = np.asarray(v, dtype=float)
         self._mj.mj_forward(self.mj, self.data)
         self._read()
 
@@ -214,7 +215,7 @@ class ArmPhysics:
             vs = self._stribeck_speed
             for k, drop in enumerate(self._stribeck):
                 if held[k] and v[k] != 0.0:
-                    self._qfrc_applied[self._dadr[k]] += math.copysign(
+                    self._qfrc_applied[self.joint_dofs[k]] += math.copysign(
                         drop * (1.0 - math.exp(-(v[k] / vs) ** 2)), v[k])
             self._applied = True
         for k in range(5):
@@ -231,7 +232,7 @@ class ArmPhysics:
                 ctrl[k] = tau
                 if held[k] != on:  # the joint's friction: its gear train's when torque is off
                     held[k] = on
-                    self._frictionloss[self._dadr[k]] = (self._friction_on[k] if on
+                    self._frictionloss[self.joint_dofs[k]] = (self._friction_on[k] if on
                                                          else self.motor.backdrive_stiction)
             elif self._drive is not None:
                 ctrl[4] = tau / self._ratio  # the servo's torque, through its transmission

@@ -243,7 +243,10 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-def _server(port: int | None = None, quiet: bool = True):
+def viewer_server(port: int | None = None, quiet: bool = True):
+    """A viser server on 127.0.0.1 (``port``, else a free one), its camera on the arm's
+    workspace; ``quiet``: without viser's banner. The replay, ``bob view`` and ``bob
+    studio`` serve from it."""
     import viser
 
     with contextlib.redirect_stdout(io.StringIO()) if quiet else contextlib.nullcontext():
@@ -255,7 +258,7 @@ def _server(port: int | None = None, quiet: bool = True):
 
 def replay_html(plan, frames: list[Frame], observed=None, physics=None) -> str:
     """The replay as one self-contained HTML page."""
-    server = _server()
+    server = viewer_server()
     try:
         scene = _Scene(server.scene, plan, observed, physics)
         scene.paths(frames)

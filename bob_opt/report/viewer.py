@@ -203,9 +203,9 @@ def serve_viewer(plan, frames: list[Frame], port: int = 8080, report: dict | Non
     """Serve the viewer at http://127.0.0.1:``port`` until Ctrl-C (KeyboardInterrupt) or
     until ``stop`` (a ``threading.Event``) is set; ``ready`` is called with the
     :class:`Viewer` once it is up. The server is stopped on the way out."""
-    from bob_opt.report.replay import _server
+    from bob_opt.report.replay import viewer_server
 
-    server = _server(port)
+    server = viewer_server(port)
     try:
         viewer = Viewer(server, plan, frames, report, observed, physics)
         if ready is not None:
