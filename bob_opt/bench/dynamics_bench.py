@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR, plan_scene
+from bob_opt._resources import shipped_task
+from bob_opt.bench.task_timing import SHIPPED, plan_scene
 from bob_opt.control import ExecutorConfig, execute
 from bob_opt.control.computed_torque import ComputedTorque
 from bob_opt.control.modes import CONTROLLERS, joint_mode
@@ -132,7 +133,7 @@ class DynamicsCase:
 @lru_cache(maxsize=4)
 def _shipped(name: str):
     """A shipped task's plan (kept per process: the timing and tracking cases share it)."""
-    return load_task(TASKS_DIR / f"{name}.toml", default_model()).plan()
+    return load_task(shipped_task(name), default_model()).plan()
 
 
 def run_case(case: DynamicsCase) -> dict:

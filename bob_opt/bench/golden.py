@@ -151,11 +151,12 @@ def executed_figures(report: dict) -> dict:
 
 def compute_executed_golden() -> dict:
     """{task: executed figures}: each shipped task run on the emulated arm (simulated time)."""
-    from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
+    from bob_opt._resources import shipped_task
+    from bob_opt.bench.task_timing import SHIPPED
     from bob_opt.tasks.task import load_task
 
     def run(name: str) -> dict:
-        task = load_task(TASKS_DIR / f"{name}.toml")
+        task = load_task(shipped_task(name))
         return task.plan().time(task.timing).verify().execute(progress=False).report()
 
     return {name: executed_figures(run(name)) for name in SHIPPED}

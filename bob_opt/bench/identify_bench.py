@@ -45,12 +45,12 @@ class PlantCase:
 @lru_cache(maxsize=1)
 def _motions():
     from bob_opt.bench.dynamics_bench import hard_cases
-    from bob_opt.bench.task_timing import TASKS_DIR
+    from bob_opt._resources import shipped_task
     from bob_opt.model.arm_model import default_model
     from bob_opt.tasks.task import load_task
 
     model = default_model()
-    timed = load_task(TASKS_DIR / "pick_and_place.toml", model).plan().time("toppra-torque")
+    timed = load_task(shipped_task("pick_and_place"), model).plan().time("toppra-torque")
     longest = max(timed.trajectories, key=lambda tr: float(np.abs(np.diff(tr.vias, axis=0)).sum()))
     return {"full reach": hard_cases(model)["full reach"], "pick_and_place move": longest}
 

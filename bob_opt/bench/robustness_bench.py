@@ -26,7 +26,8 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
+from bob_opt._resources import shipped_task
+from bob_opt.bench.task_timing import SHIPPED
 from bob_opt.control.modes import CONTROLLERS
 
 TIMINGS = ("toppra", "toppra-torque", "toppra-jerk")
@@ -76,7 +77,7 @@ def _verified(task: str, timing: str, torque_margin: float | None, model: str | 
     from bob_opt.model.arm_model import load_arm_model
     from bob_opt.tasks.task import load_task
 
-    plan = load_task(TASKS_DIR / f"{task}.toml", load_arm_model(model)).plan()
+    plan = load_task(shipped_task(task), load_arm_model(model)).plan()
     return plan.time(timing, torque_margin=torque_margin).verify()
 
 

@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from bob_opt.bench.task_timing import SHIPPED, TASKS_DIR
+from bob_opt._resources import shipped_task
+from bob_opt.bench.task_timing import SHIPPED
 from bob_opt.emulator import EmulatorConfig
 from bob_opt.emulator.arm import EmulatedArm
 from bob_opt.hardware import control_table as ct
@@ -43,7 +44,7 @@ def run(steps: int = 5000) -> list[dict]:
     print(f"{'task':16} {'bodies':>6} {'geoms':>5} {'mj_step':>9} {'emulator step':>14} "
           f"{'of 1 ms':>7} {'p95':>8} {'run':>14} {'real-time factor':>17}")
     for name in SHIPPED:
-        task = load_task(TASKS_DIR / f"{name}.toml")
+        task = load_task(shipped_task(name))
         plan = task.plan()
         q0 = tuple(plan.phases[0].vias[0])
         arm = EmulatedArm(EmulatorConfig(q0=q0, scene=plan.scene.spec()), plan.model)

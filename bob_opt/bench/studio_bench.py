@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bob_opt.bench.task_timing import TASKS_DIR
+from bob_opt._resources import shipped_task
 from bob_opt.report.replay import viewer_server
 from bob_opt.studio import Studio
 from bob_opt.tasks.task import load_task
@@ -21,7 +21,7 @@ def run(n: int = 20, seed: int = 0, task_file: str | Path | None = None, echo=pr
     last kept move; medians and p95 per stage, and from the release to the new motion
     drawn (sent to the page), server side."""
 
-    task = load_task(task_file or TASKS_DIR / "pick_and_place.toml")
+    task = load_task(task_file or shipped_task("pick_and_place"))
     server = viewer_server()
     try:
         studio = Studio(server, task)

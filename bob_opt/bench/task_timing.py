@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bob_opt._resources import shipped_task
 from bob_opt.errors import BobError
 from bob_opt.model.arm_model import default_model
 from bob_opt.planning.sequence import Phase
@@ -34,7 +35,6 @@ from bob_opt.timing.heuristics import quintic_timing
 from bob_opt.timing.metrics import acceleration_steps, sent_jerk
 from bob_opt.timing.trajectory import hold
 
-TASKS_DIR = Path(__file__).resolve().parents[2] / "tasks"
 SHIPPED = ("pick_and_place", "drawing", "buzz_wire", "square")
 METHODS = ("quintic-linear", "quintic-velocity", "quintic-acceleration", "quintic-scaled",
            "toppra", "toppra-torque", "toppra-jerk", "topp3", "ruckig")
@@ -101,7 +101,7 @@ def plan_scene(scene: tuple) -> tuple[str, list[Phase] | None, str]:
     try:
         if scene[0] == "shipped":
             name = scene[1]
-            planned = load_task(TASKS_DIR / f"{name}.toml", model).plan()
+            planned = load_task(shipped_task(name), model).plan()
         else:
             index, seed = scene[1], scene[2]
             name = f"random_{index:03d}"
@@ -238,7 +238,7 @@ def _execute(planned: list[dict], echo) -> None:
     for row in planned:
         if row["scene"] not in SHIPPED:
             continue
-        plan = load_task(TASKS_DIR / f"{row['scene']}.toml").plan()
+        plan = load_task(shipped_task(row["scene"])).plan()
         for method in METHODS:
             if method in RAW:
                 continue  # raw heuristics break the limits: they fail verification by design

@@ -23,12 +23,13 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from bob_opt import _resources
 from bob_opt.collision import geometry
 from bob_opt.errors import InputError
 from bob_opt.model.arm_model import ArmModel
 
-#: meshes/ at the top of the source tree.
-MESH_DIR = Path(__file__).resolve().parents[2] / "meshes"
+#: meshes/ at the top of the source tree (:mod:`bob_opt._resources`).
+MESH_DIR = _resources.MESH_DIR
 #: [m] How far a committed file's surface may lie from a fresh generation's (either way)
 #: and still be the same solid: 1 um, some 30 times the float32 rounding of an STL
 #: coordinate at the arm's reach, and far below any dimension of the design.

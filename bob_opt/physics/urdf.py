@@ -150,14 +150,20 @@ def write_urdf(model: ArmModel, out, tool: str = "standard"):
     import shutil
     from pathlib import Path
 
-    from bob_opt.collision.meshes import MESH_DIR
+    from bob_opt.collision import meshes
 
     out = Path(out)
     text = build_urdf(model, model.tool(tool).name, "meshes/")
     names = sorted(set(re.findall(r'filename="meshes/([^"]+)"', text)))
+    fresh = None
     for rel in names:
-        (out / "meshes" / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(MESH_DIR / rel, out / "meshes" / rel)
+        target = out / "meshes" / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if (meshes.MESH_DIR / rel).is_file():
+            shutil.copyfile(meshes.MESH_DIR / rel, target)
+        else:  # no meshes/ beside the package (an installed wheel): the same, generated
+            fresh = fresh if fresh is not None else meshes.generate(model)
+            fresh[rel].export(target, file_type="stl")
     path = out / f"{model.name.lower().replace('-', '_')}.urdf"
     path.write_text(text)
     return path, len(names)
