@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from bob_opt.control import run as _control
-from bob_opt.control.run import Progress, execute_plan
+from bob_opt.control.run import Progress, RunConfig, execute_plan
 from bob_opt.planning import plan as _planning
 from bob_opt.planning.planner import PlannerConfig
 from bob_opt.report.writer import report as _report
@@ -68,10 +68,16 @@ class TimedPlan(_timing.TimedPlan):
 class VerifiedPlan(_verify.VerifiedPlan):
     """A :class:`bob_opt.verify.plan.VerifiedPlan` that runs itself."""
 
-    def execute(self, port: str | None = None, **options: Any) -> Run:
+    def execute(self, port: str | None = None, *, progress: Progress = True,
+                emulator_config: Any = None, bus: Any = None, stop: Any = None, sink: Any = None,
+                **settings: Any) -> Run:
         """Run it: on the emulated arm (simulated time) by default, on the real arm at
-        ``port``. Options as :func:`bob_opt.control.run.execute_plan`."""
-        return _chained(Run, execute_plan(self, port, **options))
+        ``port``. ``settings`` are a :class:`~bob_opt.control.run.RunConfig`'s (``plant=``,
+        ``controller=``, ``margin=``, ...; an unknown one is an InputError); the rest as
+        :func:`bob_opt.control.run.execute_plan`."""
+        return _chained(Run, execute_plan(self, port, RunConfig.of(settings), progress=progress,
+                                          emulator_config=emulator_config, bus=bus, stop=stop,
+                                          sink=sink))
 
 
 class Run(_control.Run):

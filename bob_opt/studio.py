@@ -162,8 +162,8 @@ class Studio:
     def run_moves(self, stop=None, **options):
         """Run the kept moves on the emulated arm (simulated time) through the whole
         pipeline -- planned from the start, timed, verified -- as ``bob run`` runs the
-        saved file; returns the :class:`~bob_opt.control.run.Run`. ``options`` go to
-        :func:`~bob_opt.control.run.execute_plan`; ``stop`` (a
+        saved file; returns the :class:`~bob_opt.api.Run`. ``options`` are the run's
+        settings (:class:`~bob_opt.control.run.RunConfig`); ``stop`` (a
         :class:`~bob_opt.control.stop.StopRequest`, a new one by default) is what
         :meth:`stop_run` sets."""
         from bob_opt.api import plan

@@ -117,6 +117,13 @@ def test_an_unopenable_port_raises_a_bus_error_and_nothing_moves():
     verified = bob_opt.plan(scene, [bob_opt.Move([0.2, 0.0, 0.15], pitch=0.5)]).time().verify()
     with pytest.raises(bob_opt.errors.BusError, match="cannot open /dev/nope"):
         verified.execute(port="/dev/nope")
+    # a run's settings are checked before any port is opened
+    with pytest.raises(bob_opt.InputError, match="marign: not a run setting; the settings are baud"):
+        verified.execute(port="/dev/nope", marign=0.002)
+    with pytest.raises(bob_opt.InputError, match="unknown controller 'pid'"):
+        verified.execute(port="/dev/nope", controller="pid")
+    with pytest.raises(bob_opt.InputError, match="margin: must be within 0..0.05 m"):
+        verified.execute(port="/dev/nope", margin=1.0)  # (mm meant: the API is in metres)
 
 
 def test_every_error_class_is_exported_and_nothing_shadows_the_standard_library():

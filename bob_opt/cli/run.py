@@ -154,13 +154,14 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
 
             run = Run(verified, [], [], "planned", False)
         else:
-            from bob_opt.control.run import execute_plan
+            from bob_opt.control.run import RunConfig, execute_plan
 
             recorder.stage("start-up" if bus is None else "moving")
-            run = execute_plan(verified, args.port, args.baud, progress=progress,
-                               realtime=args.realtime, bus=bus, margin=args.margin / 1000.0,
-                               controller=args.controller, sink=recorder, plant=args.plant,
-                               velocity_gains=gains)
+            settings = RunConfig(baud=args.baud, realtime=args.realtime, configure=args.configure,
+                                 margin=args.margin / 1000.0, controller=args.controller,
+                                 plant=args.plant, velocity_gains=gains)
+            run = execute_plan(verified, args.port, settings, progress=progress, bus=bus,
+                               sink=recorder)
             if bus is not None:
                 bus.close()  # the real arm at rest, its stop read back, before the writing
                 if bus.last_stop is not None:

@@ -9,7 +9,7 @@ from bob_opt.errors import InputError
 #: The joint controllers ``execute_plan`` and ``bob run --controller`` offer.
 CONTROLLERS = ("velocity-pid", "computed-torque")
 #: [m] The clearance monitor stops the arm when its measured clearance falls under this
-#: (``execute_plan(margin=)``, ``bob run --margin`` in mm); it is also the room to brake.
+#: (``RunConfig.margin``, ``bob run --margin`` in mm); it is also the room to brake.
 MONITOR_MARGIN = 0.001
 
 

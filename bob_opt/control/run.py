@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Callable
 
 import numpy as np
@@ -136,15 +136,62 @@ def progress_callback(progress: Progress) -> Callable[[str], None]:
     return lambda text: None
 
 
-def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
-                 progress: Progress = True, emulator_config=None,
-                 realtime: bool = False, bus=None, configure: bool = False,
-                 margin: float = MONITOR_MARGIN, stop=None, controller: str = "velocity-pid",
-                 sink=None, plant=None, velocity_gains: tuple[int, int] | None = None) -> Run:
+@dataclass(frozen=True)
+class RunConfig:
+    """How a verified plan runs on the arm: the one home of a run's settings
+    (:func:`execute_plan`; the API's ``verified.execute(**settings)`` and ``bob run``'s
+    options make one).
+
+    Attributes:
+        baud: The bus rate [bit/s].
+        realtime: The emulated arm against the wall clock instead of its simulated clock.
+        configure: Write servo settings that do not match the model (real arm).
+        margin: The clearance monitor's margin [m].
+        controller: ``"velocity-pid"`` (the joints in velocity mode) or
+            ``"computed-torque"`` (current mode; :mod:`bob_opt.control.computed_torque`
+            with each phase's dynamics, the held object included). An open ``bus`` must
+            already be in the matching mode.
+        plant: The emulated arm's physics where it is not the arm model
+            (:mod:`bob_opt.emulator.plant`): a seed to draw one, a ``Plant``, or None.
+            The plan and the controller keep the model. Not with a port or a bus.
+        velocity_gains: The joints' Velocity P and I Gain to write at start-up
+            (:attr:`bob_opt.hardware.config.BusConfig.velocity_gains`; not with a bus).
+    """
+
+    baud: int = ct.DEFAULT_BAUD
+    realtime: bool = False
+    configure: bool = False
+    margin: float = MONITOR_MARGIN
+    controller: str = "velocity-pid"
+    plant: object = None
+    velocity_gains: tuple[int, int] | None = None
+
+    def __post_init__(self) -> None:
+        joint_mode(self.controller)  # a known controller, or its InputError
+        if not (isinstance(self.baud, int) and self.baud > 0):
+            raise InputError("baud", f"must be a positive integer [bit/s], got {self.baud!r}")
+        if not 0.0 <= self.margin <= 0.05:
+            raise InputError("margin", f"must be within 0..0.05 m, got {self.margin!r}")
+
+    @classmethod
+    def of(cls, settings: dict) -> RunConfig:
+        """From keyword settings, an unknown one an :class:`InputError` naming it."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(settings) - known)
+        if unknown:
+            raise InputError(unknown[0], f"not a run setting; the settings are "
+                                         f"{', '.join(sorted(known))}")
+        return cls(**settings)
+
+
+def execute_plan(verified, port: str | None = None, config: RunConfig | None = None, *,
+                 progress: Progress = True, emulator_config=None, bus=None, stop=None,
+                 sink=None) -> Run:
     """Run the phases of ``verified`` (a :class:`~bob_opt.verify.plan.VerifiedPlan`) on
     ``bus`` (an open bus, left open), else on the real arm at ``port``, else on the
-    emulated arm (started here; in simulated time unless ``realtime``). SIGINT and
-    SIGTERM stop the arm and end the run ``interrupted``.
+    emulated arm (started here; in simulated time unless ``config.realtime``), as
+    ``config`` says (:class:`RunConfig`; default: its defaults). SIGINT and SIGTERM stop
+    the arm and end the run ``interrupted``.
 
     Raises:
         BobError: at start-up, before any phase began (a port that cannot be opened, a
@@ -155,29 +202,23 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
     Args:
         progress: Each step of the run as a line of text (opening the port, each phase
             as it starts): a callable, True (the default: on stderr) or False.
-        configure: Write servo settings that do not match the model (real arm).
-        margin: The clearance monitor's margin [m].
-        controller: ``"velocity-pid"`` (the joints in velocity mode) or
-            ``"computed-torque"`` (current mode; :mod:`bob_opt.control.computed_torque`
-            with each phase's dynamics, the held object included). An open ``bus`` must
-            already be in the matching mode.
+        emulator_config: The emulated arm's own configuration, instead of one made from
+            the plan and ``config``.
         stop: A :class:`~bob_opt.control.stop.StopRequest` the caller's signal handlers
             set; None: SIGINT and SIGTERM are handled here while the arm moves.
         sink: The run's record as it happens (the flight recorder): ``phase(index,
             name)`` at each phase's start, ``event(kind, **fields)`` for the fault and the
             stop, and each cycle (:class:`~bob_opt.control.executor.CycleSink`).
-        plant: The emulated arm's physics where it is not the arm model
-            (:mod:`bob_opt.emulator.plant`): a seed to draw one, a ``Plant``, or None.
-            The plan and the controller keep the model. Not with ``port`` or ``bus``.
-        velocity_gains: The joints' Velocity P and I Gain to write at start-up
-            (:attr:`bob_opt.hardware.config.BusConfig.velocity_gains`; not with ``bus``).
     """
     from bob_opt.control import execute
     from bob_opt.control.stop import stop_on_signals
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
+    cfg = config or RunConfig()
+    baud, realtime, margin, plant = cfg.baud, cfg.realtime, cfg.margin, cfg.plant
+    velocity_gains = cfg.velocity_gains
     progress = progress_callback(progress)
-    mode = joint_mode(controller)
+    mode = joint_mode(cfg.controller)
     plan = verified.plan
     model = plan.model
     plant_dict = None
@@ -208,16 +249,16 @@ def execute_plan(verified, port: str | None = None, baud: int = ct.DEFAULT_BAUD,
                     from bob_opt.emulator import EmulatorConfig
                     from bob_opt.emulator.process import EmulatorProcess
 
-                    config = emulator_config or EmulatorConfig(
+                    emulated = emulator_config or EmulatorConfig(
                         baud=baud, q0=tuple(plan.phases[0].vias[0]), realtime=realtime,
                         scene=plan.scene.spec(), plant=plant_dict)
-                    emu = EmulatorProcess(config)
-                    clock_kind = "real" if config.realtime else "simulated"
+                    emu = EmulatorProcess(emulated)
+                    clock_kind = "real" if emulated.realtime else "simulated"
                     bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003,
                                                  velocity_gains=velocity_gains,
                                                  joint_mode=mode), model, clock=emu.clock)
                 else:
-                    bus = DynamixelBus(BusConfig(port, baud=baud, configure=configure,
+                    bus = DynamixelBus(BusConfig(port, baud=baud, configure=cfg.configure,
                                                  velocity_gains=velocity_gains,
                                                  joint_mode=mode), model)
                 progress(f"opening {bus.config.port} at {baud} bit/s ({clock_kind} time)")
