@@ -110,134 +110,166 @@ def add_parser(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.what == "ik":
-        from bob_opt.bench import ik_bench
-        from bob_opt.model.arm_model import default_model
+    _BENCHES[args.what](args)
+    return 0
 
-        default_model().tool(args.tool)
-        if args.n < 1:
-            raise InputError("--n", "must be >= 1")
-        ik_bench.run(n_nlp=args.n, tool=args.tool, seed=args.seed)
-    elif args.what == "studio":
-        from bob_opt.bench import studio_bench
 
+def _ik(args: argparse.Namespace) -> None:
+    from bob_opt.bench import ik_bench
+    from bob_opt.model.arm_model import default_model
+
+    default_model().tool(args.tool)
+    if args.n < 1:
+        raise InputError("--n", "must be >= 1")
+    ik_bench.run(n_nlp=args.n, tool=args.tool, seed=args.seed)
+
+
+def _studio(args: argparse.Namespace) -> None:
+    from bob_opt.bench import studio_bench
+
+    if args.moves < 1:
+        raise InputError("--moves", "must be >= 1")
+    studio_bench.run(n=args.moves, seed=args.seed)
+
+
+def _collision(args: argparse.Namespace) -> None:
+    from bob_opt.bench import collision_bench
+
+    if args.n < 1:
+        raise InputError("--n", "must be >= 1")
+    collision_bench.run(n=args.n)
+
+
+def _bus(args: argparse.Namespace) -> None:
+    from bob_opt.bench import bus_bench
+
+    if not args.seconds > 0:
+        raise InputError("--seconds", "must be > 0")
+    bus_bench.run(seconds=args.seconds)
+
+
+def _dynamics(args: argparse.Namespace) -> None:
+    from bob_opt.bench import dynamics_bench
+
+    if args.random < 0:
+        raise InputError("--random", f"must be >= 0, got {args.random}")
+    if args.jobs < 1:
+        raise InputError("--jobs", f"must be >= 1, got {args.jobs}")
+    dynamics_bench.run(tasks=not args.no_tasks, n_random=args.random, seed=args.seed,
+                       out=args.out, jobs=args.jobs, ray=args.ray)
+
+
+def _sim(args: argparse.Namespace) -> None:
+    from bob_opt.bench import sim_bench
+
+    if args.steps < 100:
+        raise InputError("--steps", "must be >= 100")
+    sim_bench.run(steps=args.steps)
+
+
+def _record(args: argparse.Namespace) -> None:
+    from bob_opt.bench import record_bench
+
+    if args.tries < 1:
+        raise InputError("--tries", "must be >= 1")
+    record_bench.run(tries=args.tries)
+
+
+def _startup(args: argparse.Namespace) -> None:
+    from bob_opt.bench import startup_bench
+
+    if args.repeat < 1 or args.runs < 1:
+        raise InputError("--repeat" if args.repeat < 1 else "--runs", "must be >= 1")
+    if not args.task.is_file():
+        raise InputError(str(args.task), "file not found")
+    startup_bench.run(args.task, repeat=args.repeat, runs=args.runs)
+
+
+def _plan(args: argparse.Namespace) -> None:
+    from bob_opt.bench import plan_bench
+
+    if args.layouts < 0:
+        raise InputError("--layouts", "must be >= 0")
+    if not args.budget > 0:
+        raise InputError("--budget", f"must be > 0 s, got {args.budget}")
+    if args.scaling:
         if args.moves < 1:
             raise InputError("--moves", "must be >= 1")
-        studio_bench.run(n=args.moves, seed=args.seed)
-    elif args.what == "collision":
-        from bob_opt.bench import collision_bench
+        plan_bench.run_scaling(seed=args.seed, n_moves=args.moves, budget=args.budget)
+    else:
+        gens = ("report", "hard") if args.generator == "both" else (args.generator,)
+        plan_bench.run(n_layouts=args.layouts, seed=args.seed, generators=gens,
+                       budget=args.budget)
 
-        if args.n < 1:
-            raise InputError("--n", "must be >= 1")
-        collision_bench.run(n=args.n)
-    elif args.what == "bus":
-        from bob_opt.bench import bus_bench
 
-        if not args.seconds > 0:
-            raise InputError("--seconds", "must be > 0")
-        bus_bench.run(seconds=args.seconds)
-    elif args.what == "dynamics":
-        from bob_opt.bench import dynamics_bench
+def _identify(args: argparse.Namespace) -> None:
+    from bob_opt.bench import identify_bench
 
-        if args.random < 0:
-            raise InputError("--random", f"must be >= 0, got {args.random}")
-        if args.jobs < 1:
-            raise InputError("--jobs", f"must be >= 1, got {args.jobs}")
-        dynamics_bench.run(tasks=not args.no_tasks, n_random=args.random, seed=args.seed,
-                           out=args.out, jobs=args.jobs, ray=args.ray)
-    elif args.what == "sim":
-        from bob_opt.bench import sim_bench
+    for name, value, low in (("--plants", args.plants, 1), ("--seed", args.seed, 0),
+                             ("--jobs", args.jobs, 1)):
+        if value < low:
+            raise InputError(name, f"must be >= {low}")
+    identify_bench.run(plants=args.plants, seed=args.seed, out=args.out, jobs=args.jobs,
+                       ray=args.ray, torque_constants=not args.same_torque_constants)
 
-        if args.steps < 100:
-            raise InputError("--steps", "must be >= 100")
-        sim_bench.run(steps=args.steps)
-    elif args.what == "record":
-        from bob_opt.bench import record_bench
 
-        if args.tries < 1:
-            raise InputError("--tries", "must be >= 1")
-        record_bench.run(tries=args.tries)
-    elif args.what == "startup":
-        from bob_opt.bench import startup_bench
+def _robustness(args: argparse.Namespace) -> None:
+    from bob_opt.bench import robustness_bench as rb
+    from bob_opt.model.arm_model import load_arm_model
+    from bob_opt.timing.methods import RUN_TIMINGS, check_torque_margin
 
-        if args.repeat < 1 or args.runs < 1:
-            raise InputError("--repeat" if args.repeat < 1 else "--runs", "must be >= 1")
-        if not args.task.is_file():
-            raise InputError(str(args.task), "file not found")
-        startup_bench.run(args.task, repeat=args.repeat, runs=args.runs)
-    elif args.what == "plan":
-        from bob_opt.bench import plan_bench
+    for name, value, low in (("--plants", args.plants, 0), ("--seed", args.seed, 0),
+                             ("--jobs", args.jobs, 1)):
+        if value < low:
+            raise InputError(name, f"must be >= {low}")
+    chosen = {}
+    for name, given, known, default in (
+            ("--tasks", args.tasks, rb.SHIPPED, rb.SHIPPED),
+            ("--timings", args.timings, RUN_TIMINGS, rb.TIMINGS),
+            ("--controllers", args.controllers, rb.CONTROLLERS, rb.CONTROLLERS)):
+        bad = [v for v in given or () if v not in known]
+        if bad:
+            raise InputError(name, f"unknown {bad[0]!r}; expected one of {', '.join(known)}")
+        chosen[name] = tuple(given) if given else default
+    margins = [check_torque_margin(m, "--torque-margins") for m in args.torque_margins or ()]
+    model_file = None
+    if args.model is not None:
+        load_arm_model(args.model)  # a bad file: its one-line error now, before any case
+        model_file = str(args.model.resolve())
+    rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
+           tasks=chosen["--tasks"], timings=chosen["--timings"],
+           controllers=chosen["--controllers"], torque_margins=margins or [None], ray=args.ray,
+           model=model_file, velocity_gains=velocity_gains(args.velocity_gains))
 
-        if args.layouts < 0:
-            raise InputError("--layouts", "must be >= 0")
-        if not args.budget > 0:
-            raise InputError("--budget", f"must be > 0 s, got {args.budget}")
-        if args.scaling:
-            if args.moves < 1:
-                raise InputError("--moves", "must be >= 1")
-            plan_bench.run_scaling(seed=args.seed, n_moves=args.moves, budget=args.budget)
-        else:
-            gens = ("report", "hard") if args.generator == "both" else (args.generator,)
-            plan_bench.run(n_layouts=args.layouts, seed=args.seed, generators=gens,
-                           budget=args.budget)
-    elif args.what == "identify":
-        from bob_opt.bench import identify_bench
 
-        for name, value, low in (("--plants", args.plants, 1), ("--seed", args.seed, 0),
-                                 ("--jobs", args.jobs, 1)):
-            if value < low:
-                raise InputError(name, f"must be >= {low}")
-        identify_bench.run(plants=args.plants, seed=args.seed, out=args.out, jobs=args.jobs,
-                           ray=args.ray, torque_constants=not args.same_torque_constants)
-    elif args.what == "robustness":
-        from bob_opt.bench import robustness_bench as rb
-        from bob_opt.model.arm_model import load_arm_model
-        from bob_opt.timing.methods import RUN_TIMINGS, check_torque_margin
+def _timing(args: argparse.Namespace) -> None:
+    if args.bless:
+        from bob_opt._resources import CHECKOUT
+        from bob_opt.bench.golden import write_golden
 
-        for name, value, low in (("--plants", args.plants, 0), ("--seed", args.seed, 0),
-                                 ("--jobs", args.jobs, 1)):
-            if value < low:
-                raise InputError(name, f"must be >= {low}")
-        chosen = {}
-        for name, given, known, default in (
-                ("--tasks", args.tasks, rb.SHIPPED, rb.SHIPPED),
-                ("--timings", args.timings, RUN_TIMINGS, rb.TIMINGS),
-                ("--controllers", args.controllers, rb.CONTROLLERS, rb.CONTROLLERS)):
-            bad = [v for v in given or () if v not in known]
-            if bad:
-                raise InputError(name, f"unknown {bad[0]!r}; expected one of {', '.join(known)}")
-            chosen[name] = tuple(given) if given else default
-        margins = [check_torque_margin(m, "--torque-margins") for m in args.torque_margins or ()]
-        model_file = None
-        if args.model is not None:
-            load_arm_model(args.model)  # a bad file: its one-line error now, before any case
-            model_file = str(args.model.resolve())
-        rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
-               tasks=chosen["--tasks"], timings=chosen["--timings"],
-               controllers=chosen["--controllers"], torque_margins=margins or [None], ray=args.ray,
-               model=model_file, velocity_gains=velocity_gains(args.velocity_gains))
-    elif args.what == "timing":
-        if args.bless:
-            from bob_opt.bench.golden import write_golden
+        golden = CHECKOUT / "tests" / "golden"
+        if not golden.is_dir():
+            raise InputError("--bless", f"the baselines live in a source checkout's "
+                             f"tests/golden/, and {golden} is not there")
+        names = ("timing.json", "tasks.json", "executed.json")
+        write_golden(*(golden / name for name in names))
+        print(f"wrote the golden baselines {', '.join(str(golden / n) for n in names)}")
+        return
+    from bob_opt.bench import task_timing, timing_bench
 
-            golden = Path(__file__).resolve().parents[2] / "tests" / "golden"
-            if not golden.is_dir():
-                raise InputError("--bless", f"the baselines live in a source checkout's "
-                                 f"tests/golden/, and {golden} is not there")
-            names = ("timing.json", "tasks.json", "executed.json")
-            write_golden(*(golden / name for name in names))
-            print(f"wrote the golden baselines {', '.join(str(golden / n) for n in names)}")
-            return 0
-        from bob_opt.bench import task_timing, timing_bench
+    for name, value, low in (("--repeat", args.repeat, 1), ("--jobs", args.jobs, 1),
+                             ("--random", args.random, 0), ("--sequences", args.sequences, 1)):
+        if value < low:
+            raise InputError(name, f"must be >= {low}")
+    print("component figures on fixed via sets:")
+    timing_bench.run(repeat=args.repeat, sequences=args.sequences)
+    print("")
+    task_timing.run(n_random=args.random, jobs=args.jobs, seed=args.seed, out=args.out,
+                    execute=args.execute, ray=args.ray)
 
-        for name, value, low in (("--repeat", args.repeat, 1), ("--jobs", args.jobs, 1),
-                                 ("--random", args.random, 0), ("--sequences", args.sequences, 1)):
-            if value < low:
-                raise InputError(name, f"must be >= {low}")
-        print("component figures on fixed via sets:")
-        timing_bench.run(repeat=args.repeat, sequences=args.sequences)
-        print("")
-        task_timing.run(n_random=args.random, jobs=args.jobs, seed=args.seed, out=args.out,
-                        execute=args.execute, ray=args.ray)
-    return 0
+
+#: ``bob bench WHAT``: each bench's checks of its options, then its run.
+_BENCHES = {"ik": _ik, "studio": _studio, "collision": _collision, "bus": _bus,
+            "dynamics": _dynamics, "sim": _sim, "record": _record, "startup": _startup,
+            "plan": _plan, "identify": _identify, "robustness": _robustness, "timing": _timing}
 

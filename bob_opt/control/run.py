@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np
@@ -210,7 +210,6 @@ def execute_plan(verified, port: str | None = None, config: RunConfig | None = N
             name)`` at each phase's start, ``event(kind, **fields)`` for the fault and the
             stop, and each cycle (:class:`~bob_opt.control.executor.CycleSink`).
     """
-    from bob_opt.control import execute
     from bob_opt.control.stop import stop_on_signals
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
@@ -232,14 +231,12 @@ def execute_plan(verified, port: str | None = None, config: RunConfig | None = N
         plant_dict = None if drawn is None or drawn.is_nominal else drawn.to_dict()
     emu = None
     own_bus = bus is None
-    records, faults, grasps, monitors, observed = [], [], [], [], []
+    trace = _Trace()
+    faults: list[str] = []
     physics = None
     status = "ok"
     fault_kind: str | None = None
-    fault_phase = None
     clock_kind = "real"
-    motion_time = wall_time = 0.0
-    stage = "start-up"
     start_error: BobError | None = None
     event = getattr(sink, "event", lambda kind, **fields: None)
     with contextlib.nullcontext(stop) if stop is not None else stop_on_signals() as stop:
@@ -265,53 +262,11 @@ def execute_plan(verified, port: str | None = None, config: RunConfig | None = N
                 bus.open()
             elif bus.clock.simulated:
                 clock_kind = "simulated"
-            clock = bus.clock
-            state = bus.read_state()
-            err = np.abs(state.q - plan.phases[0].vias[0]).max()
-            if err > 0.05:
-                raise ExecutionError(f"the arm is {err:.3f} rad from the planned start; re-plan "
-                                     f"from its current position")
-            if mode == ct.MODE_CURRENT:  # hold it weightless from the first cycle on
-                bus.hold_currents = _controller(plan, plan.phases[0]).hold
-                bus.write_currents(bus.hold_currents(state.q))
-            bus.write_gripper(plan.phases[0].gripper)
-            t_begin, wall_begin = clock.now(), time.perf_counter()
-            trajectories = verified.timed.trajectories
-            for k, (ph, traj, check) in enumerate(zip(plan.phases, trajectories, verified.checks)):
-                if stop.requested:
-                    raise Interrupted(f"interrupted ({stop.reason}) before {ph.name!r}; the arm "
-                                      f"was commanded to rest")
-                progress(f"[{k + 1}/{len(plan.phases)}] {ph.name} ({traj.duration:.2f} s)")
-                stage = "moving"
-                if sink is not None:
-                    sink.phase(k, ph.name)
-                monitor = _monitor(ph, traj, check, margin)
-                try:
-                    rec = execute(bus, traj, gripper=gripper_schedule(ph, traj), stop=stop,
-                                  monitor=monitor, computed_torque=(_controller(plan, ph) if
-                                                                    mode == ct.MODE_CURRENT else None),
-                                  sink=sink)
-                except ExecutionError as exc:
-                    fault_phase = (k + 1, ph.name)
-                    if exc.record is not None:
-                        records.append(exc.record)
-                    raise
-                finally:
-                    monitors.append({"phase": ph.name, "min_clearance_m": monitor.min_clearance,
-                                     "max_tip_deviation_m": monitor.max_tip_deviation})
-                    motion_time, wall_time = clock.now() - t_begin, time.perf_counter() - wall_begin
-                records.append(rec)
-                if emu is not None:  # what a camera would see at the phase's end
-                    observed.append((k, emu.command("physics")["objects"]))
-                if ph.event and ph.event[0] == "grasp":
-                    try:
-                        grasps.append(check_grasp(bus, ph))
-                    except ExecutionError:
-                        fault_phase = (k + 1, ph.name)
-                        raise
+            _check_start(bus, plan, mode)
+            _run_phases(bus, verified, trace, stop, margin, mode, sink, emu, progress)
             if mode == ct.MODE_CURRENT:
                 bus.stop()  # from the weightless hold to rest, in velocity mode
-            stage = "done"
+            trace.stage = "done"
         except Interrupted as exc:
             if bus is not None and bus.is_open and bus.joint_mode == ct.MODE_CURRENT:
                 bus.stop()  # between phases: still held weightless
@@ -328,11 +283,12 @@ def execute_plan(verified, port: str | None = None, config: RunConfig | None = N
             faults.append(str(exc))
             status = "fault"
             fault_kind = type(exc).__name__ + (f":{exc.kind}" if isinstance(exc, TrackingError) else "")
-            if stage == "start-up":
+            if trace.stage == "start-up":
                 start_error = exc  # nothing moved: raised, once the emulator is closed
         finally:
             if faults:
-                event("fault", status=status, stage=stage, phase=fault_phase, message=faults[0])
+                event("fault", status=status, stage=trace.stage, phase=trace.fault_phase,
+                      message=faults[0])
             last_stop = bus.last_stop if bus is not None else None
             if emu is not None and emu.alive:
                 try:  # let what was let go come to rest, then look (unless asked to stop)
@@ -351,9 +307,83 @@ def execute_plan(verified, port: str | None = None, config: RunConfig | None = N
         event("stop", **stop_report)
     if start_error is not None:
         raise start_error
-    return Run(verified, records, faults, status, True, clock_kind, motion_time, wall_time,
-               fault_phase, grasps, monitors, observed if emu is not None else None, physics,
-               stage, stop_report, plant_dict, fault_kind)
+    return Run(verified, trace.records, faults, status, True, clock_kind, trace.motion_time,
+               trace.wall_time, trace.fault_phase, trace.grasps, trace.monitors,
+               trace.observed if emu is not None else None, physics, trace.stage, stop_report,
+               plant_dict, fault_kind)
+
+
+@dataclass
+class _Trace:
+    """What a run has done so far, filled in as it goes and read however it ends."""
+
+    records: list = field(default_factory=list)
+    grasps: list = field(default_factory=list)
+    monitors: list = field(default_factory=list)
+    observed: list = field(default_factory=list)
+    fault_phase: tuple[int, str] | None = None
+    stage: str = "start-up"
+    motion_time: float = 0.0
+    wall_time: float = 0.0
+
+
+def _check_start(bus, plan, mode: int) -> None:
+    """Before anything moves: the arm where the plan starts, held weightless in current
+    mode, the gripper at the first phase's goal."""
+    state = bus.read_state()
+    err = np.abs(state.q - plan.phases[0].vias[0]).max()
+    if err > 0.05:
+        raise ExecutionError(f"the arm is {err:.3f} rad from the planned start; re-plan "
+                             f"from its current position")
+    if mode == ct.MODE_CURRENT:  # hold it weightless from the first cycle on
+        bus.hold_currents = _controller(plan, plan.phases[0]).hold
+        bus.write_currents(bus.hold_currents(state.q))
+    bus.write_gripper(plan.phases[0].gripper)
+
+
+def _run_phases(bus, verified, trace: _Trace, stop, margin: float, mode: int, sink, emu,
+                progress: Callable[[str], None]) -> None:
+    """Each phase in turn (the executor, its monitor, its grasp check), into ``trace``;
+    a fault is raised with what it did recorded."""
+    from bob_opt.control import execute
+
+    plan = verified.plan
+    clock = bus.clock
+    t_begin, wall_begin = clock.now(), time.perf_counter()
+    trajectories = verified.timed.trajectories
+    for k, (ph, traj, check) in enumerate(zip(plan.phases, trajectories, verified.checks)):
+        if stop.requested:
+            raise Interrupted(f"interrupted ({stop.reason}) before {ph.name!r}; the arm "
+                              f"was commanded to rest")
+        progress(f"[{k + 1}/{len(plan.phases)}] {ph.name} ({traj.duration:.2f} s)")
+        trace.stage = "moving"
+        if sink is not None:
+            sink.phase(k, ph.name)
+        monitor = _monitor(ph, traj, check, margin)
+        try:
+            rec = execute(bus, traj, gripper=gripper_schedule(ph, traj), stop=stop,
+                          monitor=monitor, computed_torque=(_controller(plan, ph) if
+                                                            mode == ct.MODE_CURRENT else None),
+                          sink=sink)
+        except ExecutionError as exc:
+            trace.fault_phase = (k + 1, ph.name)
+            if exc.record is not None:
+                trace.records.append(exc.record)
+            raise
+        finally:
+            trace.monitors.append({"phase": ph.name, "min_clearance_m": monitor.min_clearance,
+                                   "max_tip_deviation_m": monitor.max_tip_deviation})
+            trace.motion_time = clock.now() - t_begin
+            trace.wall_time = time.perf_counter() - wall_begin
+        trace.records.append(rec)
+        if emu is not None:  # what a camera would see at the phase's end
+            trace.observed.append((k, emu.command("physics")["objects"]))
+        if ph.event and ph.event[0] == "grasp":
+            try:
+                trace.grasps.append(check_grasp(bus, ph))
+            except ExecutionError:
+                trace.fault_phase = (k + 1, ph.name)
+                raise
 
 
 def _controller(plan, phase):
