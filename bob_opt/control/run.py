@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import time
 from dataclasses import dataclass, field, fields
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -21,8 +21,13 @@ from bob_opt.errors import BobError, ExecutionError, InputError, Interrupted, Tr
 from bob_opt.hardware import control_table as ct
 from bob_opt.physics.mjcf import JAW_TRAVEL
 
+if TYPE_CHECKING:  # the stages before's values, for their types
+    from bob_opt.planning.plan import Plan
+    from bob_opt.verify.plan import VerifiedPlan
+
 #: A grasp whose fingers end closer than this [m] closed on nothing.
 EMPTY_GRASP = 0.002
+
 #: [m] A grasp holds its object when the fingers stop this close to its width (a grasp
 #: closes to 2 mm under the width: an empty one ends there).
 GRASP_WIDTH_TOLERANCE = 0.0015
@@ -71,7 +76,7 @@ class Run:
             ``"interrupted"``; None without a fault.
     """
 
-    verified: object
+    verified: VerifiedPlan | None
     records: list
     faults: list[str]
     outcome: str
@@ -95,7 +100,7 @@ class Run:
         return self.motion_time / self.wall_time if self.wall_time > 0 else None
 
     @property
-    def plan(self):
+    def plan(self) -> Plan | None:
         return self.verified.plan if self.verified is not None else None
 
 

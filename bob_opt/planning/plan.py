@@ -19,6 +19,7 @@ from bob_opt.errors import InputError, UnreachableError
 from bob_opt.ik.closed_form import solve_closed_form
 from bob_opt.ik.reach import reachable
 from bob_opt.kinematics.forward import forward_kinematics, tool_pitch
+from bob_opt.model.arm_model import ArmModel
 from bob_opt.planning import steps as st
 from bob_opt.planning.planner import PlannerConfig
 from bob_opt.planning.sequence import Held, Phase, Sequence
@@ -48,7 +49,7 @@ class Plan:
     final_supports: dict = field(default_factory=dict)
 
     @property
-    def model(self):
+    def model(self) -> ArmModel:
         return self.scene.model
 
     @property

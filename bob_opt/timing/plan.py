@@ -15,6 +15,7 @@ from bob_opt.timing.limits import JointLimits
 from bob_opt.timing.trajectory import Trajectory, hold
 
 if TYPE_CHECKING:  # the stage before's value, for its type (planning is slow to import)
+    from bob_opt.model.arm_model import ArmModel
     from bob_opt.planning.plan import Plan
 
 #: The duration [s] of a phase that does not move and is not a hold.
@@ -34,7 +35,7 @@ class TimedPlan:
     torque_margin: float | None = None
 
     @property
-    def model(self):
+    def model(self) -> ArmModel:
         return self.plan.model
 
     @property

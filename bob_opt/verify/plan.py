@@ -9,7 +9,9 @@ from typing import TYPE_CHECKING
 from bob_opt.errors import PlanningError
 from bob_opt.verify.checks import Verification, verify_trajectory
 
-if TYPE_CHECKING:  # the stage before's value, for its type
+if TYPE_CHECKING:  # the stages before's values, for their types
+    from bob_opt.model.arm_model import ArmModel
+    from bob_opt.planning.plan import Plan
     from bob_opt.timing.plan import TimedPlan
 
 
@@ -21,11 +23,11 @@ class VerifiedPlan:
     checks: tuple[Verification, ...]
 
     @property
-    def plan(self):
+    def plan(self) -> Plan:
         return self.timed.plan
 
     @property
-    def model(self):
+    def model(self) -> ArmModel:
         return self.timed.plan.model
 
     @property
