@@ -57,6 +57,18 @@ class Preview:
     stage_s: dict[str, float]
 
 
+@dataclass(frozen=True)
+class Shown:
+    """What the studio's 3-D view shows: the kept moves' tip paths drawn, whether the
+    preview's is, the arm's body positions [m] (n, 3) (at the preview's goal) and the
+    reachable shells computed (one per pitch)."""
+
+    kept_paths: int
+    preview_path: bool
+    arm: np.ndarray
+    shells: int
+
+
 class Studio:
     """Interactive planning in ``task``'s scene on ``server`` (a ``viser.ViserServer``).
 
@@ -184,7 +196,9 @@ class Studio:
         if self._stop is not None:
             self._stop.request()
 
-    def _run_in_background(self) -> None:
+    def run_in_background(self) -> None:
+        """What the "Run on the emulated arm" button does: :meth:`run_moves` in a thread
+        (one at a time), its outcome in :attr:`run_text`; :meth:`wait_for_run` waits."""
         if self._running is not None and self._running.is_alive():
             self.error = "a run is in progress"
             self._show()
@@ -208,6 +222,21 @@ class Studio:
         self._running = threading.Thread(target=work, daemon=True)
         self._running.start()
 
+    def wait_for_run(self, timeout: float | None = None) -> bool:
+        """Wait for a background run to end (at most ``timeout`` s); whether none is left
+        running."""
+        if self._running is not None:
+            self._running.join(timeout)
+        return self._running is None or not self._running.is_alive()
+
+    def shown(self) -> Shown:
+        """What the 3-D view shows now (without a GUI: no paths, no arm)."""
+        if self.server is None:
+            return Shown(0, False, np.zeros((0, 3)), len(self._regions))
+        return Shown(kept_paths=len(self._paths), preview_path=self._preview_path is not None,
+                     arm=np.array([h.position for h in self._arm_handles]),
+                     shells=len(self._regions))
+
     # ------------------------------------------------------------------ GUI
 
     def _gui(self, server) -> None:
@@ -229,7 +258,7 @@ class Studio:
             self.pitch_slider = gui.add_slider("pitch [deg]", min=-90.0, max=90.0, step=1.0,
                                                initial_value=round(math.degrees(self.pitch)))
             self.status = gui.add_markdown("drag the gizmo to plan a move")
-        self.pitch_slider.on_update(lambda _: self._pitch_changed())
+        self.pitch_slider.on_update(lambda _: self.pitch_changed())
         with gui.add_folder("Moves"):
             keep, undo = gui.add_button("Keep"), gui.add_button("Undo")
             self.file = gui.add_text("file", initial_value="studio.toml")
@@ -237,7 +266,7 @@ class Studio:
             run = gui.add_button("Run on the emulated arm")
             self.moves_text = gui.add_markdown("")
         keep.on_click(lambda _: self._try(self.keep))
-        run.on_click(lambda _: self._run_in_background())
+        run.on_click(lambda _: self.run_in_background())
         undo.on_click(lambda _: self.undo())
         save.on_click(lambda _: self._try(lambda: self.save(self.file.value)))
         self._shell()
@@ -257,7 +286,9 @@ class Studio:
             self.error = f"saved {result}" if isinstance(result, Path) else ""
         self._show()
 
-    def _pitch_changed(self) -> None:
+    def pitch_changed(self) -> None:
+        """What the pitch slider does: its value [deg] becomes the pitch, its reachable
+        shell is drawn and the target replanned."""
         with self._lock:
             self.pitch = math.radians(float(self.pitch_slider.value))
             self._shell()
@@ -355,7 +386,7 @@ def serve_studio(task, port: int = 8080, ready=None, stop=None) -> None:
         while stop is None or not stop.is_set():
             time.sleep(0.1)
     finally:
-        if studio is not None and studio._running is not None:
+        if studio is not None and not studio.wait_for_run(0.0):
             studio.stop_run()  # the arm to rest before the server goes
-            studio._running.join(timeout=30)
+            studio.wait_for_run(30.0)
         server.stop()

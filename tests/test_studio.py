@@ -38,10 +38,10 @@ def test_a_release_plans_times_checks_and_shows_the_move(studio):
     assert p is not None and p.check.ok and studio.error == ""
     np.testing.assert_allclose(studio.tip(p.q[-1]), goal, atol=1e-9)
     assert p.trajectory.duration > 0 and p.stage_s["total"] >= p.stage_s["plan"] > 0
-    assert studio._preview_path is not None and "clearance" in studio.status.content
+    assert studio.shown().preview_path and "clearance" in studio.status.content
     # the arm is drawn at the goal
     T = studio.world.body_transforms(p.q[-1])
-    np.testing.assert_allclose(studio._arm_handles[-1].position, T[-1][:3, 3], atol=1e-6)
+    np.testing.assert_allclose(studio.shown().arm[-1], T[-1][:3, 3], atol=1e-6)
 
 
 def test_keep_undo_save_and_the_saved_file_plans_the_same_moves(studio, tmp_path):
@@ -51,9 +51,9 @@ def test_keep_undo_save_and_the_saved_file_plans_the_same_moves(studio, tmp_path
     for goal in targets:
         assert studio.target(goal) is not None
         studio.keep()
-    assert len(studio.moves) == 3 and len(studio._paths) == 3
+    assert len(studio.moves) == 3 and studio.shown().kept_paths == 3
     studio.undo()
-    assert len(studio.moves) == 2 and len(studio._paths) == 2
+    assert len(studio.moves) == 2 and studio.shown().kept_paths == 2
     np.testing.assert_array_equal(studio.q_end, studio.moves[-1].q[-1])
     path = studio.save(tmp_path / "mine.toml")
     saved = load_task(path)
@@ -69,9 +69,9 @@ def test_out_of_reach_says_where_it_can_reach_and_the_pitch_moves_the_shell(stud
     assert studio.region().contains(np.array(
         [float(v) for v in studio.error.split("deg: (")[1].split(")")[0].split(",")]))
     studio.pitch_slider.value = 30.0
-    studio._pitch_changed()
+    studio.pitch_changed()
     assert studio.pitch == pytest.approx(math.radians(30))
-    assert len(studio._regions) == 3  # 70 deg (the start), 90 deg, 30 deg: one shell each
+    assert studio.shown().shells == 3  # 70 deg (the start), 90 deg, 30 deg: one shell each
 
 
 def test_bench_studio_prints_the_latency(capsys):
@@ -102,13 +102,12 @@ def test_the_run_button_runs_the_kept_moves_on_the_emulated_arm(studio):
     for goal in [(0.20, 0.05, 0.12), (0.15, -0.10, 0.10)]:
         studio.target(goal)
         studio.keep()
-    studio._run_in_background()  # what the button does
+    studio.run_in_background()  # what the button does
     assert "on the emulated arm" in studio.status.content
-    studio._running.join(timeout=300)
-    assert not studio._running.is_alive()
+    assert studio.wait_for_run(300)
     assert "run: **ok**" in studio.run_text and "s of motion (simulated)" in studio.run_text
     assert "run: **ok**" in studio.status.content
-    studio._run_in_background()  # a second run, once the first is over ...
+    studio.run_in_background()  # a second run, once the first is over ...
     studio.stop_run()  # ... stopped at once: it ends interrupted, the arm at rest
-    studio._running.join(timeout=300)
+    assert studio.wait_for_run(300)
     assert "run: **interrupted**" in studio.run_text, studio.run_text
