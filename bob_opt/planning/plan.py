@@ -156,8 +156,8 @@ class _Builder:
                                                  else pitch, dtype=float), (len(points),)).copy()
             world = self.world(self.state.held is not None, self._touching(step.touching))
             loop = getattr(step, "loop", None)
-            phase = seq.path(step.name or f"{type(step).__name__.lower()} {k}", world, points, pitches,
-                             loop=loop, drawing=step.drawing, step=getattr(step, "step", st.LINE_STEP))
+            seq.path(step.name or f"{type(step).__name__.lower()} {k}", world, points, pitches,
+                     loop=loop, drawing=step.drawing, step=getattr(step, "step", st.LINE_STEP))
             if loop is not None:
                 self.loop = float(np.asarray(loop)[-1])
             servo = getattr(step, "servo", None)
