@@ -263,8 +263,14 @@ def _submit(ray, cases: Sequence[Any], run_case: Callable[[Any], Record],
                 keep(_died(case, type(exc).__name__))
 
 
-def add_options(parser) -> None:
-    """A bench's ``--jobs`` and ``--ray`` options."""
+def add_options(parser, out: str) -> None:
+    """A sweep bench's ``--out`` (its folder, default ``out``: where cases.jsonl keeps each
+    finished case), ``--jobs`` and ``--ray`` options."""
+    from pathlib import Path
+
+    parser.add_argument("--out", type=Path, default=Path(out),
+                        help=f"output folder (default {out}); its cases.jsonl keeps every "
+                        "finished case, and a rerun computes only the missing ones")
     parser.add_argument("--jobs", type=int, default=1, help="parallel local processes")
     parser.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
                         help="run each case as a Ray task: on the cluster at ADDRESS, or "

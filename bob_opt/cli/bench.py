@@ -30,12 +30,9 @@ def add_parser(sub) -> None:
     dyn.add_argument("--no-tasks", action="store_true", help="skip tracking the shipped tasks' phases")
     dyn.add_argument("--random", type=int, default=100, help="random pick-and-place layouts timed")
     dyn.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
-    dyn.add_argument("--out", type=Path, default=Path("out/bench_dynamics"),
-                     help="output folder (default out/bench_dynamics); its cases.jsonl keeps "
-                     "every finished case, and a rerun computes only the missing ones")
     from bob_opt.bench.sweep import add_options
 
-    add_options(dyn)
+    add_options(dyn, "out/bench_dynamics")
     sim = bench_sub.add_parser("sim", help="the emulated arm's MuJoCo step and each shipped "
                                "task's real-time factor")
     sim.add_argument("--steps", type=int, default=5000, help="MuJoCo steps per step-time figure")
@@ -68,15 +65,12 @@ def add_parser(sub) -> None:
     idb.add_argument("--seed", type=int, default=0, help="the first plant's seed (default 0)")
     idb.add_argument("--same-torque-constants", action="store_true",
                      help="plants whose servos keep the model's torque constant")
-    idb.add_argument("--out", type=Path, default=Path("out/bench_identify"),
-                     help="output folder (default out/bench_identify); its cases.jsonl keeps "
-                     "every finished case, and a rerun computes only the missing ones")
-    add_options(idb)
+    add_options(idb, "out/bench_identify")
     rob = bench_sub.add_parser("robustness", help="the shipped tasks x controllers x timings on "
                                "perturbed emulated arms (bob run --plant), simulated time")
     rob.add_argument("--plants", type=int, default=5, help="perturbed plants (default 5)")
     rob.add_argument("--seed", type=int, default=0, help="the first plant's seed (default 0)")
-    add_options(rob)
+    add_options(rob, "out/bench_robustness")
     rob.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
                      help="shipped tasks to run (default: all four)")
     rob.add_argument("--timings", nargs="+", default=None, metavar="METHOD",
@@ -90,15 +84,10 @@ def add_parser(sub) -> None:
                      help="the joints' Velocity P and I Gain in every run (default: the servos')")
     rob.add_argument("--torque-margins", nargs="+", type=float, default=None, metavar="SHARE",
                      help="toppra-torque at each of these margins, in (0, 1] (default: 0.7)")
-    rob.add_argument("--out", type=Path, default=Path("out/bench_robustness"),
-                     help="output folder (default out/bench_robustness); its cases.jsonl "
-                     "keeps every finished case, and a rerun computes only the missing ones")
     timing = bench_sub.add_parser("timing", help="timing methods across whole tasks")
     timing.add_argument("--random", type=int, default=100, help="random pick-and-place layouts")
-    add_options(timing)
+    add_options(timing, "out/bench_timing")
     timing.add_argument("--seed", type=int, default=0, help="random seed of the cases (default 0)")
-    timing.add_argument("--out", type=Path, default=Path("out/bench_timing"),
-                        help="output folder (default out/bench_timing)")
     timing.add_argument("--execute", action="store_true",
                         help="also run the shipped tasks on the emulated arm (simulated time)")
     timing.add_argument("--repeat", type=int, default=15, help="repetitions per component figure")

@@ -222,13 +222,9 @@ class CollisionWorld:
         """The smallest distance [m] over every checked pair at ``q`` (<= 0 in contact),
         by FCL on each pair, nothing culled or bounded: the brute force that
         :meth:`clearance` and the sphere bounds answer faster, for testing them. Slow."""
-        T = self.body_transforms(q)
-        self._place(T, range(len(self._robot)))
-        fcl = self._fcl
-        others = ([(i, self._obstacles[j][1]) for i, j in self._rs_pairs]
-                  + [(i, self._robot[j].obj) for i, j in self._rr_pairs])
-        return min((fcl.distance(self._robot[i].obj, other, fcl.DistanceRequest(),
-                                 fcl.DistanceResult()) for i, other in others), default=np.inf)
+        objs, nr = self._posed(q), len(self._robot)
+        pairs = [(i, nr + j) for i, j in self._rs_pairs] + [(i, j) for i, j in self._rr_pairs]
+        return min((self._distance(objs[a], objs[b]) for a, b in pairs), default=np.inf)
 
     def distance_between(self, q, a: str, b: str) -> float:
         """The distance [m] between the bodies named ``a`` and ``b`` at ``q`` by FCL,
@@ -237,13 +233,18 @@ class CollisionWorld:
         for name in (a, b):
             if name not in names:
                 raise InputError("body", f"no body named {name!r}; there are {', '.join(names)}")
-        T = self.body_transforms(q)
-        n = len(self._robot)
-        self._place(T, range(n))
-        objs = [r.obj for r in self._robot] + [o[1] for o in self._obstacles]
+        objs = self._posed(q)
+        return self._distance(objs[names.index(a)], objs[names.index(b)])
+
+    def _posed(self, q) -> list:
+        """Every body's FCL object in :attr:`body_names` order, the robot's placed at ``q``."""
+        self._place(self.body_transforms(q), range(len(self._robot)))
+        return [r.obj for r in self._robot] + [o[1] for o in self._obstacles]
+
+    def _distance(self, a, b) -> float:
+        """FCL's distance [m] between two placed objects (<= 0 in contact)."""
         fcl = self._fcl
-        return float(fcl.distance(objs[names.index(a)], objs[names.index(b)],
-                                  fcl.DistanceRequest(), fcl.DistanceResult()))
+        return float(fcl.distance(a, b, fcl.DistanceRequest(), fcl.DistanceResult()))
 
     def robot_meshes(self) -> list:
         """Each robot body's mesh, in its own frame (posed by :meth:`body_transforms`),

@@ -219,20 +219,18 @@ def execute_plan(verified, port: str | None = None, config: RunConfig | None = N
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
     cfg = config or RunConfig()
-    baud, realtime, margin, plant = cfg.baud, cfg.realtime, cfg.margin, cfg.plant
-    velocity_gains = cfg.velocity_gains
     progress = progress_callback(progress)
     mode = joint_mode(cfg.controller)
     plan = verified.plan
     model = plan.model
     plant_dict = None
-    if plant is not None:
+    if cfg.plant is not None:
         from bob_opt.emulator.plant import plant_for
 
         if port is not None or bus is not None or emulator_config is not None:
             raise InputError("plant", "a plant is the emulated arm's: not with a port, a bus "
                              "or an emulator_config")
-        drawn = plant_for(plant, model)
+        drawn = plant_for(cfg.plant, model)
         plant_dict = None if drawn is None or drawn.is_nominal else drawn.to_dict()
     emu = None
     own_bus = bus is None
@@ -252,23 +250,23 @@ def execute_plan(verified, port: str | None = None, config: RunConfig | None = N
                     from bob_opt.emulator.process import EmulatorProcess
 
                     emulated = emulator_config or EmulatorConfig(
-                        baud=baud, q0=tuple(plan.phases[0].vias[0]), realtime=realtime,
+                        baud=cfg.baud, q0=tuple(plan.phases[0].vias[0]), realtime=cfg.realtime,
                         scene=plan.scene.spec(), plant=plant_dict)
                     emu = EmulatorProcess(emulated)
                     clock_kind = "real" if emulated.realtime else "simulated"
-                    bus = DynamixelBus(BusConfig(emu.port, baud=baud, latency=0.003,
-                                                 velocity_gains=velocity_gains,
+                    bus = DynamixelBus(BusConfig(emu.port, baud=cfg.baud, latency=0.003,
+                                                 velocity_gains=cfg.velocity_gains,
                                                  joint_mode=mode), model, clock=emu.clock)
                 else:
-                    bus = DynamixelBus(BusConfig(port, baud=baud, configure=cfg.configure,
-                                                 velocity_gains=velocity_gains,
+                    bus = DynamixelBus(BusConfig(port, baud=cfg.baud, configure=cfg.configure,
+                                                 velocity_gains=cfg.velocity_gains,
                                                  joint_mode=mode), model)
-                progress(f"opening {bus.config.port} at {baud} bit/s ({clock_kind} time)")
+                progress(f"opening {bus.config.port} at {cfg.baud} bit/s ({clock_kind} time)")
                 bus.open()
             elif bus.clock.simulated:
                 clock_kind = "simulated"
             _check_start(bus, plan, mode)
-            _run_phases(bus, verified, trace, stop, margin, mode, sink, emu, progress)
+            _run_phases(bus, verified, trace, stop, cfg.margin, mode, sink, emu, progress)
             if mode == ct.MODE_CURRENT:
                 bus.stop()  # from the weightless hold to rest, in velocity mode
             trace.stage = "done"
