@@ -1,7 +1,8 @@
 """``bob studio``: plan as you drag. A task's scene in the browser (viser), a gizmo on the
 tool tip's target and a pitch slider; each release of the gizmo plans the move from where
-the last kept move ended, times it (TOPP-RA) and swept-checks the timed motion at 1 ms,
-then shows the tip's path, the arm at the goal, the clearance and what each stage took.
+the last kept move ended, times it (TOPP-RA) and verifies the timed motion as the
+verify stage does (limits, the torque the servos have at each 1 ms sample's speed, the
+swept collision check), then shows the tip's path, the arm at the goal, the clearance and what each stage took.
 "Keep" adds the move to the list, "Undo" takes the last one back, "Save" writes the list
 as a ``kind = "moves"`` task file that ``bob run`` accepts (in the task's scene), and
 "Run on the emulated arm" runs the list through the whole pipeline (plan, time, verify,
@@ -28,13 +29,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from bob_opt._geometry import quaternion_wxyz
-from bob_opt.collision.swept import SweptResult, check_trajectory
 from bob_opt.errors import BobError, UnreachableError
 from bob_opt.ik.reach import reachable
 from bob_opt.kinematics.forward import forward_kinematics
+from bob_opt.physics.dynamics import for_tool
 from bob_opt.planning.planner import Planner
 from bob_opt.tasks.moves import task_text
 from bob_opt.timing import JointLimits, time_path
+from bob_opt.verify.checks import Verification, verify_trajectory
 
 if TYPE_CHECKING:
     from bob_opt.control.stop import StopRequest
@@ -46,14 +48,15 @@ SHELL = 0.12  # opacity of the reachable shell
 
 @dataclass(frozen=True)
 class Preview:
-    """One replanned move: its vias [rad], the timed trajectory, the swept check of it,
-    and the wall time [s] of each stage (plan, time, check, total)."""
+    """One replanned move: its vias [rad], the timed trajectory, its verification (what
+    :func:`~bob_opt.verify.checks.verify_trajectory` found: limits, torque, swept
+    collision) and the wall time [s] of each stage (plan, time, check, total)."""
 
     target: tuple[float, float, float]
     pitch: float
     q: np.ndarray
     trajectory: Trajectory
-    check: SweptResult
+    check: Verification
     stage_s: dict[str, float]
 
 
@@ -127,7 +130,8 @@ class Studio:
             t1 = time.perf_counter()
             traj = time_path(res.q, "toppra", self.limits)
             t2 = time.perf_counter()
-            check = check_trajectory(self.world, traj)
+            check = verify_trajectory(traj, self.model, self.limits, self.world,
+                                      dynamics=for_tool(self.model, self.scene.tool))
             t3 = time.perf_counter()
         except BobError as exc:
             self.preview, self.error = None, str(exc)
@@ -139,12 +143,12 @@ class Studio:
             return None
         stages = {"plan": t1 - t0, "time": t2 - t1, "check": t3 - t2, "total": t3 - t0}
         self.preview = Preview(self.goal, self.pitch, res.q, traj, check, stages)
-        self.error = "" if check.ok else f"the timed motion meets something: {check.contact}"
+        self.error = "" if check.ok else "not runnable: " + "; ".join(check.problems)
         self._show()
         return self.preview
 
     def keep(self) -> None:
-        """Add the previewed move to the list (it must be clear)."""
+        """Add the previewed move to the list (it must have passed its checks)."""
         if self.preview is None or not self.preview.check.ok:
             raise ValueError("no clear move to keep: move the target first")
         self.moves.append(self.preview)
@@ -353,8 +357,9 @@ class Studio:
         lines = []
         if p is not None:
             st = p.stage_s
+            clear = p.check.swept.min_clearance if p.check.swept is not None else math.nan
             lines.append(f"**{p.trajectory.duration:.2f} s**, clearance "
-                         f"{p.check.min_clearance * 1e3:.1f} mm · plan {st['plan'] * 1e3:.0f} + time "
+                         f"{clear * 1e3:.1f} mm · plan {st['plan'] * 1e3:.0f} + time "
                          f"{st['time'] * 1e3:.0f} + check {st['check'] * 1e3:.0f} = "
                          f"**{st['total'] * 1e3:.0f} ms**")
         if self.error:

@@ -63,6 +63,24 @@ def test_keep_undo_save_and_the_saved_file_plans_the_same_moves(studio, tmp_path
     np.testing.assert_allclose(plan.phases[-1].vias[-1], studio.moves[-1].q[-1], atol=1e-6)
 
 
+def test_a_move_the_servos_cannot_drive_is_shown_but_cannot_be_kept(studio):
+    from bob_opt.timing import JointLimits
+
+    # the move as TOPP-RA times it to the model's limits: within the servos' torque
+    p = studio.target((0.15, -0.10, 0.10))
+    assert p is not None and p.check.ok and 0 < p.check.peak_load < 1
+    # timed three times as hard, the limits still pass but the servos' speed-torque line not
+    studio.limits = JointLimits.from_model(studio.model, 3.0)
+    p = studio.target((0.20, 0.05, 0.12))
+    assert p is not None and not p.check.ok and p.check.peak_load > 1
+    assert all("needs" in problem and "N m" in problem for problem in p.check.problems)
+    assert studio.error.startswith("not runnable: joint ") and "its servo has" in studio.error
+    assert "not runnable" in studio.status.content
+    with pytest.raises(ValueError, match="no clear move"):
+        studio.keep()
+    assert studio.moves == []
+
+
 def test_out_of_reach_says_where_it_can_reach_and_the_pitch_moves_the_shell(studio):
     assert studio.target((0.40, 0.0, 0.05), pitch=math.radians(90)) is None
     assert "out of reach" in studio.error and "the nearest it reaches at 90 deg" in studio.error

@@ -106,8 +106,13 @@ def for_phase(model: ArmModel, tool: str, phase, margin: float = DEFAULT_MARGIN)
     (``phase.held``: its mass at its pose in the tip frame)."""
     held = phase.held
     if held is None:
-        return _cached(model, tool, 0.0, None, margin)
+        return for_tool(model, tool, margin)
     return _cached(model, tool, float(held.mass), np.asarray(held.pose, dtype=float), margin)
+
+
+def for_tool(model: ArmModel, tool: str, margin: float = DEFAULT_MARGIN) -> ArmDynamics:
+    """The dynamics of the arm with ``tool`` holding nothing (kept, as :func:`for_phase`'s)."""
+    return _cached(model, tool, 0.0, None, margin)
 
 
 _CACHE: dict = {}
