@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 
 GHOST = 0.45
 SHELL = 0.12  # opacity of the reachable shell
+GIZMO = 0.06  # the target gizmo's arrows [m]
 
 
 @dataclass(frozen=True)
@@ -254,7 +255,7 @@ class Studio:
                              for name, mesh in zip(self.world.robot_names, self.world.robot_meshes())]
         self._paths: list = []
         self._preview_path = None
-        self.gizmo = s.add_transform_controls("/target", scale=0.06, disable_rotations=True,
+        self.gizmo = s.add_transform_controls("/target", scale=GIZMO, disable_rotations=True,
                                               position=self.goal)
         self.gizmo.on_update(self.on_gizmo)
         gui = server.gui

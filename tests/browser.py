@@ -116,6 +116,22 @@ class Browser:
         result = self.call("Runtime.evaluate", session=True, expression=expression, returnByValue=True)
         return result.get("result", {}).get("value")
 
+    def drag(self, start, end, steps: int = 10, pause: float = 0.05) -> None:
+        """Press the left button at page pixel ``start`` (x, y), move to ``end`` in ``steps``
+        and release there: DevTools input events, as a mouse makes them."""
+        def mouse(kind: str, xy, buttons: int, **extra) -> None:
+            self.call("Input.dispatchMouseEvent", session=True, type=kind, x=float(xy[0]),
+                      y=float(xy[1]), button="left", buttons=buttons, **extra)
+
+        mouse("mouseMoved", start, 0)  # hover first, as a hand would
+        self.pump(0.3)
+        mouse("mousePressed", start, 1, clickCount=1)
+        for k in range(1, steps + 1):
+            f = k / steps
+            mouse("mouseMoved", (start[0] + f * (end[0] - start[0]), start[1] + f * (end[1] - start[1])), 1)
+            self.pump(pause)
+        mouse("mouseReleased", end, 0, clickCount=1)
+
     def screenshot(self) -> bytes:
         data = self.call("Page.captureScreenshot", session=True, format="png")["data"]
         return base64.b64decode(data)
@@ -128,3 +144,16 @@ class Browser:
             self.proc.kill()
             self.proc.wait(timeout=10)
             shutil.rmtree(self.profile, ignore_errors=True)
+
+
+def page_pixel(camera, rect: dict, point) -> tuple[float, float]:
+    """Where the world ``point`` [m] is on the page [CSS px]: a viser client's ``camera``
+    (OpenCV frame: x right, y down, z forward; vertical ``fov``) over the canvas at ``rect``
+    (its ``getBoundingClientRect()``)."""
+    import numpy as np
+    import viser.transforms as tf
+
+    R = tf.SO3(np.asarray(camera.wxyz)).as_matrix()
+    x, y, z = R.T @ (np.asarray(point, dtype=float) - np.asarray(camera.position))
+    f = rect["height"] / 2 / np.tan(camera.fov / 2)
+    return (rect["left"] + rect["width"] / 2 + f * x / z, rect["top"] + rect["height"] / 2 + f * y / z)

@@ -129,3 +129,94 @@ def test_the_run_button_runs_the_kept_moves_on_the_emulated_arm(studio):
     studio.stop_run()  # ... stopped at once: it ends interrupted, the arm at rest
     assert studio.wait_for_run(300)
     assert "run: **interrupted**" in studio.run_text, studio.run_text
+
+
+ORANGE = (240, 140, 20)  # the preview's tip path
+
+
+def _orange(png: bytes) -> int:
+    from test_replay import _pixels
+
+    img = _pixels(png)
+    return int((np.abs(img - ORANGE).max(axis=-1) <= 30).sum())
+
+
+@pytest.mark.slow
+def test_a_gizmo_drag_in_chromium_plans_the_move_and_keep_keeps_it(task, chromium, tmp_path):
+    """A real drag of the gizmo's x arrow in the page (DevTools mouse events over the
+    arrow, found by projecting it with the client's camera): the release plans the move
+    to where the page left the gizmo, and the page shows it; the page's Keep keeps it."""
+    import json
+    import threading
+    import time
+
+    from browser import Browser, page_pixel
+    from test_viewer import _free_port
+
+    from bob_opt.studio import GIZMO, serve_studio
+
+    port = _free_port()
+    up, stop = [], threading.Event()
+    thread = threading.Thread(target=serve_studio, args=(task, port),
+                              kwargs={"ready": up.append, "stop": stop}, daemon=True)
+    thread.start()
+    browser = Browser()
+    # guards against a hang, not figures (software WebGL on a loaded machine)
+    deadline = time.monotonic() + 180.0
+    try:
+        while not up and time.monotonic() < deadline:
+            time.sleep(0.05)
+        studio = up[0]
+        start = np.array([0.18, 0.05, 0.12])
+        studio.gizmo.position = start  # placed, not released: nothing planned yet
+        browser.navigate(f"http://127.0.0.1:{port}/")
+        while not studio.server.get_clients() and time.monotonic() < deadline:
+            browser.pump(0.1)
+        client = next(iter(studio.server.get_clients().values()))
+        eye = start + [0.05, -0.35, 0.25]
+        seen: list = []  # the cameras the page reports back
+        client.camera.on_update(lambda cam: seen.append((cam.position.copy(), cam.look_at.copy())))
+        client.camera.position = eye
+        client.camera.look_at = start
+        while not any(np.allclose(pos, eye, atol=1e-6) and np.allclose(at, start, atol=1e-6)
+                      for pos, at in seen) and time.monotonic() < deadline:
+            browser.pump(0.1)
+        camera = client.camera
+        rect = json.loads(browser.evaluate(
+            "JSON.stringify(document.querySelector('canvas').getBoundingClientRect())"))
+        browser.pump(1.0)  # the page draws from the new camera
+        before = browser.screenshot()
+        assert studio.preview is None
+        # grab the x arrow three quarters along it and pull it 3 cm further out
+        grab = page_pixel(camera, rect, start + [0.75 * GIZMO, 0, 0])
+        to = page_pixel(camera, rect, start + [0.75 * GIZMO + 0.03, 0, 0])
+        browser.drag(grab, to)
+        while studio.preview is None and time.monotonic() < deadline:
+            browser.pump(0.1)
+        p = studio.preview
+        browser.pump(1.0)
+        after = browser.screenshot()
+        text = browser.evaluate("document.body.innerText")
+        browser.evaluate("[...document.querySelectorAll('button')]"
+                         ".find(b => b.innerText.trim() === 'Keep').click()")
+        kept, listed = "", "no preview" if p is None else (
+            f"to ({p.target[0]:.3f}, {p.target[1]:.3f}, {p.target[2]:.3f}) m at 70 deg")
+        while listed not in kept and time.monotonic() < deadline:
+            browser.pump(0.1)
+            kept = browser.evaluate("document.body.innerText")
+    finally:
+        browser.close()
+        stop.set()
+        thread.join(timeout=20)
+    moved = np.asarray(studio.gizmo.position) - start
+    assert moved[0] == pytest.approx(0.03, abs=0.005) and np.allclose(moved[1:], 0, atol=1e-9)
+    assert p is not None and p.check.ok, studio.error
+    np.testing.assert_allclose(p.target, studio.gizmo.position, atol=1e-12)  # where the page left it
+    np.testing.assert_allclose(studio.tip(p.q[-1]), p.target, atol=1e-6)
+    assert f"{p.trajectory.duration:.2f} s, clearance" in text  # the page shows this plan
+    # and draws its tip path (the page's warning of software WebGL has an orange bar)
+    assert _orange(after) > _orange(before) + 100
+    assert len(studio.moves) == 1 and studio.moves[0] is p
+    assert listed in kept  # the page lists it
+    # (tests/screenshots/studio_drag.png is one such, committed)
+    (tmp_path / "studio_drag.png").write_bytes(after)

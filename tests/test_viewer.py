@@ -149,7 +149,12 @@ def test_the_viewer_page_shows_its_timeline_and_moves_the_arm_in_chromium(square
             first = _pixels(browser.screenshot())
         first_png = browser.screenshot()
         text = browser.evaluate("document.body.innerText")
-        viewer.jump(2)  # the timeline, server side: the page follows
+        # the page's phase list, clicked in the page: the server's timeline jumps, the arm follows
+        browser.evaluate("[...document.querySelectorAll('button')]"
+                         ".find(b => b.innerText.trim().startsWith('3. ')).click()")
+        while viewer.index == 0 and time.monotonic() < deadline:
+            browser.pump(0.1)
+        jumped = (viewer.frame.phase, viewer.t)
         second = _pixels(browser.screenshot())
         while _changed(first, second) <= 0.002 and time.monotonic() < deadline:
             browser.pump(0.25)
@@ -161,6 +166,7 @@ def test_the_viewer_page_shows_its_timeline_and_moves_the_arm_in_chromium(square
         thread.join(timeout=20)
     for label in ("Timeline", "Phases", "Outcome", "Tracking", "1. " + timed.plan.phases[0].name):
         assert label in text, label
+    assert jumped == (2, viewer.starts[2])
     assert _arm_pixels(first) >= 300 and _changed(first, second) > 0.002
     # (tests/screenshots/viewer_*.png are two such, committed)
     (tmp_path / "viewer_start.png").write_bytes(first_png)
