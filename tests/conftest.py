@@ -106,7 +106,7 @@ def chromium():
     """Debian's Chromium; installed by .ci/install-chromium when the machine lacks it."""
     import subprocess
 
-    from browser import chromium_path
+    from bob_opt.bench.browser import chromium_path
 
     if chromium_path() is None:
         script = Path(__file__).resolve().parent.parent / ".ci" / "install-chromium"

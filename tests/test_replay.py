@@ -1,7 +1,6 @@
 """replay.html, the run in 3-D: self-contained, and it plays in a real browser (headless
 Chromium), with no request leaving the file."""
 
-import io
 import subprocess
 import time
 from pathlib import Path
@@ -9,27 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from browser import Browser
-
-ARM_MIN_PIXELS = 300
-VIEWPORT = (slice(160, 560), slice(0, 1000))  # below the viewer's notices, above its player
-
-
-def _pixels(png: bytes) -> np.ndarray:
-    from PIL import Image
-
-    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-
-
-def _arm_pixels(img: np.ndarray) -> int:
-    """Pixels of the arm's dark blue-grey (its links are (70, 75, 90), shaded)."""
-    r, g, b = (img[VIEWPORT][..., k] for k in range(3))
-    return int(((b - r >= 8) & (np.maximum(r, b) < 175)).sum())
-
-
-def _changed(first: np.ndarray, second: np.ndarray) -> float:
-    """The share of the viewport's pixels that differ between two screenshots."""
-    return float(np.any(first[VIEWPORT] != second[VIEWPORT], axis=-1).mean())
+from bob_opt.bench.browser import (ARM_MIN_PIXELS, VIEWPORT, Browser, arm_pixels, changed,
+                                    free_port, pixels)
 
 
 @pytest.mark.slow
@@ -52,15 +32,15 @@ def test_replay_plays_in_headless_chromium_from_the_file_alone(shipped_runs, chr
         # a guard against a hang, not a figure: on a loaded machine software WebGL can
         # take tens of seconds for its first frames; each wait ends as soon as it is met
         deadline = time.monotonic() + 180.0
-        first = _pixels(browser.screenshot())
-        while _arm_pixels(first) < ARM_MIN_PIXELS and time.monotonic() < deadline:
+        first = pixels(browser.screenshot())
+        while arm_pixels(first) < ARM_MIN_PIXELS and time.monotonic() < deadline:
             browser.pump(0.25)
-            first = _pixels(browser.screenshot())
+            first = pixels(browser.screenshot())
         browser.pump(1.0)
-        second = _pixels(browser.screenshot())
-        while _changed(first, second) <= 0.002 and time.monotonic() < deadline:
+        second = pixels(browser.screenshot())
+        while changed(first, second) <= 0.002 and time.monotonic() < deadline:
             browser.pump(0.5)
-            second = _pixels(browser.screenshot())
+            second = pixels(browser.screenshot())
         requests = list(browser.requests)
     finally:
         browser.close()
@@ -68,16 +48,8 @@ def test_replay_plays_in_headless_chromium_from_the_file_alone(shipped_runs, chr
     assert requests and all(u == page.as_uri() or u.startswith(("data:", "blob:")) for u in requests), \
         [u for u in requests if not u.startswith("data:")]
     assert len(np.unique(first[VIEWPORT].reshape(-1, 3), axis=0)) > 50  # not blank
-    assert _arm_pixels(first) >= ARM_MIN_PIXELS  # the arm is in view
-    assert _changed(first, second) > 0.002  # it moved
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+    assert arm_pixels(first) >= ARM_MIN_PIXELS  # the arm is in view
+    assert changed(first, second) > 0.002  # it moved
 
 
 @pytest.mark.slow
@@ -89,7 +61,7 @@ def test_bob_view_serves_on_localhost_and_stops_on_ctrl_c(shipped_runs, what):
 
     root = Path(__file__).resolve().parent.parent
     target = str(root / "tasks" / "square.toml") if what == "plan" else str(shipped_runs["square"][1])
-    port = _free_port()
+    port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "bob_opt.cli", "view", target, "--port", str(port)],
                             cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

@@ -135,9 +135,9 @@ ORANGE = (240, 140, 20)  # the preview's tip path
 
 
 def _orange(png: bytes) -> int:
-    from test_replay import _pixels
+    from bob_opt.bench.browser import pixels
 
-    img = _pixels(png)
+    img = pixels(png)
     return int((np.abs(img - ORANGE).max(axis=-1) <= 30).sum())
 
 
@@ -150,12 +150,10 @@ def test_a_gizmo_drag_in_chromium_plans_the_move_and_keep_keeps_it(task, chromiu
     import threading
     import time
 
-    from browser import Browser, page_pixel
-    from test_viewer import _free_port
-
+    from bob_opt.bench.browser import Browser, free_port, page_pixel
     from bob_opt.studio import GIZMO, serve_studio
 
-    port = _free_port()
+    port = free_port()
     up, stop = [], threading.Event()
     thread = threading.Thread(target=serve_studio, args=(task, port),
                               kwargs={"ready": up.append, "stop": stop}, daemon=True)

@@ -122,12 +122,11 @@ def test_each_judged_object_has_its_outcome_over_it_where_the_physics_left_it(se
 @pytest.mark.slow
 def test_the_viewer_page_shows_its_timeline_and_moves_the_arm_in_chromium(square, chromium,
                                                                          tmp_path):
-    from browser import Browser
-    from test_replay import _arm_pixels, _changed, _pixels
+    from bob_opt.bench.browser import ARM_MIN_PIXELS, Browser, arm_pixels, changed, free_port, pixels
     from bob_opt.report.viewer import serve_viewer
 
     timed, _, executed = square
-    port = _free_port()
+    port = free_port()
     up, stop = [], threading.Event()
     thread = threading.Thread(target=serve_viewer, args=(timed.plan, executed, port, REPORT),
                               kwargs={"ready": up.append, "stop": stop}, daemon=True)
@@ -143,10 +142,10 @@ def test_the_viewer_page_shows_its_timeline_and_moves_the_arm_in_chromium(square
         browser.navigate(f"http://127.0.0.1:{port}/")
         # guards against a hang, not figures (software WebGL on a loaded machine)
         deadline = time.monotonic() + 180.0
-        first = _pixels(browser.screenshot())
-        while _arm_pixels(first) < 300 and time.monotonic() < deadline:
+        first = pixels(browser.screenshot())
+        while arm_pixels(first) < ARM_MIN_PIXELS and time.monotonic() < deadline:
             browser.pump(0.25)
-            first = _pixels(browser.screenshot())
+            first = pixels(browser.screenshot())
         first_png = browser.screenshot()
         text = browser.evaluate("document.body.innerText")
         # the page's phase list, clicked in the page: the server's timeline jumps, the arm follows
@@ -155,10 +154,10 @@ def test_the_viewer_page_shows_its_timeline_and_moves_the_arm_in_chromium(square
         while viewer.index == 0 and time.monotonic() < deadline:
             browser.pump(0.1)
         jumped = (viewer.frame.phase, viewer.t)
-        second = _pixels(browser.screenshot())
-        while _changed(first, second) <= 0.002 and time.monotonic() < deadline:
+        second = pixels(browser.screenshot())
+        while changed(first, second) <= 0.002 and time.monotonic() < deadline:
             browser.pump(0.25)
-            second = _pixels(browser.screenshot())
+            second = pixels(browser.screenshot())
         second_png = browser.screenshot()
     finally:
         browser.close()
@@ -167,16 +166,36 @@ def test_the_viewer_page_shows_its_timeline_and_moves_the_arm_in_chromium(square
     for label in ("Timeline", "Phases", "Outcome", "Tracking", "1. " + timed.plan.phases[0].name):
         assert label in text, label
     assert jumped == (2, viewer.starts[2])
-    assert _arm_pixels(first) >= 300 and _changed(first, second) > 0.002
+    assert arm_pixels(first) >= ARM_MIN_PIXELS and changed(first, second) > 0.002
     # (tests/screenshots/viewer_*.png are two such, committed)
     (tmp_path / "viewer_start.png").write_bytes(first_png)
     (tmp_path / "viewer_phase3.png").write_bytes(second_png)
     assert first_png[:8] == second_png[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def _free_port() -> int:
-    import socket
+@pytest.mark.slow
+def test_bench_view_times_bob_view_from_the_command_to_the_arm(shipped_runs, chromium, capsys):
+    from bob_opt.bench import view_bench
+    from bob_opt.cli import main
+    from bob_opt.errors import InputError
 
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+    assert main(["bench", "view", "--run", str(shipped_runs["square"][1]), "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split("|")[1].strip(): float(line.split("|")[2]) for line in out.splitlines()
+            if line.startswith("| ") and not line.startswith("| figure")}
+    order = ["serving", "page loaded", "first frame", "the arm drawn"]
+    assert [k for k in rows if k in order] == order
+    assert 0 < rows["serving"] <= rows["page loaded"] <= rows["first frame"] <= rows["the arm drawn"]
+    assert any(k.startswith("for scale: a bare viser page") for k in rows)
+    with pytest.raises(InputError, match="no report.json"):
+        view_bench.run(ROOT / "tasks", repeat=1)
+
+
+def test_bench_view_without_chromium_is_one_line(monkeypatch, capsys):
+    from bob_opt.bench import view_bench
+    from bob_opt.cli import main
+
+    monkeypatch.setattr(view_bench, "chromium_path", lambda: None)
+    assert main(["bench", "view", "--repeat", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "apt-get install chromium" in err

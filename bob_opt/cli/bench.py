@@ -21,6 +21,13 @@ def add_parser(sub) -> None:
                                    "and check per target")
     bstudio.add_argument("--moves", type=int, default=20, help="random targets (default 20)")
     bstudio.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    bview = bench_sub.add_parser("view", help="how soon bob view shows a run's arm in headless "
+                                 "Chromium, from the command (wall clock)")
+    bview.add_argument("--run", type=Path, default=None,
+                       help="a run's output directory (default: one made first, not timed)")
+    bview.add_argument("--task", type=Path, default=Path("tasks/pick_and_place.toml"),
+                       help="the task run to make one (default tasks/pick_and_place.toml)")
+    bview.add_argument("--repeat", type=int, default=3, help="fresh bob view processes (default 3)")
     coll = bench_sub.add_parser("collision", help="collision queries on the pick-and-place scene")
     coll.add_argument("--n", type=int, default=2000, help="configurations")
     bus = bench_sub.add_parser("bus", help="loop rate and tracking on the emulated arm")
@@ -119,6 +126,14 @@ def _studio(args: argparse.Namespace) -> None:
     if args.moves < 1:
         raise InputError("--moves", "must be >= 1")
     studio_bench.run(n=args.moves, seed=args.seed)
+
+
+def _view(args: argparse.Namespace) -> None:
+    from bob_opt.bench import view_bench
+
+    if args.repeat < 1:
+        raise InputError("--repeat", "must be >= 1")
+    view_bench.run(args.run, task=args.task, repeat=args.repeat)
 
 
 def _collision(args: argparse.Namespace) -> None:
@@ -258,7 +273,7 @@ def _timing(args: argparse.Namespace) -> None:
 
 
 #: ``bob bench WHAT``: each bench's checks of its options, then its run.
-_BENCHES = {"ik": _ik, "studio": _studio, "collision": _collision, "bus": _bus,
+_BENCHES = {"ik": _ik, "studio": _studio, "view": _view, "collision": _collision, "bus": _bus,
             "dynamics": _dynamics, "sim": _sim, "record": _record, "startup": _startup,
             "plan": _plan, "identify": _identify, "robustness": _robustness, "timing": _timing}
 

@@ -1,8 +1,10 @@
-"""Headless Chromium for the tests, driven over the DevTools protocol (a websocket).
+"""Headless Chromium driven over the DevTools protocol (a websocket), for the browser
+tests and ``bob bench view``.
 
 Debian's ``chromium`` package (``.ci/run`` installs it where it is missing), started with
 no network services of its own and a fresh profile; every request the page makes is
-recorded.
+recorded. Also: where a world point is on the page, and the pixel tests the pages are
+judged by (the arm drawn, a view changed).
 """
 
 from __future__ import annotations
@@ -15,6 +17,15 @@ import subprocess
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: The part of a 1000 x 700 window's screenshot below viser's notices and above the
+#: replay's player (rows, columns).
+VIEWPORT = (slice(160, 560), slice(0, 1000))
+#: How many of the arm's pixels show that it is drawn.
+ARM_MIN_PIXELS = 300
 
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
          "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
@@ -50,7 +61,7 @@ class Browser:
         self.ws = connect(f"ws://127.0.0.1:{port}{port_file.read_text().splitlines()[1]}",
                           max_size=None, open_timeout=timeout)
         self.ids = itertools.count(1)
-        self.events: list[dict] = []
+        self.events: list[dict[str, Any]] = []
         self.requests: list[str] = []
         target = self.call("Target.createTarget", url="about:blank")["targetId"]
         self.session = self.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
@@ -58,9 +69,10 @@ class Browser:
         self.call("Network.enable", session=True)
         self.call("Runtime.enable", session=True)
 
-    def call(self, method: str, session: bool = False, timeout: float = 60.0, **params) -> dict:
+    def call(self, method: str, session: bool = False, timeout: float = 60.0,
+             **params: Any) -> dict[str, Any]:
         msg_id = next(self.ids)
-        msg = {"id": msg_id, "method": method, "params": params}
+        msg: dict[str, Any] = {"id": msg_id, "method": method, "params": params}
         if session:
             msg["sessionId"] = self.session
         self.ws.send(json.dumps(msg))
@@ -70,15 +82,16 @@ class Browser:
             if reply.get("id") == msg_id:
                 if "error" in reply:
                     raise RuntimeError(f"{method}: {reply['error']}")
-                return reply.get("result", {})
+                result: dict[str, Any] = reply.get("result", {})
+                return result
             self._event(reply)
 
-    def _event(self, event: dict) -> None:
+    def _event(self, event: dict[str, Any]) -> None:
         self.events.append(event)
         if event.get("method") == "Network.requestWillBeSent":
             self.requests.append(event["params"]["request"]["url"])
 
-    def wait_for(self, method: str, timeout: float = 30.0) -> dict:
+    def wait_for(self, method: str, timeout: float = 30.0) -> dict[str, Any]:
         deadline = time.monotonic() + timeout
         for event in self.events:
             if event.get("method") == method:
@@ -90,7 +103,7 @@ class Browser:
                 break
             self._event(event)
             if event.get("method") == method:
-                return event
+                return dict(event)
         raise TimeoutError(f"no {method} within {timeout} s")
 
     def pump(self, seconds: float) -> None:
@@ -112,14 +125,15 @@ class Browser:
         self.wait_for("Page.loadEventFired", timeout)
         return time.monotonic() - t0
 
-    def evaluate(self, expression: str):
+    def evaluate(self, expression: str) -> Any:
         result = self.call("Runtime.evaluate", session=True, expression=expression, returnByValue=True)
         return result.get("result", {}).get("value")
 
-    def drag(self, start, end, steps: int = 10, pause: float = 0.05) -> None:
+    def drag(self, start: tuple[float, float], end: tuple[float, float], steps: int = 10,
+             pause: float = 0.05) -> None:
         """Press the left button at page pixel ``start`` (x, y), move to ``end`` in ``steps``
         and release there: DevTools input events, as a mouse makes them."""
-        def mouse(kind: str, xy, buttons: int, **extra) -> None:
+        def mouse(kind: str, xy: tuple[float, float], buttons: int, **extra: Any) -> None:
             self.call("Input.dispatchMouseEvent", session=True, type=kind, x=float(xy[0]),
                       y=float(xy[1]), button="left", buttons=buttons, **extra)
 
@@ -146,14 +160,44 @@ class Browser:
             shutil.rmtree(self.profile, ignore_errors=True)
 
 
-def page_pixel(camera, rect: dict, point) -> tuple[float, float]:
+def page_pixel(camera: Any, rect: dict[str, float], point: Any) -> tuple[float, float]:
     """Where the world ``point`` [m] is on the page [CSS px]: a viser client's ``camera``
     (OpenCV frame: x right, y down, z forward; vertical ``fov``) over the canvas at ``rect``
     (its ``getBoundingClientRect()``)."""
-    import numpy as np
     import viser.transforms as tf
 
     R = tf.SO3(np.asarray(camera.wxyz)).as_matrix()
     x, y, z = R.T @ (np.asarray(point, dtype=float) - np.asarray(camera.position))
     f = rect["height"] / 2 / np.tan(camera.fov / 2)
-    return (rect["left"] + rect["width"] / 2 + f * x / z, rect["top"] + rect["height"] / 2 + f * y / z)
+    return (float(rect["left"] + rect["width"] / 2 + f * x / z),
+            float(rect["top"] + rect["height"] / 2 + f * y / z))
+
+
+def pixels(png: bytes) -> np.ndarray:
+    """A screenshot's RGB pixels (rows, columns, 3) as ints."""
+    import io
+
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def arm_pixels(img: np.ndarray) -> int:
+    """Pixels of the arm's dark blue-grey in the viewport (its links are (70, 75, 90), shaded)."""
+    r, g, b = (img[VIEWPORT][..., k] for k in range(3))
+    return int(((b - r >= 8) & (np.maximum(r, b) < 175)).sum())
+
+
+def changed(first: np.ndarray, second: np.ndarray) -> float:
+    """The share of the viewport's pixels that differ between two screenshots."""
+    return float(np.any(first[VIEWPORT] != second[VIEWPORT], axis=-1).mean())
+
+
+def free_port() -> int:
+    """A local TCP port free now."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
