@@ -41,22 +41,35 @@ def rng():
 @pytest.fixture(scope="session")
 def shipped_runs(tmp_path_factory):
     """{task name: (exit code, output folder, stdout)}, each shipped task run once by
-    ``bob run`` on the emulated arm, in simulated time."""
+    ``bob run`` on the emulated arm, in simulated time. Once per test run: the xdist
+    workers share the folders (the first to ask makes them, under a lock; the others wait
+    and read), and tests only read them."""
+    import fcntl
     import io
+    import json
     from contextlib import redirect_stderr, redirect_stdout
-    from pathlib import Path
 
     from bob_opt import cli
 
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # this run's folder, above each worker's own
+    shared, done = root / "shipped_runs", root / "shipped_runs" / "done.json"
     tasks = Path(__file__).resolve().parent.parent / "tasks"
-    runs = {}
-    for name in ("square", "pick_and_place", "drawing", "buzz_wire"):
-        out_dir = tmp_path_factory.mktemp(name)
-        out = io.StringIO()
-        with redirect_stdout(out), redirect_stderr(io.StringIO()):
-            code = cli.main(["run", str(tasks / f"{name}.toml"), "--out", str(out_dir)])
-        runs[name] = (code, out_dir, out.getvalue())
-    return runs
+    with open(root / "shipped_runs.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if not done.is_file():
+            runs = {}
+            for name in ("square", "pick_and_place", "drawing", "buzz_wire"):
+                out_dir = shared / name
+                out_dir.mkdir(parents=True)
+                out = io.StringIO()
+                with redirect_stdout(out), redirect_stderr(io.StringIO()):
+                    code = cli.main(["run", str(tasks / f"{name}.toml"), "--out", str(out_dir)])
+                runs[name] = (code, str(out_dir), out.getvalue())
+            done.write_text(json.dumps(runs))
+        runs = json.loads(done.read_text())
+    return {name: (code, Path(out_dir), stdout) for name, (code, out_dir, stdout) in runs.items()}
 
 
 class ShippedTasks:

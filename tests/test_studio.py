@@ -192,9 +192,15 @@ def test_a_gizmo_drag_in_chromium_plans_the_move_and_keep_keeps_it(task, chromiu
         while studio.preview is None and time.monotonic() < deadline:
             browser.pump(0.1)
         p = studio.preview
-        browser.pump(1.0)
-        after = browser.screenshot()
-        text = browser.evaluate("document.body.innerText")
+        shows = "no preview" if p is None else f"{p.trajectory.duration:.2f} s, clearance"
+        after, text = before, ""
+        # the page shows the plan and draws its tip path (the software-WebGL warning has an
+        # orange bar of its own)
+        while not (shows in text and _orange(after) > _orange(before) + 100) \
+                and time.monotonic() < deadline:
+            browser.pump(0.2)
+            after = browser.screenshot()
+            text = browser.evaluate("document.body.innerText")
         browser.evaluate("[...document.querySelectorAll('button')]"
                          ".find(b => b.innerText.trim() === 'Keep').click()")
         kept, listed = "", "no preview" if p is None else (
@@ -211,9 +217,7 @@ def test_a_gizmo_drag_in_chromium_plans_the_move_and_keep_keeps_it(task, chromiu
     assert p is not None and p.check.ok, studio.error
     np.testing.assert_allclose(p.target, studio.gizmo.position, atol=1e-12)  # where the page left it
     np.testing.assert_allclose(studio.tip(p.q[-1]), p.target, atol=1e-6)
-    assert f"{p.trajectory.duration:.2f} s, clearance" in text  # the page shows this plan
-    # and draws its tip path (the page's warning of software WebGL has an orange bar)
-    assert _orange(after) > _orange(before) + 100
+    assert shows in text and _orange(after) > _orange(before) + 100  # the page shows it
     assert len(studio.moves) == 1 and studio.moves[0] is p
     assert listed in kept  # the page lists it
     # (tests/screenshots/studio_drag.png is one such, committed)
