@@ -253,7 +253,9 @@ def test_bench_identify_merges_its_plants(tmp_path, monkeypatch):
                 "rms_residual_nm": [0.003] * 4,
                 "validation_rms_nm": {"nominal": 0.04, "identified": 0.01 * (k + 1), "plant": 0.02},
                 "tracking_rms_deg": {m: {"nominal": 0.1, "identified": 0.04 + 0.02 * k, "plant": 0.05}
-                                     for m in identify_bench.MOTIONS}}
+                                     for m in identify_bench.MOTIONS},
+                "true_tracking_rms_deg": {m: {"nominal": 0.1, "identified": 0.03, "plant": 0.02}
+                                          for m in identify_bench.MOTIONS}}
 
     monkeypatch.setattr(identify_bench, "run_case", canned)
     lines = []
@@ -264,4 +266,7 @@ def test_bench_identify_merges_its_plants(tmp_path, monkeypatch):
     assert "identified / model file median 0.50, worst 0.75" in text
     # identified / nominal: 0.4, 0.6, 0.8 -> one plant at or under half
     assert figures["tracking"]["full reach"]["identified_over_nominal"] == pytest.approx([0.4, 0.6, 0.8])
-    assert "identified <= half of nominal on 1 of 3" in text
+    assert "against the angle read" in text and "identified <= half of nominal on 1 of 3" in text
+    # against the true angle: 0.3 on every plant
+    assert figures["true_tracking"]["full reach"]["identified_over_nominal"] == pytest.approx([0.3] * 3)
+    assert "against the true angle" in text and "identified <= half of nominal on 3 of 3" in text

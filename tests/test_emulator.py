@@ -141,3 +141,37 @@ def test_a_write_without_reply_reaches_the_arm_before_the_next_command_or_read()
         bus.clock.sleep(0.01)
         assert emu.command("sync_writes")[-1][3][11] == 0
         bus.close()
+
+
+def test_the_true_angles_are_kept_per_physics_step_when_asked_and_the_reads_follow_them():
+    model = default_model()
+    traj = reference_move(np.asarray(model.rest_pose, dtype=float), scale=0.3)
+    with EmulatorProcess(EmulatorConfig(q0=tuple(traj.position(0.0)), record_truth=True)) as emu:
+        bus = DynamixelBus(BusConfig(emu.port, latency=0.003), model, clock=emu.clock).open()
+        try:
+            rec = execute(bus, traj)
+        finally:
+            bus.close()
+        truth, state = emu.command("truth"), emu.command("state")
+    # one row per 1 ms physics step, the last the arm's state now
+    t, q = truth["t"], truth["q"]
+    assert q.shape == (len(t), 4)
+    np.testing.assert_allclose(t, 1e-3 * np.arange(1, len(t) + 1), atol=1e-12)
+    np.testing.assert_array_equal(q[-1], state["q"][:4])
+    # each cycle's read is the true angle at that time on the emulator's clock, to the
+    # encoder's tick and the 1 ms its registers lag (a clock offset would show here)
+    at = np.column_stack([np.interp(rec.start + rec.t, t, q[:, j]) for j in range(4)])
+    assert np.abs(at - rec.q).max() <= 3 * model.servo.rad_per_tick
+    # not asked for: nothing kept, and the command says why
+    with EmulatorProcess(EmulatorConfig()) as emu:
+        with pytest.raises(ValueError, match="record_truth"):
+            emu.command("truth")
+
+
+def test_track_reports_the_true_angles_error_beside_the_read_one():
+    from bob_opt.bench.dynamics_bench import track
+
+    move = reference_move(np.asarray(default_model().rest_pose, dtype=float), scale=0.3)
+    f = track(move, "computed-torque", truth=True)
+    assert 0 < f["true_rms_deg"] <= f["true_max_deg"] and 0 < f["rms_deg"] <= f["max_deg"]
+    assert "true_rms_deg" not in track(move, "computed-torque")

@@ -57,13 +57,16 @@ def hard_cases(model=None) -> dict:
 
 
 def track(traj, controller: str, dynamics=None, config: ExecutorConfig | None = None,
-          plant: dict | None = None) -> dict:
+          plant: dict | None = None, truth: bool = False) -> dict:
     """Run ``traj`` on a fresh emulated arm (``plant``: a perturbed one, as
-    :meth:`Plant.to_dict`) in simulated time; its tracking figures. ``dynamics``: what
-    computed torque uses (default: the arm model's)."""
+    :meth:`Plant.to_dict`) in simulated time; its tracking figures: RMS and max over the
+    joints of the read angle's error [deg]. ``dynamics``: what computed torque uses
+    (default: the arm model's). ``truth``: also ``true_rms_deg`` / ``true_max_deg``, the
+    error of the joints' true angles (the emulator's, after every 1 ms physics step,
+    which no encoder quantisation or noise blurs) against the trajectory while it runs."""
     mode = joint_mode(controller)
     q0 = tuple(traj.position(0.0))
-    with EmulatorProcess(EmulatorConfig(q0=q0, plant=plant)) as emu:
+    with EmulatorProcess(EmulatorConfig(q0=q0, plant=plant, record_truth=truth)) as emu:
         bus = DynamixelBus(BusConfig(emu.port, latency=0.003, joint_mode=mode), default_model(),
                            clock=emu.clock).open()
         try:
@@ -73,9 +76,17 @@ def track(traj, controller: str, dynamics=None, config: ExecutorConfig | None = 
             return {"failed": str(exc)}
         finally:
             bus.close()
+        true = emu.command("truth") if truth else None
     rms, worst = rec.tracking()
-    return {"rms_deg": float(np.degrees(rms).max()), "max_deg": float(np.degrees(worst).max()),
-            "rate_hz": rec.loop_rate}
+    out = {"rms_deg": float(np.degrees(rms).max()), "max_deg": float(np.degrees(worst).max()),
+           "rate_hz": rec.loop_rate}
+    if true is not None:
+        t = true["t"] - rec.start  # the trajectory's time of each step
+        on = (t >= 0.0) & (t <= rec.duration)
+        e = true["q"][on] - traj.position(t[on])
+        out["true_rms_deg"] = float(np.degrees(np.sqrt((e**2).mean(axis=0))).max())
+        out["true_max_deg"] = float(np.degrees(np.abs(e).max(axis=0)).max())
+    return out
 
 
 def _fmt(f: dict) -> str:

@@ -88,18 +88,21 @@ def run_case(case: PlantCase) -> dict:
                   for label, pi in (("nominal", regressor.nominal), ("identified", found.pi),
                                     ("plant", truth))}
     tracking: dict[str, dict] = {}
+    true_tracking: dict[str, dict] = {}
     for name, traj in _motions().items():
-        tracking[name] = {}
+        tracking[name], true_tracking[name] = {}, {}
         for label, m in (("nominal", model), ("identified", result.model), ("plant", true_model)):
-            f = track(traj, "computed-torque", dynamics=ArmDynamics(m), plant=plant.to_dict())
-            tracking[name][label] = f.get("rms_deg", None) if "failed" not in f else f["failed"]
+            f = track(traj, "computed-torque", dynamics=ArmDynamics(m), plant=plant.to_dict(),
+                      truth=True)
+            tracking[name][label] = f["failed"] if "failed" in f else f["rms_deg"]
+            true_tracking[name][label] = f["failed"] if "failed" in f else f["true_rms_deg"]
     return {"key": case.key, "status": "ok", "plant": case.plant,
             "base": {"n": int(len(found.base)), "well_determined": int(seen.sum()),
                      "max_rel_error": float(rel[seen].max()),
                      "within_10pct": int((rel[seen] <= 0.1).sum())},
             "friction_rel_error": friction, "rms_residual_nm": found.rms.tolist(),
             "validation_rms_nm": prediction,
-            "tracking_rms_deg": tracking}
+            "tracking_rms_deg": tracking, "true_tracking_rms_deg": true_tracking}
 
 
 def _stderr(text: str) -> None:
@@ -138,20 +141,24 @@ def run(plants: int = 20, seed: int = 0, out: str | Path = "out/bench_identify",
          f"{np.median(val['plant']) * 1000:.1f}; identified / model file median "
          f"{np.median(val['identified'] / val['nominal']):.2f}, worst "
          f"{np.max(val['identified'] / val['nominal']):.2f}")
-    figures: dict = {"records": records, "tracking": {}, "validation_rms_nm": {
+    figures: dict = {"records": records, "tracking": {}, "true_tracking": {}, "validation_rms_nm": {
         m: v.tolist() for m, v in val.items()}}
-    for motion in MOTIONS:
-        rows = [r["tracking_rms_deg"][motion] for r in done]
-        ok = [row for row in rows if all(isinstance(row[m], float) for m in MODELS)]
-        ratio = np.array([row["identified"] / row["nominal"] for row in ok])
-        floor = np.array([row["plant"] / row["nominal"] for row in ok])
-        med = {m: float(np.median([row[m] for row in ok])) for m in MODELS}
-        figures["tracking"][motion] = {"median_rms_deg": med, "identified_over_nominal": ratio.tolist()}
-        echo(f"  computed torque, {motion}: RMS (median) nominal {med['nominal']:.4f} deg, "
-             f"identified {med['identified']:.4f}, the plant's own {med['plant']:.4f}; "
-             f"identified / nominal median {np.median(ratio):.2f} (plant's own / nominal "
-             f"{np.median(floor):.2f}); identified <= half of nominal on "
-             f"{int((ratio <= 0.5).sum())} of {len(ratio)}"
-             + (f"; {len(rows) - len(ok)} runs failed" if len(ok) < len(rows) else ""))
+    for field, key, against in (("tracking_rms_deg", "tracking", "the angle read"),
+                                ("true_tracking_rms_deg", "true_tracking", "the true angle")):
+        for motion in MOTIONS:
+            rows = [r[field][motion] for r in done if field in r]
+            ok = [row for row in rows if all(isinstance(row[m], float) for m in MODELS)]
+            if not ok:
+                continue
+            ratio = np.array([row["identified"] / row["nominal"] for row in ok])
+            floor = np.array([row["plant"] / row["nominal"] for row in ok])
+            med = {m: float(np.median([row[m] for row in ok])) for m in MODELS}
+            figures[key][motion] = {"median_rms_deg": med, "identified_over_nominal": ratio.tolist()}
+            echo(f"  computed torque, {motion}, against {against}: RMS (median) nominal "
+                 f"{med['nominal']:.4f} deg, identified {med['identified']:.4f}, the plant's own "
+                 f"{med['plant']:.4f}; identified / nominal median {np.median(ratio):.2f} (plant's "
+                 f"own / nominal {np.median(floor):.2f}); identified <= half of nominal on "
+                 f"{int((ratio <= 0.5).sum())} of {len(ratio)}"
+                 + (f"; {len(rows) - len(ok)} runs failed" if len(ok) < len(rows) else ""))
     echo(f"wrote {out / 'results.jsonl'}")
     return figures

@@ -55,6 +55,8 @@ class EmulatedArm:
             self._noise_rng = np.random.default_rng([0x454E43, self.plant.seed or 0])
         self.rng = random.Random(self.config.seed)
         self.steps = 0
+        # (t, q of the joints) after every physics step, when asked for (a bench's yardstick)
+        self.truth: list[tuple[float, ...]] | None = [] if self.config.record_truth else None
         # (t, address, length, {id: value}), the last 100 000 sync writes
         self.sync_writes: deque[tuple[float, int, int, dict]] = deque(maxlen=100_000)
         # (t, id, address, data, error code), the last 10 000 single writes
@@ -105,6 +107,8 @@ class EmulatedArm:
         self.physics.step(dt, u, torque, limit, now)
         self.steps += 1
         q, v = self.physics.q.tolist(), self.physics.v.tolist()
+        if self.truth is not None:
+            self.truth.append((self.sim_time, *q[: len(self.model.joints)]))
         tau = self.physics.motor_torque
         noise = (_NO_NOISE if self._noise_rng is None
                  else (self._noise_rng.standard_normal(5) * self._noise).tolist())
@@ -132,7 +136,8 @@ class EmulatedArm:
     def command(self, cmd: tuple):
         """The test and task API, also used over the process's control socket.
 
-        ``("state",)``, ``("sync_writes",)``, ``("writes",)``; faults: ``("overload", id, after [s])``,
+        ``("state",)``, ``("sync_writes",)``, ``("writes",)``, ``("truth",)`` (with
+        ``record_truth``: ``t`` (n,) and the joints' true ``q`` (n, 4) after each step); faults: ``("overload", id, after [s])``,
         ``("silent", id, after)``, ``("late", id, delay [s])`` (its next reply),
         ``("vanish", after)``, ``("drop_rate", p)``, ``("crc_rate", p)``; the world:
         ``("physics",)`` (the objects' poses, where the pen touched the board, the buzzer
@@ -147,6 +152,11 @@ class EmulatedArm:
                     "hardware_error": {i: self.servos[i].get("hardware_error_status") for i in self.ids},
                     "watchdog": {i: self.servos[i].get("bus_watchdog") for i in self.ids},
                     "register": {i: bytes(self.servos[i].table) for i in self.ids}}
+        if kind == "truth":  # the joints' true angles, if the config records them
+            if self.truth is None:
+                raise ValueError("the emulator does not record the true angles (record_truth)")
+            rows = np.array(self.truth).reshape(-1, 1 + len(self.model.joints))
+            return {"t": rows[:, 0], "q": rows[:, 1:]}
         if kind == "sync_writes":
             return list(self.sync_writes)
         if kind == "writes":

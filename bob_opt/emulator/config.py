@@ -44,6 +44,9 @@ class EmulatorConfig:
             :meth:`bob_opt.scene.scene.Scene.spec` (None: the bare table).
         plant: How the arm's physics differs from the arm model: a
             :meth:`bob_opt.emulator.plant.Plant.to_dict` (None: the model itself).
+        record_truth: Keep the joints' true angles after every physics step, for the
+            ``("truth",)`` command: what the encoders' quantisation and noise hide from
+            the host (benches only; off, the run is the same and nothing is kept).
     """
 
     realtime: bool = False
@@ -62,6 +65,7 @@ class EmulatorConfig:
     seed: int = 0
     scene: dict | None = None
     plant: dict | None = None
+    record_truth: bool = False
 
     def to_json(self) -> str:
         d = asdict(self)
