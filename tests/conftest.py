@@ -42,8 +42,9 @@ def rng():
 def shipped_runs(tmp_path_factory):
     """{task name: (exit code, output folder, stdout)}, each shipped task run once by
     ``bob run`` on the emulated arm, in simulated time. Once per test run: the xdist
-    workers share the folders (the first to ask makes them, under a lock; the others wait
-    and read), and tests only read them."""
+    workers share the folders. Each task has its own lock: a worker runs every task no
+    other worker is running, then waits for the rest, so two workers make the four runs
+    side by side. Tests only read them."""
     import fcntl
     import io
     import json
@@ -54,22 +55,32 @@ def shipped_runs(tmp_path_factory):
     root = tmp_path_factory.getbasetemp()
     if os.environ.get("PYTEST_XDIST_WORKER"):
         root = root.parent  # this run's folder, above each worker's own
-    shared, done = root / "shipped_runs", root / "shipped_runs" / "done.json"
+    shared = root / "shipped_runs"
+    shared.mkdir(exist_ok=True)
     tasks = Path(__file__).resolve().parent.parent / "tasks"
-    with open(root / "shipped_runs.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
-        if not done.is_file():
-            runs = {}
-            for name in ("square", "pick_and_place", "drawing", "buzz_wire"):
+
+    def made(name: str, wait: bool):
+        """The task's run, made here if no other worker has it; None if one is making it
+        (and not ``wait``)."""
+        done = shared / f"{name}.json"
+        with open(shared / f"{name}.lock", "w") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except BlockingIOError:
+                return None  # another worker is making it
+            if not done.is_file():
                 out_dir = shared / name
-                out_dir.mkdir(parents=True)
+                out_dir.mkdir(exist_ok=True)
                 out = io.StringIO()
                 with redirect_stdout(out), redirect_stderr(io.StringIO()):
                     code = cli.main(["run", str(tasks / f"{name}.toml"), "--out", str(out_dir)])
-                runs[name] = (code, str(out_dir), out.getvalue())
-            done.write_text(json.dumps(runs))
-        runs = json.loads(done.read_text())
-    return {name: (code, Path(out_dir), stdout) for name, (code, out_dir, stdout) in runs.items()}
+                done.write_text(json.dumps([code, str(out_dir), out.getvalue()]))
+            code, out_dir, stdout = json.loads(done.read_text())
+            return code, Path(out_dir), stdout
+
+    names = ("square", "pick_and_place", "drawing", "buzz_wire")
+    runs = {name: made(name, wait=False) for name in names}
+    return {name: run if run is not None else made(name, wait=True) for name, run in runs.items()}
 
 
 class ShippedTasks:
