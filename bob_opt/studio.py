@@ -2,7 +2,8 @@
 tool tip's target and a pitch slider; each release of the gizmo plans the move from where
 the last kept move ended, times it (TOPP-RA) and verifies the timed motion as the
 verify stage does (limits, the torque the servos have at each 1 ms sample's speed, the
-swept collision check), then shows the tip's path, the arm at the goal, the clearance and what each stage took.
+swept collision check), then shows the tip's path, the arm at the goal, the clearance
+and what each stage took.
 "Keep" adds the move to the list, "Undo" takes the last one back, "Save" writes the list
 as a ``kind = "moves"`` task file that ``bob run`` accepts (in the task's scene), and
 "Run on the emulated arm" runs the list through the whole pipeline (plan, time, verify,

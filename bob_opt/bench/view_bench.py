@@ -4,7 +4,7 @@ command (wall clock, one run on this machine).
 Each repeat starts ``python -m bob_opt.cli view RUN --port P`` afresh (a cold process,
 numba's cache warm) while a headless Chromium (Debian's ``chromium``; started before the
 clock, as a user's browser is open already) waits. The page is asked for as soon as the
-port answers. Three times are taken from the command's start:
+port answers. Four times are taken from the command's start:
 
 * *serving*: the port answers HTTP (the task re-planned and timed, the scene sent);
 * *page loaded*: the page's load event;
@@ -17,11 +17,9 @@ For scale, the same browser's time from asking for a bare viser page (one box, n
 bob_opt) to its first frame is measured too: what the browser and viser's client cost
 before any of the viewer's own work.
 
-Screenshots are taken one after another, 0.1 s apart; in software WebGL each takes
-0.5-5 s while the page plays the run, so each time is late by up to one screenshot.
-
-Software WebGL (SwiftShader) draws the page: a desktop GPU draws sooner, so the first
-pixel is an upper bound of the viewer's own time.
+Software WebGL (SwiftShader) draws the page, so the last two are upper bounds: a
+desktop GPU draws sooner. Screenshots are taken one after another, 0.1 s apart, and each
+takes 0.5-5 s while the page plays the run, so each time is late by up to one screenshot.
 """
 
 from __future__ import annotations
@@ -62,7 +60,8 @@ def run(run_dir: str | Path | None = None, task: str | Path = "tasks/pick_and_pl
         done = subprocess.run([sys.executable, "-m", "bob_opt.cli", "run", str(task), "--no-plots",
                                "--no-replay", "--out", str(run_dir)], capture_output=True, text=True)
         if done.returncode != 0:
-            raise InputError(str(task), f"its run failed: {done.stderr.strip().splitlines()[-1:]}")
+            last = (done.stderr.strip().splitlines() or [f"exit {done.returncode}"])[-1]
+            raise InputError(str(task), f"its run to view failed: {last}")
     run_dir = Path(run_dir)
     if not (run_dir / "report.json").is_file():
         raise InputError(str(run_dir), "is not a run's output directory (no report.json)")

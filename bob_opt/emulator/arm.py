@@ -137,9 +137,9 @@ class EmulatedArm:
         """The test and task API, also used over the process's control socket.
 
         ``("state",)``, ``("sync_writes",)``, ``("writes",)``, ``("truth",)`` (with
-        ``record_truth``: ``t`` (n,) and the joints' true ``q`` (n, 4) after each step); faults: ``("overload", id, after [s])``,
-        ``("silent", id, after)``, ``("late", id, delay [s])`` (its next reply),
-        ``("vanish", after)``, ``("drop_rate", p)``, ``("crc_rate", p)``; the world:
+        ``record_truth``: ``t`` (n,) and the joints' true ``q`` (n, 4) after each step);
+        faults: ``("overload", id, after [s])``, ``("silent", id, after)``,
+        ``("late", id, delay [s])`` (its next reply), ``("vanish", after)``, ``("drop_rate", p)``, ``("crc_rate", p)``; the world:
         ``("physics",)`` (the objects' poses, where the pen touched the board, the buzzer
         loop against the wire: observations only), ``("set_q", q)``,
         ``("set_register", id, name, value)``, ``("push", force [N] (3,), after [s], for [s])``
