@@ -113,3 +113,34 @@ def test_the_path_window_is_the_polyline_distance_bit_for_bit():
         tip = line[int(rng.integers(0, 900))] + rng.normal(size=3) * 1e-3
         window = [s[lo:hi - 1] for s in segments]
         assert distance_to_segments(tip[None], *window)[0] == distance_to_polyline(tip, line[lo:hi])[0]
+
+
+@pytest.mark.parametrize("tool", ["standard", "pen"])
+def test_the_compiled_tip_check_is_the_forward_kinematics_and_polyline_distance(tool):
+    """Each cycle the monitor's tip and its distance to the planned path come from one
+    compiled call: the same distance as the numpy forward kinematics and the window's
+    polyline give, to rounding, at every time (the path's ends and a held tip too)."""
+    from bob_opt._geometry import distance_to_polyline
+    from bob_opt.control.monitor import WINDOW, tip_deviation
+
+    world = CollisionWorld(MODEL, tool=tool, obstacles=[Obstacle("table", geometry.table())])
+    traj = reference_move(np.array([0.0, -1.0, 0.3, 0.7]), 0.4)
+    monitor = ClearanceMonitor(world, traj)
+    rng = np.random.default_rng(3)
+    tip_of = monitor._tip
+    for t in np.concatenate([[0.0, 1e-4, traj.duration], rng.uniform(0.0, traj.duration, 200)]):
+        q = traj.position(t) + rng.normal(size=4) * 0.01
+        tip = tip_of(q)[0, :3, 3]
+        lo, hi = monitor._window(t)
+        expected = distance_to_polyline(tip, monitor._planned[lo:hi])[0]
+        assert monitor.path_deviation(t, tip) == expected
+        compiled = tip_deviation(q, *monitor._placed, *monitor._segments, lo, hi - 1)
+        assert compiled == pytest.approx(expected, abs=1e-12)
+        assert expected > 0.0 and lo <= t / 1e-3 < hi and hi - lo > WINDOW / 1e-3
+    late = traj.duration + 1.0  # past the window's end: the distance to the path's end
+    assert monitor._window(late)[1] - monitor._window(late)[0] < 2
+    tip = tip_of(traj.position(late))[0, :3, 3] + 0.001
+    assert monitor.path_deviation(late, tip) == pytest.approx(np.sqrt(3) * 0.001)
+    before = monitor.max_tip_deviation
+    monitor(0.5, traj.position(0.5) + 0.002)  # 2 mrad off on every joint: some mm
+    assert monitor.max_tip_deviation > before

@@ -29,12 +29,13 @@ import math
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from bob_opt._geometry import distance_to_segments, polyline_segments
 from bob_opt.collision.swept import motion_radii
 from bob_opt.control.modes import MONITOR_MARGIN
 from bob_opt.errors import CollisionRisk
-from bob_opt.kinematics.forward import FrameEvaluator
+from bob_opt.kinematics.forward import FrameEvaluator, place_bodies
 
 #: The tip deviation allowed never goes below this [m]: tracking alone reaches it, and a
 #: plan with less room than that is caught by the clearance check instead.
@@ -43,6 +44,28 @@ MIN_TIP_LIMIT = 0.002
 WINDOW = 0.25
 #: Measured clearances are exact up to margin + this [m]; pairs further apart are skipped.
 CUTOFF = 0.02
+
+
+@njit(cache=True)
+def tip_deviation(q, consts, joints, stage, tail, a, ab, length2, lo, hi):
+    """The distance [m] from the tip of configuration ``q`` (the one body of a
+    :class:`~bob_opt.kinematics.forward.PlacedFrames`) to the nearest of the segments
+    ``lo:hi`` from ``a`` along ``ab`` (squared lengths ``length2``): the monitor's
+    per-cycle check in one compiled call, where numpy's per-call overheads cost ~70 us."""
+    frame = np.empty((1, 1, 4, 4))
+    place_bodies(q.reshape(1, q.shape[0]), consts, joints, stage, tail, frame)
+    best = np.inf
+    for m in range(lo, hi):
+        dot = 0.0
+        for d in range(3):
+            dot += (frame[0, 0, d, 3] - a[m, d]) * ab[m, d]
+        w = min(max(dot / length2[m], 0.0), 1.0)
+        dist2 = 0.0
+        for d in range(3):
+            e = frame[0, 0, d, 3] - a[m, d] - w * ab[m, d]
+            dist2 += e * e
+        best = min(best, dist2)
+    return np.sqrt(best)
 
 
 
@@ -82,6 +105,8 @@ class ClearanceMonitor:
         self.max_tip_deviation = 0.0  # [m]
         tool = world.model.tool(world.tool)
         self._tip = FrameEvaluator(world.model.chain_with_tool(tool), (f"{tool.name}_tip",))
+        placed = self._tip.placed([0], np.eye(4)[None])  # the tip, for the compiled check
+        self._placed = (placed.consts, placed.joints, placed.stage, placed.tail)
         # the planned tip path, once, at 1 ms (interpolated per cycle: its error over 1 ms
         # of a smooth path is microns)
         self._dt = 1e-3
@@ -99,11 +124,14 @@ class ClearanceMonitor:
         w = min(x - k, 1.0)
         return (1.0 - w) * self._planned[k] + w * self._planned[k + 1]
 
+    def _window(self, t: float) -> tuple[int, int]:
+        """The planned path's points ``lo:hi`` within :data:`WINDOW` of ``t``."""
+        return (max(0, int((t - WINDOW) / self._dt)),
+                min(len(self._planned), int((t + WINDOW) / self._dt) + 2))
+
     def path_deviation(self, t: float, tip: np.ndarray) -> float:
         """The distance [m] from ``tip`` to the planned tip path near time ``t``."""
-        n = len(self._planned)
-        lo = max(0, int((t - WINDOW) / self._dt))
-        hi = min(n, int((t + WINDOW) / self._dt) + 2)
+        lo, hi = self._window(t)
         if hi - lo < 2 or self._segments is None:  # no segment in the window: the point
             near = self._planned[lo:hi] if hi > lo else self.planned_tip(t)[None]
             return float(np.linalg.norm(tip - near[0]))
@@ -113,8 +141,12 @@ class ClearanceMonitor:
 
     def __call__(self, t: float, q: np.ndarray) -> None:
         world = self.world
-        tip = self._tip(q)[0, :3, 3]
-        deviation = self.path_deviation(t, tip)
+        lo, hi = self._window(t)
+        if hi - lo < 2 or self._segments is None:
+            deviation = self.path_deviation(t, self._tip(q)[0, :3, 3])
+        else:  # the same distance, compiled (to within rounding)
+            deviation = float(tip_deviation(np.asarray(q, dtype=float), *self._placed,
+                                            *self._segments, lo, hi - 1))
         self.max_tip_deviation = max(self.max_tip_deviation, deviation)
         if deviation > self.tip_limit:
             raise CollisionRisk(
