@@ -91,12 +91,19 @@ def test_bench_robustness_names_an_unknown_task_or_controller():
 
 def test_robustness_cases_and_their_summary():
     from bob_opt.bench import robustness_bench as rb
+    from bob_opt.emulator.plant import draw
+    from bob_opt.model.arm_model import default_model
 
     todo = rb.cases(3, seed=10, tasks=("square",), timings=("toppra",))
     assert len(todo) == 2 * 4 and len({c.key for c in todo}) == 8
     assert [c.plant for c in todo[:4]] == [None, 10, 11, 12]
     with_model = rb.cases(3, seed=10, tasks=("square",), timings=("toppra",), model="/m.toml")
     assert [c.key for c in with_model] == [c.key + "/model:/m.toml" for c in todo]
+    played = rb.cases(3, seed=10, tasks=("square",), timings=("toppra",), backlash=0.3)
+    assert [c.key for c in played] == [c.key + ("" if c.plant is None else "/backlash:0.3")
+                                       for c in todo]  # the nominal arm keeps its gears
+    assert played[0].plant_value() is None and todo[1].plant_value() == 10
+    assert played[1].plant_value() == draw(10, default_model(), backlash=0.3)
     records = [{"key": c.key, "task": c.task, "timing": c.timing, "controller": c.controller,
                 "plant": c.plant, "status": s, "fault_kind": k, "tracking_rms_deg": 0.1,
                 "out_of_tolerance": ["tip_path_max_deviation_mm is 3, the task allows at most 2"]

@@ -43,6 +43,9 @@ def test_plot_arm(tmp_path):
     (("run", "missing.toml"), 2, "not found"),
     (("run", "tasks/square.toml", "--plant", "-1"), 2, "--plant"),
     (("run", "tasks/square.toml", "--plant", "4", "--port", "/dev/null"), 2, "emulated arm's"),
+    (("run", "tasks/square.toml", "--backlash", "0.3"), 2, "--plant SEED"),
+    (("run", "tasks/square.toml", "--plant", "4", "--backlash", "-1"), 2, "--backlash"),
+    (("bench", "robustness", "--plants", "1", "--backlash", "9"), 2, "--backlash"),
 ])
 def test_errors_are_one_line(args, code, text):
     res = bob(*args)

@@ -164,7 +164,8 @@ def test_encoder_noise_is_seeded_and_only_in_what_the_host_reads():
 @pytest.mark.slow
 def test_a_run_on_a_drawn_plant_reports_it_and_repeats_exactly(tmp_path):
     """`bob run --plant SEED`: the plant drawn from the seed is in report.json, the plan
-    is the model's, and the same seed gives the same run, cycle for cycle."""
+    is the model's, and the same seed gives the same run, cycle for cycle; with
+    ``--backlash`` the same plant with play in its gears."""
     import json
     import subprocess
     import sys
@@ -172,7 +173,8 @@ def test_a_run_on_a_drawn_plant_reports_it_and_repeats_exactly(tmp_path):
 
     root = Path(__file__).resolve().parent.parent
     outs = []
-    for name, extra in (("a", ["--plant", "11"]), ("b", ["--plant", "11"]), ("nominal", [])):
+    for name, extra in (("a", ["--plant", "11"]), ("b", ["--plant", "11"]), ("nominal", []),
+                        ("play", ["--plant", "11", "--backlash", "0.3"])):
         out = tmp_path / name
         res = subprocess.run([sys.executable, "-m", "bob_opt.cli", "run", root / "tasks" / "buzz_wire.toml",
                               "--out", out, "--no-plots", "--no-replay", *extra],
@@ -185,6 +187,10 @@ def test_a_run_on_a_drawn_plant_reports_it_and_repeats_exactly(tmp_path):
     assert (outs[0] / "executed.csv").read_bytes() == (outs[1] / "executed.csv").read_bytes()
     assert (outs[0] / "trajectory.csv").read_bytes() == (outs[2] / "trajectory.csv").read_bytes()
     assert (outs[0] / "executed.csv").read_bytes() != (outs[2] / "executed.csv").read_bytes()
+    # the same plant with play in its gears: the play in report.json, and another run
+    assert reports[3]["plant"] == draw(11, default_model(), backlash=0.3).to_dict()
+    assert any(reports[3]["plant"]["backlash"]) and not any(reports[0]["plant"]["backlash"])
+    assert (outs[3] / "executed.csv").read_bytes() != (outs[0] / "executed.csv").read_bytes()
 
 
 def test_velocity_gains_are_written_to_the_joints_at_start_up_and_checked():
@@ -221,3 +227,85 @@ def test_stiffer_velocity_loops_hold_a_heavier_plant_to_the_square(tmp_path):
     assert stiff["status"] == "ok"
     assert (stiff["task_figures"]["tip_path_max_deviation_mm"]
             < factory["task_figures"]["tip_path_max_deviation_mm"] - 0.5)
+
+
+def test_backlash_is_drawn_on_top_of_the_seeds_plant_and_checked():
+    """``draw(seed, backlash=DEG)`` is the seed's plant with each joint's play drawn in
+    [0, DEG] degrees from a stream of its own; bad plays are refused in the user's terms."""
+    import dataclasses
+
+    from bob_opt.emulator.plant import check_backlash
+
+    model = default_model()
+    plain, played = draw(4, model), draw(4, model, backlash=0.3)
+    assert plain.backlash == (0.0,) * 4 and not played.is_nominal
+    assert dataclasses.replace(played, backlash=(0.0,) * 4) == plain
+    assert all(0.0 <= b <= math.radians(0.3) for b in played.backlash) and any(played.backlash)
+    assert played == draw(4, model, backlash=0.3) and played != draw(5, model, backlash=0.3)
+    assert Plant.from_dict(played.to_dict()) == played
+    assert not Plant(backlash=(0.001, 0.0, 0.0, 0.0)).is_nominal
+    with pytest.raises(InputError, match="plant.backlash"):
+        Plant(backlash=(0.001, 0.0, 0.0))
+    with pytest.raises(InputError, match="plant.backlash"):
+        Plant(backlash=(-0.001, 0.0, 0.0, 0.0))
+    for bad in (-0.1, float("nan"), 5.0, True):
+        with pytest.raises(InputError, match="--backlash"):
+            check_backlash(bad, "--backlash")
+
+
+def test_an_arm_without_play_compiles_as_before_and_play_adds_a_rotor_per_joint():
+    from bob_opt.physics.mjcf import ROTORS, build_mjcf
+
+    model = default_model()
+    plain = build_mjcf(model)
+    assert build_mjcf(model, backlash=(0.0,) * 4) == plain and "rotor" not in plain
+    played = build_mjcf(model, backlash=(0.0, 0.004, 0.0, 0.002))
+    assert [r in played for r in ROTORS] == [False, True, False, True]
+    physics = ArmPhysics(model, Q0, plant=Plant(backlash=(0.0, 0.004, 0.0, 0.002)))
+    # the armature and the gear friction sit on the motor side; the start pose mid-play
+    j2, r2 = physics.mj.joint("joint2"), physics.mj.joint("rotor2")
+    nominal = ArmPhysics(model, Q0)
+    d = int(nominal.mj.joint("joint2").dofadr[0])
+    assert physics.mj.dof_armature[int(r2.dofadr[0])] == nominal.mj.dof_armature[d]
+    assert physics.mj.dof_frictionloss[int(r2.dofadr[0])] == nominal.mj.dof_frictionloss[d]
+    assert physics.mj.dof_armature[int(j2.dofadr[0])] == 0.0
+    assert physics.data.qpos[int(r2.qposadr[0])] == physics.data.qpos[int(j2.qposadr[0])] == Q0[1]
+
+
+def test_gear_backlash_is_free_play_between_the_motor_and_the_link():
+    """With play on joint 1 (no gravity, no friction: only the motor moves it), a push
+    turns the rotor across the play before the link follows; link minus rotor stays
+    within half the play (to the stops' give; the light link, kicked by the stop,
+    runs a little ahead); after a reversal the link coasts on at
+    its speed while the rotor crosses back, then is braked. The motor's back-EMF is the
+    rotor's speed; the encoder, on the output shaft, reads the link."""
+    model = default_model()
+    play = 0.02
+    physics = ArmPhysics(model, Q0, gravity=False, friction=False,
+                         plant=Plant(backlash=(play, 0.0, 0.0, 0.0)))
+    qr, dr = int(physics.mj.joint("rotor1").qposadr[0]), int(physics.mj.joint("rotor1").dofadr[0])
+    on = np.ones(5, dtype=bool)
+    link0 = float(physics.q[0])
+    gap, link, rotor_v, link_v = [], [], [], []
+    for k in range(400):
+        u = 0.05 if k < 200 else -0.05
+        v_rotor = float(physics.data.qvel[dr])
+        physics.step(0.001, [u, 0.0, 0.0, 0.0, 0.0], on)
+        stall = physics.stall[0]
+        assert physics.motor_torque[0] == pytest.approx(stall * (u - v_rotor / physics.no_load_speed))
+        gap.append(float(physics.q[0] - physics.data.qpos[qr]))
+        link.append(float(physics.q[0]))
+        rotor_v.append(float(physics.data.qvel[dr]))
+        link_v.append(float(physics.v[0]))
+    gap, link = np.array(gap), np.array(link)
+    assert np.abs(gap).max() <= play / 2 * 1.05
+    first = int(np.argmax(np.abs(link - link0) > 1e-6))  # the link starts to turn ...
+    assert first > 3 and gap[first] < -0.45 * play  # ... once the rotor has crossed the play
+    assert -0.53 * play < gap[199] < -0.4 * play  # driven: the rotor leads, at the stop
+    assert link[199] > link0 + 0.01
+    turned = 200 + int(np.argmax(np.array(rotor_v[200:]) < 0.0))  # the rotor turns back ...
+    contact = 200 + int(np.argmax(gap[200:] > 0.45 * play))  # ... and crosses the play
+    assert turned < contact < 399
+    coast = link_v[turned:contact - 2]
+    assert len(coast) > 3 and max(coast) - min(coast) < 0.02 * max(coast)  # the link coasts
+    assert link_v[-1] < link_v[contact - 3]  # then is braked by the motor

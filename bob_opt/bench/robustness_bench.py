@@ -49,25 +49,38 @@ class Case:
     torque_margin: float | None = None  # toppra-torque's (None: the default)
     model: str | None = None  # the arm model file the plan and controller use (None: the package's)
     velocity_gains: tuple[int, int] | None = None  # the joints' Velocity P and I Gain
-
+    backlash: float | None = None  # the most gear play drawn per joint [deg] (None: none)
 
     @property
     def key(self) -> str:
         return f"{self.task}/{_timing(asdict(self))}/{self.controller}/" + (
             "nominal" if self.plant is None else f"plant{self.plant}") + (
             "" if self.model is None else f"/model:{self.model}") + (
-            "" if self.velocity_gains is None else "/vgain:{}-{}".format(*self.velocity_gains))
+            "" if self.velocity_gains is None else "/vgain:{}-{}".format(*self.velocity_gains)) + (
+            "" if self.backlash is None else f"/backlash:{self.backlash:g}")
+
+    def plant_value(self):
+        """What the run's ``plant=`` takes: the seed, or with backlash the plant itself."""
+        if self.plant is None or self.backlash is None:
+            return self.plant
+        from bob_opt.emulator.plant import draw
+        from bob_opt.model.arm_model import default_model
+
+        return draw(self.plant, default_model(), backlash=self.backlash)
 
 
 def cases(plants: int, seed: int = 0, tasks: Iterable[str] = SHIPPED,
           timings: Iterable[str] = TIMINGS, controllers: Iterable[str] = CONTROLLERS,
           nominal: bool = True, torque_margins: Iterable[float | None] = (None,),
-          model: str | None = None, velocity_gains: tuple[int, int] | None = None) -> list[Case]:
+          model: str | None = None, velocity_gains: tuple[int, int] | None = None,
+          backlash: float | None = None) -> list[Case]:
     """The sweep: every task x timing x controller on plants ``seed .. seed + plants - 1``
     (and, with ``nominal``, on the model itself); ``toppra-torque`` at each of
-    ``torque_margins`` (None: the default margin)."""
+    ``torque_margins`` (None: the default margin); ``backlash`` [deg]: the perturbed
+    plants' gears get play up to it (the nominal arm has none)."""
     seeds: list[int | None] = ([None] if nominal else []) + list(range(seed, seed + plants))
-    return [Case(t, m, c, p, tm, model, velocity_gains) for t in tasks for m in timings
+    return [Case(t, m, c, p, tm, model, velocity_gains, None if p is None else backlash)
+            for t in tasks for m in timings
             for tm in (torque_margins if m == "toppra-torque" else (None,))
             for c in controllers for p in seeds]
 
@@ -87,7 +100,7 @@ def run_case(case: Case) -> dict[str, Any]:
     t0 = time.perf_counter()
     record: dict[str, Any] = {"key": case.key, **asdict(case)}
     verified = _verified(case.task, case.timing, case.torque_margin, case.model)
-    run = verified.execute(controller=case.controller, plant=case.plant, progress=False,
+    run = verified.execute(controller=case.controller, plant=case.plant_value(), progress=False,
                            velocity_gains=case.velocity_gains)
     report = run.report(progress=False)
     figures = report["task_figures"]
@@ -195,14 +208,16 @@ def run(plants: int = 5, seed: int = 0, jobs: int = 1, out: str | Path = "out/be
         tasks: Iterable[str] = SHIPPED, timings: Iterable[str] = TIMINGS,
         controllers: Iterable[str] = CONTROLLERS, torque_margins: Iterable[float | None] = (None,),
         ray: str | None = None, echo: Callable[[str], None] = print,
-        model: str | None = None, velocity_gains: tuple[int, int] | None = None) -> str:
+        model: str | None = None, velocity_gains: tuple[int, int] | None = None,
+        backlash: float | None = None) -> str:
     """The sweep, stored, summarised and plotted in ``out``; the summary's text.
     ``model``: an arm model file for the plans and the controllers (every plant is
-    still drawn around the package's)."""
+    still drawn around the package's); ``backlash`` [deg]: the plants' gears get play
+    up to it."""
     out = Path(out)
     todo = cases(plants, seed, tuple(tasks), tuple(timings), tuple(controllers),
                  torque_margins=tuple(torque_margins), model=model,
-                 velocity_gains=velocity_gains)
+                 velocity_gains=velocity_gains, backlash=backlash)
     records = sweep(todo, out, jobs, ray, echo)
     from bob_opt.bench.sweep import write_results
 

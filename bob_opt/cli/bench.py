@@ -91,6 +91,9 @@ def add_parser(sub) -> None:
                      help="the joints' Velocity P and I Gain in every run (default: the servos')")
     rob.add_argument("--torque-margins", nargs="+", type=float, default=None, metavar="SHARE",
                      help="toppra-torque at each of these margins, in (0, 1] (default: 0.7)")
+    rob.add_argument("--backlash", type=float, default=None, metavar="DEG",
+                     help="give each plant's gears play, drawn per joint up to DEG degrees "
+                     "(e.g. 0.3; default: none); the rest of each plant is the same")
     timing = bench_sub.add_parser("timing", help="timing methods across whole tasks")
     timing.add_argument("--random", type=int, default=100, help="random pick-and-place layouts")
     add_options(timing, "out/bench_timing")
@@ -236,6 +239,11 @@ def _robustness(args: argparse.Namespace) -> None:
             raise InputError(name, f"unknown {bad[0]!r}; expected one of {', '.join(known)}")
         chosen[name] = tuple(given) if given else default
     margins = [check_torque_margin(m, "--torque-margins") for m in args.torque_margins or ()]
+    backlash = None
+    if args.backlash is not None:
+        from bob_opt.emulator.plant import check_backlash
+
+        backlash = check_backlash(args.backlash, "--backlash")
     model_file = None
     if args.model is not None:
         load_arm_model(args.model)  # a bad file: its one-line error now, before any case
@@ -243,7 +251,8 @@ def _robustness(args: argparse.Namespace) -> None:
     rb.run(plants=args.plants, seed=args.seed, jobs=args.jobs, out=args.out,
            tasks=chosen["--tasks"], timings=chosen["--timings"],
            controllers=chosen["--controllers"], torque_margins=margins or [None], ray=args.ray,
-           model=model_file, velocity_gains=velocity_gains(args.velocity_gains))
+           model=model_file, velocity_gains=velocity_gains(args.velocity_gains),
+           backlash=backlash)
 
 
 def _timing(args: argparse.Namespace) -> None:

@@ -36,6 +36,9 @@ def add_parser(sub) -> None:
                      help="run on an emulated arm whose masses, friction, motors and encoders "
                      "are drawn around the arm model's from SEED (an integer >= 0; the plan and "
                      "the controller keep the model; the drawn values go into report.json)")
+    run.add_argument("--backlash", type=float, default=None, metavar="DEG",
+                     help="with --plant: give its gears play too, drawn per joint up to DEG "
+                     "degrees (e.g. 0.3)")
     run.add_argument("--configure", action="store_true", help="real arm: write Velocity Limit, "
                      "Drive Mode and Homing Offset where they do not match the arm model "
                      "(default: refuse to start)")
@@ -112,6 +115,14 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
     if args.plant is not None and (args.port is not None or args.plant < 0):
         raise InputError("--plant", "a plant seed is an integer >= 0" if args.plant < 0 else
                          "a plant is the emulated arm's: not with --port")
+    plant = args.plant
+    if args.backlash is not None:
+        from bob_opt.emulator.plant import check_backlash, draw
+        from bob_opt.model.arm_model import default_model
+
+        if args.plant is None:
+            raise InputError("--backlash", "gear play is a perturbed plant's: give --plant SEED too")
+        plant = draw(args.plant, default_model(), backlash=check_backlash(args.backlash, "--backlash"))
     gains = velocity_gains(args.velocity_gains)
     model = None
     if args.model is not None:
@@ -159,7 +170,7 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
             recorder.stage("start-up" if bus is None else "moving")
             settings = RunConfig(baud=args.baud, realtime=args.realtime, configure=args.configure,
                                  margin=args.margin / 1000.0, controller=args.controller,
-                                 plant=args.plant, velocity_gains=gains)
+                                 plant=plant, velocity_gains=gains)
             run = execute_plan(verified, args.port, settings, progress=progress, bus=bus,
                                sink=recorder)
             if bus is not None:

@@ -54,7 +54,9 @@ class ArmPhysics:
         self.motor = model.servo
         self.stall_torque = model.servo.stall_torque
         self.no_load_speed = model.servo.no_load_speed
-        self.xml = mjcf.build_mjcf(model, scene)
+        self.plant = plant if plant is not None and not plant.is_nominal else None
+        play = self.plant.backlash if self.plant is not None else None
+        self.xml = mjcf.build_mjcf(model, scene, backlash=play)
         self.mj = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.mj)
         if not gravity:
@@ -63,6 +65,16 @@ class ArmPhysics:
         self._qadr = [int(j.qposadr[0]) for j in self._joints]
         #: Each arm joint's DOF address in ``mj`` and ``data`` (qvel, qfrc_*), in joint order.
         self.joint_dofs = [int(j.dofadr[0]) for j in self._joints]
+        # The joints whose gears have play: the motor drives, and the armature and the gear
+        # friction sit on, their rotor (mjcf's ROTORS); elsewhere the joint itself.
+        rotors = {k: self.mj.joint(mjcf.ROTORS[k]) for k in range(4)
+                  if play is not None and play[k] > 0}
+        self._rotor_qadr = [int(j.qposadr[0]) for j in rotors.values()]
+        self._rotor_dofs = [int(j.dofadr[0]) for j in rotors.values()]
+        self._rotor_of = list(rotors)  # the joint of each rotor
+        #: Each joint's motor-side DOF address: its rotor's, or (no play) its own.
+        self.drive_dofs = [int(rotors[k].dofadr[0]) if k in rotors else d
+                           for k, d in enumerate(self.joint_dofs)]
         if not friction:
             self.mj.dof_frictionloss[:] = 0.0
             self.mj.dof_damping[:] = 0.0
@@ -71,10 +83,9 @@ class ArmPhysics:
         #: Per joint: static friction above Coulomb [N m] (Stribeck), or None: none
         self._stribeck: list[float] | None = None
         self._stribeck_speed = 1.0
-        self.plant = plant if plant is not None and not plant.is_nominal else None
         if self.plant is not None:
             self._perturb(self.plant)
-        self._friction_on = self.mj.dof_frictionloss[self.joint_dofs].copy()
+        self._friction_on = self.mj.dof_frictionloss[self.drive_dofs].copy()
         g = model.gripper
         self._g = g
         drive = next((n for n in ("finger_left", "jaw_left", "buzzer_loop")
@@ -108,6 +119,7 @@ class ArmPhysics:
         self._applied = False  # qfrc_applied holds a push
         self._push: tuple[np.ndarray, float, float] | None = None
         self.data.qpos[self._qadr] = np.asarray(q0, dtype=float)[:4]
+        self._centre_rotors()
         if drive is not None:
             lo, hi = self.mj.jnt_range[self.mj.joint(drive).id]
             self.data.qpos[self._gq] = min(hi, max(lo, self._ratio * float(q0[4]) + self._offset))
@@ -136,7 +148,7 @@ class ArmPhysics:
                 mj.body_mass[b] *= plant.payload
                 mj.body_inertia[b] *= plant.payload
         drop = []
-        for k, d in enumerate(self.joint_dofs):
+        for k, d in enumerate(self.drive_dofs):  # the gear train's: the motor side's
             mj.dof_armature[d] *= plant.armature[k]
             mj.dof_damping[d] *= plant.viscous[k]
             coulomb = mj.dof_frictionloss[d] * plant.coulomb[k]
@@ -157,12 +169,20 @@ class ArmPhysics:
             self.q[4] = (float(qpos[self._gq]) - self._offset) / self._ratio
             self.v[4] = float(qvel[self._gd]) / self._ratio
 
+    def _centre_rotors(self) -> None:
+        """Each rotor (gear play) where its joint is, moving with it: mid-play."""
+        if self._rotor_of:
+            d = self.data
+            d.qpos[self._rotor_qadr] = d.qpos[[self._qadr[k] for k in self._rotor_of]]
+            d.qvel[self._rotor_dofs] = d.qvel[[self.joint_dofs[k] for k in self._rotor_of]]
+
     def set_joints(self, q, v=None) -> None:
         """Put the arm at ``q`` (4,) [rad], at rest or moving at ``v`` (4,) [rad/s]."""
         self.data.qpos[self._qadr] = np.asarray(q, dtype=float)
         self.data.qvel[:] = 0.0
         if v is not None:
             self.data.qvel[self.joint_dofs] = np.asarray(v, dtype=float)
+        self._centre_rotors()
         self._mj.mj_forward(self.mj, self.data)
         self._read()
 
@@ -209,13 +229,16 @@ class ArmPhysics:
                                     int(self.mj.site_bodyid[site]), self._qfrc_applied)
                 self._applied = True
         v = self.v.tolist()
+        if self._rotor_of:  # the motor side's speed, where the gears have play
+            for k, w in zip(self._rotor_of, self._qvel[self._rotor_dofs].tolist()):
+                v[k] = w
         ctrl = self._ctrl_values
         held = self._held
         if self._stribeck is not None:  # dry friction falls from static to Coulomb
             vs = self._stribeck_speed
             for k, drop in enumerate(self._stribeck):
                 if held[k] and v[k] != 0.0:
-                    self._qfrc_applied[self.joint_dofs[k]] += math.copysign(
+                    self._qfrc_applied[self.drive_dofs[k]] += math.copysign(
                         drop * (1.0 - math.exp(-(v[k] / vs) ** 2)), v[k])
             self._applied = True
         for k in range(5):
@@ -232,7 +255,7 @@ class ArmPhysics:
                 ctrl[k] = tau
                 if held[k] != on:  # the joint's friction: its gear train's when torque is off
                     held[k] = on
-                    self._frictionloss[self.joint_dofs[k]] = (self._friction_on[k] if on
+                    self._frictionloss[self.drive_dofs[k]] = (self._friction_on[k] if on
                                                          else self.motor.backdrive_stiction)
             elif self._drive is not None:
                 ctrl[4] = tau / self._ratio  # the servo's torque, through its transmission

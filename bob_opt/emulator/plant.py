@@ -13,14 +13,15 @@ compiled MuJoCo model only:
 * each servo's torque constant, so the same PWM or current gives a different torque (its
   stall torque scales with it, its no-load speed is kept), and a current read back is the
   true torque over the servo's true constant;
-* the encoder: Gaussian noise on Present Position [ticks], on top of its quantisation.
-
-Gear backlash is not modelled: it needs a motor-side coordinate per joint, which the
-emulated arm does not have.
+* the encoder: Gaussian noise on Present Position [ticks], on top of its quantisation;
+* each joint's gear backlash, when asked for (``draw(..., backlash=)``): the play
+  between the motor and the link, which the encoder on the output shaft sees across
+  (the joint's motor side becomes a rotor of its own, :mod:`bob_opt.physics.mjcf`).
 
 :func:`draw` makes a plant from a seed, with the ranges of :data:`RANGES`; the same seed
-and model give the same plant. :meth:`Plant.nominal` is the model file itself, and the
-emulated arm then runs exactly as with no plant at all.
+and model give the same plant. Backlash is drawn from a stream of its own, so a seed's
+plant with backlash is the same plant with play added. :meth:`Plant.nominal` is the model
+file itself, and the emulated arm then runs exactly as with no plant at all.
 """
 
 from __future__ import annotations
@@ -51,6 +52,9 @@ RANGES = {
                               "one stall torque, 4.1 N m at 12 V, for every unit)"),
     "encoder_noise": (0.5, "0.5 tick standard deviation: an assumption (a 12-bit magnetic "
                            "encoder's last bit)"),
+    "backlash": (0.3, "0 to the --backlash given [deg] of total play per joint, uniform; 0.3 deg "
+                      "is about the 15 arcmin (0.25 deg) the e-Manual gives for the X series' "
+                      "metal gears (XH430, XM540)"),
 }
 
 
@@ -72,6 +76,7 @@ class Plant:
         stribeck_speed: [rad/s] over which static friction falls to Coulomb.
         torque_scale: Per servo: factor on the torque constant (and the stall torque).
         encoder_noise: Standard deviation [ticks] of the noise on Present Position.
+        backlash: Per joint: the gears' total play [rad] (0: none).
     """
 
     seed: int | None = None
@@ -85,8 +90,13 @@ class Plant:
     stribeck_speed: float = 0.05
     torque_scale: tuple[float, ...] = (1.0,) * 5
     encoder_noise: float = 0.0
+    backlash: tuple[float, ...] = (0.0,) * 4
 
     def __post_init__(self) -> None:
+        if len(self.backlash) != 4 or not all(math.isfinite(v) and 0 <= v <= MAX_PLAY
+                                              for v in self.backlash):
+            raise InputError("plant.backlash", f"expected 4 plays in [0, {MAX_PLAY}] rad, got "
+                             f"{self.backlash!r}")
         for name in ("armature", "viscous", "coulomb", "stiction"):
             values = getattr(self, name)
             if len(values) != 4 or not all(math.isfinite(v) and v >= 0 for v in values):
@@ -115,7 +125,7 @@ class Plant:
                 and self.payload == 1.0
                 and all(v == 1.0 for name in ("armature", "viscous", "coulomb", "stiction",
                                               "torque_scale") for v in getattr(self, name))
-                and self.encoder_noise == 0.0)
+                and self.encoder_noise == 0.0 and not any(self.backlash))
 
     def to_dict(self) -> dict:
         """JSON-ready: what report.json and the emulator's config carry."""
@@ -139,10 +149,13 @@ class Plant:
         return cls(**d)
 
 
-def draw(seed: int, model: ArmModel) -> Plant:
-    """A plant drawn from :data:`RANGES` around ``model``, the same for the same seed."""
+def draw(seed: int, model: ArmModel, backlash: float = 0.0) -> Plant:
+    """A plant drawn from :data:`RANGES` around ``model``, the same for the same seed;
+    with ``backlash`` [deg] > 0 each joint's play is drawn in [0, backlash] too (from its
+    own stream: the rest of the plant is the seed's without it)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("plant", f"a plant seed is an integer >= 0, got {seed!r}")
+    check_backlash(backlash)
     rng = np.random.default_rng([0x504C414E, int(seed)])  # "PLAN": its own stream
     n_links = len(model.masses)
 
@@ -160,11 +173,28 @@ def draw(seed: int, model: ArmModel) -> Plant:
     coulomb = log_uniform(RANGES["coulomb"][0], 4)
     stiction = tuple(float(x) for x in rng.uniform(1.0, RANGES["stiction"][0], 4))
     torque = uniform(RANGES["torque_constant"][0], 5)
+    play: tuple[float, ...] = (0.0,) * 4
+    if backlash > 0:
+        plays = np.random.default_rng([0x504C4159, int(seed)]).uniform(0.0, math.radians(backlash), 4)
+        play = tuple(float(x) for x in plays)  # "PLAY": a stream of its own
     return Plant(seed=int(seed), link_mass=link_mass,
                  com_shift=tuple((float(a), float(b), float(c)) for a, b, c in shift),
                  payload=payload, armature=armature, viscous=viscous, coulomb=coulomb,
                  stiction=stiction, stribeck_speed=RANGES["stribeck_speed"][0],
-                 torque_scale=torque, encoder_noise=RANGES["encoder_noise"][0])
+                 torque_scale=torque, encoder_noise=RANGES["encoder_noise"][0], backlash=play)
+
+
+#: [rad] The most play a plant may have (2 deg: far beyond any servo's gears).
+MAX_PLAY = math.radians(2.0)
+
+
+def check_backlash(degrees, where: str = "backlash") -> float:
+    """``degrees`` as the largest play to draw [deg], or an InputError naming ``where``."""
+    if isinstance(degrees, bool) or not isinstance(degrees, (int, float)) or not (
+            math.isfinite(degrees) and 0 <= degrees <= math.degrees(MAX_PLAY)):
+        raise InputError(where, f"a backlash is 0 to {math.degrees(MAX_PLAY):g} deg of play, "
+                                f"got {degrees!r}")
+    return float(degrees)
 
 
 def plant_for(value, model: ArmModel) -> Plant | None:
@@ -180,8 +210,8 @@ def as_model(plant: Plant, model: ArmModel) -> ArmModel:
     """The plant written as an arm model: each link's mass and inertia scaled and its
     centre shifted, each joint's armature, viscous and (moving) Coulomb friction scaled,
     as the emulated arm applies them. What a perfect identification would find; what it
-    cannot say: stiction, the servos' torque constants, the encoders' noise and the
-    payload."""
+    cannot say: stiction, the servos' torque constants, the encoders' noise, the
+    payload and the gears' play."""
     from dataclasses import replace
 
     masses = list(model.masses)

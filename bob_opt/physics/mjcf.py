@@ -13,6 +13,10 @@
   slide joints kept equal by an equality constraint; the pen gripper's two jaws the same
   way over a few millimetres; the buzzer loop turns about the tool axis. The servo's rotor
   inertia is the joint's armature, seen through the rack.
+* **Gear backlash** (a plant's, :mod:`bob_opt.emulator.plant`; none in the model): the
+  joint's motor side becomes a rotor of its own (``rotorN``, on the joint's axis, with
+  the joint's armature and gear friction), which drives the link through a fixed tendon
+  ``joint - rotor`` limited to +-play / 2: free within the play, a stiff stop at its ends.
 * **Contacts**: the robot's geoms meet the scene and its objects, not each other (the
   planner's swept checks keep the arm clear of itself). Friction 0.6 everywhere, 0.8 on
   the fingers and jaws (rubber pads). Contacts
@@ -54,6 +58,10 @@ FELT_TRAVEL = 0.002
 FELT_MASS = 0.0005  # [kg]
 JAW_TRAVEL = 0.004  # [m] the pen gripper's jaws close by at most this much
 JOINTS = ("joint1", "joint2", "joint3", "joint4")
+#: The motor side of each joint when its gears have play (see the module docstring).
+ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
+#: The play's end stops' time constant [s]: as stiff as the contacts.
+PLAY_TIMECONST = CONTACT_TIMECONST
 
 
 def _v(x) -> str:
@@ -98,24 +106,31 @@ def _inertial(mass) -> str:
             f'fullinertia="{_v([ixx, iyy, izz, ixy, ixz, iyz])}"/>')
 
 
-def build_mjcf(model: ArmModel, scene: dict | None = None, payload=None) -> str:
+def build_mjcf(model: ArmModel, scene: dict | None = None, payload=None,
+               backlash=None) -> str:
     """The MJCF XML of the arm with ``scene`` (a :meth:`bob_opt.scene.scene.Scene.spec`);
     without one, the standard tool over the bare table. ``payload``: (mass [kg], position
     [m] in the tip frame) of a held object fixed to the tip, for inverse dynamics (a
-    25 mm cube's inertia).
+    25 mm cube's inertia). ``backlash``: each joint's gear play [rad] (4,), or None; a
+    joint with play > 0 gets a rotor of its own (the module docstring).
 
     Generated once per model, scene, payload and program version, then read from the
     cache (:mod:`bob_opt._cache`): the emulated arm starts without loading the mesh code."""
     def plain(value):
         return np.asarray(value).tolist()
 
-    key = json.dumps({"model": repr(model), "scene": scene, "payload": payload,
-                      "code": source_digest("model", "collision", "kinematics")},
-                     sort_keys=True, default=plain)
-    return cached_text("mjcf", key, lambda: _generate(model, scene, payload))
+    play = [float(b) for b in backlash] if backlash is not None and any(backlash) else None
+    if play is not None and (len(play) != len(JOINTS) or min(play) < 0):
+        raise ValueError(f"backlash: expected {len(JOINTS)} plays >= 0 [rad], got {backlash!r}")
+    key = {"model": repr(model), "scene": scene, "payload": payload,
+           "code": source_digest("model", "collision", "kinematics", "physics")}
+    if play is not None:  # (so the key, and the cached XML, of every other arm is as it was)
+        key["backlash"] = play
+    return cached_text("mjcf", json.dumps(key, sort_keys=True, default=plain),
+                       lambda: _generate(model, scene, payload, play))
 
 
-def _generate(model: ArmModel, scene: dict | None, payload) -> str:
+def _generate(model: ArmModel, scene: dict | None, payload, play=None) -> str:
     from bob_opt.collision import geometry
     from bob_opt.kinematics.forward import frames
 
@@ -170,11 +185,18 @@ def _generate(model: ArmModel, scene: dict | None, payload) -> str:
         link = f"link{j}"
         o = origins[link]
         lo, hi = model.lower[j - 1], model.upper[j - 1]
+        gears = (f'armature="{model.joint_armature[j - 1]:.9g}" '
+                 f'damping="{model.joint_viscous[j - 1]:.9g}" '
+                 f'frictionloss="{model.joint_coulomb[j - 1]:.9g}" {GEAR_FRICTION}')
+        if play is not None and play[j - 1] > 0:  # the motor side on its own, in the parent
+            lines += [f'<body name="{ROTORS[j - 1]}" pos="{_v(o - parent_origin)}">',
+                      f'<joint name="{ROTORS[j - 1]}" type="hinge" axis="{_v(axes[link])}" {gears}/>',
+                      '<inertial pos="0 0 0" mass="1e-6" diaginertia="1e-9 1e-9 1e-9"/>',
+                      '</body>']
+            gears = ""
         lines.append(f'<body name="{link}" pos="{_v(o - parent_origin)}">')
         lines.append(f'<joint name="{joint}" type="hinge" axis="{_v(axes[link])}" range="{lo:.9g} {hi:.9g}" '
-                     f'armature="{model.joint_armature[j - 1]:.9g}" '
-                     f'damping="{model.joint_viscous[j - 1]:.9g}" '
-                     f'frictionloss="{model.joint_coulomb[j - 1]:.9g}" {GEAR_FRICTION}/>')
+                     f'{gears}/>'.replace(' />', '/>'))
         if link in masses:
             lines.append(_inertial(masses[link]))
         lines += geoms(_prims(design[link]), o, "robot", link)
@@ -249,9 +271,20 @@ def _generate(model: ArmModel, scene: dict | None, payload) -> str:
         lines.append('<joint joint1="finger_right" joint2="finger_left" polycoef="0 1 0 0 0"/>')
     if jaws:
         lines.append('<joint joint1="jaw_right" joint2="jaw_left" polycoef="0 1 0 0 0"/>')
-    lines += ['</equality>', '<actuator>']
-    for joint in JOINTS:
-        lines.append(f'<motor name="{joint}" joint="{joint}"/>')
+    lines += ['</equality>']
+    rotors = [k for k in range(len(JOINTS)) if play is not None and play[k] > 0]
+    if rotors:
+        lines.append('<tendon>')
+        for k in rotors:
+            half = play[k] / 2
+            lines += [f'<fixed name="play{k + 1}" limited="true" range="{-half:.9g} {half:.9g}" '
+                      f'solreflimit="{PLAY_TIMECONST} 1">',
+                      f'<joint joint="{JOINTS[k]}" coef="1"/>', f'<joint joint="{ROTORS[k]}" coef="-1"/>',
+                      '</fixed>']
+        lines.append('</tendon>')
+    lines.append('<actuator>')
+    for k, joint in enumerate(JOINTS):
+        lines.append(f'<motor name="{joint}" joint="{ROTORS[k] if k in rotors else joint}"/>')
     drive = "finger_left" if "finger" in parts else "jaw_left" if jaws else "buzzer_loop" if "loop" in parts else None
     if drive:
         lines.append(f'<motor name="gripper" joint="{drive}"/>')
