@@ -20,6 +20,7 @@ class Case:
     seed: int = 0
     marker: str = ""  # a file: its case kills its worker once, while the file is absent
     always_dies: bool = False
+    interrupted: str = ""  # a file: while it is absent, its case's run is interrupted
 
     @property
     def key(self) -> str:
@@ -34,6 +35,8 @@ def timing_case(case: Case) -> dict:
         os._exit(3)
     if case.seed < 0:
         raise ValueError("a negative seed")
+    if case.interrupted and not Path(case.interrupted).exists():
+        return {"key": case.key, "status": "interrupted"}  # a Ctrl-C or a kill, mid-run
     if case.marker and not Path(case.marker).exists():
         Path(case.marker).write_text("died once")
         os._exit(3)
@@ -69,6 +72,35 @@ def test_a_case_that_raises_is_recorded_with_its_error_and_the_rest_run(tmp_path
     assert [r["status"] for r in records] == ["ok", "error", "ok"]
     assert records[1]["error"] == "ValueError: a negative seed"
     assert records[1]["index"] == 1 and records[1]["seed"] == -1  # the case's own fields
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_an_interrupted_run_stops_the_sweep_and_is_not_stored_as_an_outcome(tmp_path, jobs):
+    """A Ctrl-C or a kill interrupts the case that is running (its run stops the arm and
+    says "interrupted"): the sweep stops there, that case is not stored (it would count
+    as an outcome, and never be run again), and the same command then runs it."""
+    flag = tmp_path / "go on"
+    cases = [Case(0), Case(1), Case(2, interrupted=str(flag)), Case(3)]
+    store = tmp_path / "s.jsonl"
+    said = []
+    with pytest.raises(KeyboardInterrupt):
+        run_cases(cases, timing_case, store, jobs=jobs, echo=said.append)
+    assert "case0002: interrupted, not stored; the sweep stops" in said[-1]
+    stored = load(store)
+    assert "case0002" not in stored and {"case0000", "case0001"} <= set(stored)
+    assert all(r["status"] == "ok" for r in stored.values())
+    flag.write_text("")
+    said.clear()
+    records = run_cases(cases, timing_case, store, jobs=jobs, echo=said.append)
+    assert [r["status"] for r in records] == ["ok"] * 4
+    assert f"{4 - len(stored)} to run" in said[0]
+    # a store written before interruptions stopped a sweep: its interrupted case runs again
+    lines = [json.loads(line) for line in store.read_text().splitlines()]
+    lines[1]["status"] = "interrupted"
+    store.write_text("".join(json.dumps(r) + "\n" for r in lines))
+    said.clear()
+    assert run_cases(cases, timing_case, store, jobs=jobs, echo=said.append) == records
+    assert "3 stored" in said[0] and "1 to run" in said[0]
 
 
 def test_records_made_by_other_code_are_not_reused(tmp_path, monkeypatch):

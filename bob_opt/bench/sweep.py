@@ -130,8 +130,10 @@ def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Pa
     version = code_version()
     done = load(store)
     _drop_torn_tail(store)
-    # a case recorded as an error, or by other code, is run again (its record is replaced)
-    missing = [c for c in cases if c.key not in done or done[c.key].get("status") == "error"
+    # a case recorded as an error or as interrupted (a store from before interruptions
+    # stopped the sweep), or by other code, is run again (its record is replaced)
+    missing = [c for c in cases if c.key not in done
+               or done[c.key].get("status") in ("error", "interrupted")
                or done[c.key].get("version") != version]
     where = f"Ray ({ray})" if ray else f"{jobs} processes" if jobs > 1 else "this process"
     echo(f"{len(cases)} cases: {len(cases) - len(missing)} stored in {store}, "
@@ -140,6 +142,12 @@ def run_cases(cases: Sequence[Any], run_case: Callable[[Any], Record], store: Pa
     run_case = _Guarded(run_case)
     with store.open("a") as out:
         def keep(rec: Record) -> None:
+            if rec.get("status") == "interrupted":
+                # a Ctrl-C or a kill stopped the case's run: that is the sweep's stop, not
+                # the case's outcome (stored, it would count as one, and never be rerun)
+                echo(f"  {rec['key']}: interrupted, not stored; the sweep stops (the same "
+                     f"command again runs what is missing)")
+                raise KeyboardInterrupt(f"{rec['key']} was interrupted")
             line = json.dumps({**rec, "version": version}, sort_keys=True, default=_plain)
             rec = json.loads(line)  # as the store will give it back
             out.write(line + "\n")
@@ -201,13 +209,18 @@ def _on_pool(cases: Sequence[Any], run_case: Callable[[Any], Record], jobs: int,
     def in_pool(todo: Sequence[Any], workers: int) -> list[Any]:
         """The cases of ``todo`` whose pool broke before they finished."""
         broken = []
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+        pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"))
+        try:
             futures = [(pool.submit(run_case, c), c) for c in todo]
             for future, case in futures:
                 try:
                     keep(future.result())
                 except BrokenProcessPool:
                     broken.append(case)
+        except BaseException:  # a Ctrl-C, a kill, an interrupted case: no case is started
+            pool.shutdown(wait=False, cancel_futures=True)  # after those running now
+            raise
+        pool.shutdown()
         return broken
 
     left = in_pool(in_pool(cases, jobs), jobs)
