@@ -68,7 +68,6 @@ def tip_deviation(q, consts, joints, stage, tail, a, ab, length2, lo, hi):
     return np.sqrt(best)
 
 
-
 class ClearanceMonitor:
     """Stops a motion before the measured arm reaches what the plan avoided.
 

@@ -185,18 +185,18 @@ def _generate(model: ArmModel, scene: dict | None, payload, play=None) -> str:
         link = f"link{j}"
         o = origins[link]
         lo, hi = model.lower[j - 1], model.upper[j - 1]
-        gears = (f'armature="{model.joint_armature[j - 1]:.9g}" '
-                 f'damping="{model.joint_viscous[j - 1]:.9g}" '
-                 f'frictionloss="{model.joint_coulomb[j - 1]:.9g}" {GEAR_FRICTION}')
+        gears = (f' armature="{model.joint_armature[j - 1]:.9g}"'
+                 f' damping="{model.joint_viscous[j - 1]:.9g}"'
+                 f' frictionloss="{model.joint_coulomb[j - 1]:.9g}" {GEAR_FRICTION}')
         if play is not None and play[j - 1] > 0:  # the motor side on its own, in the parent
             lines += [f'<body name="{ROTORS[j - 1]}" pos="{_v(o - parent_origin)}">',
-                      f'<joint name="{ROTORS[j - 1]}" type="hinge" axis="{_v(axes[link])}" {gears}/>',
+                      f'<joint name="{ROTORS[j - 1]}" type="hinge" axis="{_v(axes[link])}"{gears}/>',
                       '<inertial pos="0 0 0" mass="1e-6" diaginertia="1e-9 1e-9 1e-9"/>',
                       '</body>']
             gears = ""
         lines.append(f'<body name="{link}" pos="{_v(o - parent_origin)}">')
-        lines.append(f'<joint name="{joint}" type="hinge" axis="{_v(axes[link])}" range="{lo:.9g} {hi:.9g}" '
-                     f'{gears}/>'.replace(' />', '/>'))
+        lines.append(f'<joint name="{joint}" type="hinge" axis="{_v(axes[link])}" '
+                     f'range="{lo:.9g} {hi:.9g}"{gears}/>')
         if link in masses:
             lines.append(_inertial(masses[link]))
         lines += geoms(_prims(design[link]), o, "robot", link)
