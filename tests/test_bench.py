@@ -104,6 +104,10 @@ def test_robustness_cases_and_their_summary():
                                        for c in todo]  # the nominal arm keeps its gears
     assert played[0].plant_value() is None and todo[1].plant_value() == 10
     assert played[1].plant_value() == draw(10, default_model(), backlash=0.3)
+    summary = rb.summarize([{"key": c.key, "task": c.task, "timing": c.timing, "controller":
+                             c.controller, "plant": c.plant, "backlash": c.backlash, "status": "ok",
+                             "tracking_rms_deg": 0.1} for c in played])
+    assert summary.startswith("8 cases: 3 perturbed plants (gear backlash up to 0.3 deg) and the")
     records = [{"key": c.key, "task": c.task, "timing": c.timing, "controller": c.controller,
                 "plant": c.plant, "status": s, "fault_kind": k, "tracking_rms_deg": 0.1,
                 "out_of_tolerance": ["tip_path_max_deviation_mm is 3, the task allows at most 2"]

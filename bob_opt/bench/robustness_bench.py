@@ -144,7 +144,9 @@ def summarize(records: list[dict]) -> str:
     perturbed = [r for r in records if r["plant"] is not None]
     nominal = {(r["task"], _timing(r), r["controller"]): r for r in records if r["plant"] is None}
     n_plants = len({r["plant"] for r in perturbed})
+    plays = sorted({r["backlash"] for r in perturbed if r.get("backlash") is not None})
     lines = [f"{len(records)} cases: {n_plants} perturbed plants"
+             + (f" (gear backlash up to {', '.join(f'{b:g}' for b in plays)} deg)" if plays else "")
              + (" and the nominal one" if nominal else ""), ""]
     lines += ["| controller | timing | ok | out of tolerance | fault | error | median tracking "
               "RMS [deg] | nominal ok |", "|---|---|---|---|---|---|---|---|"]
