@@ -81,6 +81,36 @@ def test_astar_is_optimal_in_free_space():
     assert path.cost >= np.linalg.norm(counts * spec.scale)  # the heuristic is a lower bound
 
 
+@pytest.mark.parametrize("scale", [tuple(GridSpec.for_model(MODEL).scale), (0.002, 0.007, 0.004)])
+def test_the_heuristic_is_the_empty_lattice_distance(scale):
+    """The search's heuristic is the exact shortest 26-connected path length where
+    nothing is in the way (Dijkstra over a small lattice), so it is admissible and
+    tight; compiled and pure Python give the same bits."""
+    import heapq
+    import itertools
+
+    from bob_opt.planning.astar import _h, _h_py
+
+    n = 6
+    offsets = [d for d in itertools.product((-1, 0, 1), repeat=3) if d != (0, 0, 0)]
+    cost = {d: float(np.linalg.norm(np.array(d) * np.array(scale))) for d in offsets}
+    dist, heap = {(0, 0, 0): 0.0}, [(0.0, (0, 0, 0))]
+    while heap:
+        d, c = heapq.heappop(heap)
+        if d > dist[c]:
+            continue
+        for o in offsets:
+            nb = (c[0] + o[0], c[1] + o[1], c[2] + o[2])
+            if max(map(abs, nb)) <= n and d + cost[o] < dist.get(nb, math.inf):
+                dist[nb] = d + cost[o]
+                heapq.heappush(heap, (dist[nb], nb))
+    for cell, d in dist.items():
+        h = _h_py(*cell, *scale)
+        assert h == pytest.approx(d, rel=1e-12, abs=1e-15)
+        assert _h(*cell, *scale) == h
+        assert h >= np.linalg.norm(np.array(cell) * np.array(scale)) - 1e-15  # >= Euclidean
+
+
 def test_astar_goes_round_a_wall_and_reports_no_path():
     spec = GridSpec.for_model(default_model())
     grid = _grid([], spec=spec)

@@ -1,9 +1,13 @@
-"""A* in the occupancy grid: 26-connected, Euclidean heuristic in the same metric.
+"""A* in the occupancy grid: 26-connected, with the lattice's own distance as heuristic.
 
 A step from cell (i, j, k) to (i+a, j+b, k+c) costs || (a dr, b dh, c dtheta rho) ||:
 the Euclidean length in the grid's metric (:attr:`GridSpec.scale`). The heuristic is the
-same Euclidean distance to the goal, so it is admissible and consistent and the first
-time the goal is popped its path is optimal on the grid.
+length of the shortest 26-connected path to the goal in an empty grid (the "octile"
+distance: as many three-axis diagonal steps as the smallest cell difference, then
+two-axis steps, then straight ones), which is exact where nothing is in the way, and
+admissible and consistent everywhere: the first time the goal is popped its path is
+optimal on the grid. (The Euclidean distance, also admissible, is up to 15 % short of
+it and made the search expand several times more cells.)
 
 Start and goal snap to the nearest free cell (in the same metric) when theirs is
 occupied; the snap distances are reported.
@@ -63,9 +67,28 @@ def snap_to_free(grid: OccupancyGrid, cell: tuple[int, int, int], max_radius: in
     return (i, j, k), float(d[best])
 
 
-def _h_py(dx: float, dy: float, dz: float) -> float:
-    """The heuristic: Euclidean length, the same arithmetic compiled and in Python."""
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
+def _h_py(a: int, b: int, c: int, sx: float, sy: float, sz: float) -> float:
+    """The heuristic for cell differences (a, b, c) on axes of lengths (sx, sy, sz) [m]:
+    the shortest 26-connected path in an empty grid, the same arithmetic compiled and in
+    Python. (Taking the most three-axis steps, then the most two-axis steps, is optimal:
+    checked against Dijkstra in the tests.)"""
+    a, b, c = abs(a), abs(b), abs(c)
+    m = min(a, b, c)
+    t = m * math.sqrt(sx * sx + sy * sy + sz * sz)
+    a, b, c = a - m, b - m, c - m
+    if a == 0:
+        m = min(b, c)
+        t += m * math.sqrt(sy * sy + sz * sz)
+        b, c = b - m, c - m
+    elif b == 0:
+        m = min(a, c)
+        t += m * math.sqrt(sx * sx + sz * sz)
+        a, c = a - m, c - m
+    else:
+        m = min(a, b)
+        t += m * math.sqrt(sx * sx + sy * sy)
+        a, b = a - m, b - m
+    return t + a * sx + b * sy + c * sz
 
 
 _h = njit(cache=True)(_h_py)
@@ -90,13 +113,13 @@ def _search(blocked, start_f, goal_f, offsets, costs, s1, s2, sx, sy, sz, g, par
     hg = np.empty(cap)
     hc = np.empty(cap, dtype=np.int64)
     gi, rem = goal_f // s1, goal_f % s1
-    gx, gy, gz = gi * sx, (rem // s2) * sy, (rem % s2) * sz
+    gj, gk = rem // s2, rem % s2
     i0, rem = start_f // s1, start_f % s1
     j0, k0 = rem // s2, rem % s2
     stamp[start_f] = sid
     g[start_f] = 0.0
     parent[start_f] = -1
-    hf[0] = _h(i0 * sx - gx, j0 * sy - gy, k0 * sz - gz)
+    hf[0] = _h(i0 - gi, j0 - gj, k0 - gk, sx, sy, sz)
     hg[0] = 0.0
     hc[0] = start_f
     size = 1
@@ -139,7 +162,7 @@ def _search(blocked, start_f, goal_f, offsets, costs, s1, s2, sx, sy, sz, g, par
             parent[nb] = cur
             i, rem = nb // s1, nb % s1
             j, kk = rem // s2, rem % s2
-            f = ng + _h(i * sx - gx, j * sy - gy, kk * sz - gz)
+            f = ng + _h(i - gi, j - gj, kk - gk, sx, sy, sz)
             if size == cap:
                 cap *= 2
                 hf2, hg2, hc2 = np.empty(cap), np.empty(cap), np.empty(cap, dtype=np.int64)
@@ -190,15 +213,15 @@ def astar(grid: OccupancyGrid, start: tuple[int, int, int], goal: tuple[int, int
     closed = bytearray(len(blocked))
     neighbours = list(zip(lay.offsets.tolist(), lay.costs.tolist()))
     sx, sy, sz = lay.scale
-    gx, gy, gz = (goal[0] + 1) * sx, (goal[1] + 1) * sy, (goal[2] + 1) * sz
-    hypot = _h_py
+    gi, gj, gk = goal[0] + 1, goal[1] + 1, goal[2] + 1
+    h = _h_py
 
     goal_f, start_f = lay.flat(goal), lay.flat(start)
     g = {start_f: 0.0}
     parent = {start_f: -1}
     i0, rem = divmod(start_f, s1)
     j0, k0 = divmod(rem, s2)
-    open_heap = [(hypot(i0 * sx - gx, j0 * sy - gy, k0 * sz - gz), -0.0, start_f)]
+    open_heap = [(h(i0 - gi, j0 - gj, k0 - gk, sx, sy, sz), -0.0, start_f)]
     # heap entries (f, -g, cell): ties on f pop the deeper cell first
     expansions = 0
     push, pop = heapq.heappush, heapq.heappop
@@ -223,7 +246,7 @@ def astar(grid: OccupancyGrid, start: tuple[int, int, int], goal: tuple[int, int
                 parent[nb] = cur
                 i, rem = divmod(nb, s1)
                 j, k = divmod(rem, s2)
-                push(open_heap, (ng + hypot(i * sx - gx, j * sy - gy, k * sz - gz), -ng, nb))
+                push(open_heap, (ng + h(i - gi, j - gj, k - gk, sx, sy, sz), -ng, nb))
     else:
         raise PlanningError(f"no path in the occupancy grid from the {start_label} to the "
                             f"{goal_label} ({expansions} cells explored)")
