@@ -69,6 +69,30 @@ def test_motion_free_keeps_its_threshold_and_blocked_means_near_contact(world, c
     assert 5 <= sum(outcomes) <= len(outcomes) - 5
 
 
+def test_near_contact_fcl_measures_only_the_pairs_the_covers_cannot_clear(world, configs):
+    """Where the covers cannot certify a point, FCL is asked for the few pairs below the
+    threshold, not for every checked pair, and a measured pair then needs no new look
+    while its measured distance covers the motion."""
+    checker = MotionChecker(world, margin=0.003)
+    measured = []
+    real = world.pair_distance
+
+    def spy(T, k):
+        measured.append(k)
+        return real(T, k)
+
+    world.pair_distance = spy
+    try:
+        for a, b in _segments(world, configs, 60, 0.2, seed=11):
+            checker.motion_free(a, b)
+    finally:
+        del world.pair_distance
+    looks = checker.exact_calls
+    assert looks > 20  # near contact happens on these segments
+    assert len(measured) <= 2 * looks  # a look measures a pair or two of the 64 checked
+    assert len(world.checked_pairs) > 50
+
+
 def test_a_thin_plate_cannot_be_passed_through():
     world = CollisionWorld(MODEL, obstacles=[thin_plate()])
     checker = MotionChecker(world)

@@ -277,6 +277,13 @@ class SphereBounds:
         self.rr = np.ascontiguousarray(rr_pairs[self._rr_trees])
         self.n_spheres = int(sum(len(c) for c in covers))
 
+    @property
+    def pair_order(self) -> np.ndarray:
+        """For each pair as the kernels walk them (the rows of ``rs``, then of ``rr``), its
+        index in the world's checked pairs (robot-obstacle pairs, then robot-robot)."""
+        return np.concatenate([np.arange(self._n_rs), self._n_rs + self._rr_boxed,
+                               self._n_rs + self._rr_trees]).astype(np.int64)
+
     def pair_bounds(self, T: np.ndarray, refine_below: float) -> tuple[np.ndarray, np.ndarray]:
         """Lower bounds [m] for body transforms ``T`` (n, n_bodies, 4, 4): robot-obstacle
         (n, n_rs) and robot-robot (n, n_rr); exact distances between the covers where

@@ -17,10 +17,12 @@ numba. FCL is asked only where the covers cannot decide, so every answer is FCL'
   motion further on (no robot point moves more than the motion measure
   ``sum_i R_i |dq_i|`` of :meth:`CollisionWorld.motion_radii`), where ``threshold`` is
   the larger of the margin and the resolution. Where the bound is below the threshold,
-  FCL's exact clearance decides and the advancement resumes from it. So every visited
-  point keeps at least ``threshold`` of exact clearance, and between visited points
-  nothing comes closer than ``threshold - resolution``: the guarantee of the swept check,
-  on its own set of points.
+  FCL measures the pairs whose bounds are below it, and the advancement resumes: a
+  measured distance ``d`` at fraction ``s0`` bounds its pair by ``d - total |s - s0|``
+  for the rest of the segment, so a pair near contact costs one FCL distance per step
+  and the others none. So every visited point keeps at least ``threshold`` of exact
+  clearance, and between visited points nothing comes closer than ``threshold -
+  resolution``: the guarantee of the swept check, on its own set of points.
 
 Only the arm's joints are coordinates here: a buzzer loop keeps the world's angle.
 ``bob bench collision`` prints what a call costs.
@@ -33,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bob_opt.collision.bounds import _walk_box, _walk_pair
+from bob_opt.collision.bounds import _box, _moved, _walk_box, _walk_pair
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import InputError
 from bob_opt.kinematics.forward import place_bodies
@@ -44,29 +46,86 @@ RESOLUTION = 1e-3
 #: Cover bounds are refined up to this distance [m]: further pairs are taken at their
 #: coarser (smaller) bound, which only shortens the advancement's steps.
 REFINE = 0.03
-#: FCL's exact clearance, where the covers cannot decide, is computed up to this [m].
-_EXACT_CUTOFF = 0.02
+
+
+#: No pair's exact distance known (the anchors of :func:`_lowest` for a single
+#: configuration).
+_NO_ANCHORS = np.empty(0)
 
 
 @njit(cache=True)
 def _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, cap, stop,
-            stack, stack_b, dist):
+            stack, stack_b, dist, anchor_d, anchor_s, s, total):
     """The smallest cover bound over the pairs ``rs`` (body, box) and ``rr`` (body,
     body) at body transforms ``T[0]``, capped at ``cap``: one best value is shared by
     all pairs, so nodes at or above the smallest value so far are not opened. Returns as
-    soon as the value is below ``stop``."""
+    soon as the value is below ``stop``.
+
+    ``anchor_d`` (empty, or one per pair in the order of ``rs`` then ``rr``) holds exact
+    distances [m] taken at segment fractions ``anchor_s``: pair ``p`` is at least
+    ``anchor_d[p] - total |s - anchor_s[p]|`` at fraction ``s`` (no point moves more than
+    the motion measure ``total`` over the whole segment), which stands in where it is
+    the better bound."""
     best = cap
-    for k in range(rs.shape[0]):
-        best = _walk_box(T, 0, rs[k, 0], rs[k, 1], root, node_c, node_r, kids, box_R,
-                         box_t, box_h, best, np.inf, stop, stack, dist)
-        if best < stop:
-            return best
+    anchored = anchor_d.shape[0] > 0
+    n_rs = rs.shape[0]
+    # each body's root sphere placed once: most pairs end at their root
+    n_b = root.shape[0]
+    cx, cy, cz = np.empty(n_b), np.empty(n_b), np.empty(n_b)
+    for b in range(n_b):
+        cx[b], cy[b], cz[b] = _moved(T, 0, b, node_c, root[b])
+    for k in range(n_rs):
+        a = -np.inf
+        if anchored:
+            a = anchor_d[k] - total * abs(s - anchor_s[k])
+            if a >= best:
+                continue
+        b = rs[k, 0]
+        if _box(cx[b], cy[b], cz[b], box_R, box_t, box_h, rs[k, 1]) - node_r[root[b]] >= best:
+            continue
+        # below the anchor nothing counts: the walk may stop at the first leaf under it
+        v = max(_walk_box(T, 0, rs[k, 0], rs[k, 1], root, node_c, node_r, kids, box_R,
+                          box_t, box_h, best, np.inf, max(stop, a), stack, dist), a)
+        if v < best:
+            best = v
+            if best < stop:
+                return best
     for k in range(rr.shape[0]):
-        best = _walk_pair(T, 0, rr[k, 0], rr[k, 1], root, node_c, node_r, kids, best,
-                          np.inf, stop, stack, stack_b, dist)
-        if best < stop:
-            return best
+        a = -np.inf
+        if anchored:
+            a = anchor_d[n_rs + k] - total * abs(s - anchor_s[n_rs + k])
+            if a >= best:
+                continue
+        v = max(_walk_pair(T, 0, rr[k, 0], rr[k, 1], root, node_c, node_r, kids, best,
+                           np.inf, max(stop, a), stack, stack_b, dist), a)
+        if v < best:
+            best = v
+            if best < stop:
+                return best
     return best
+
+
+@njit(cache=True)
+def _near(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, threshold, stack,
+          stack_b, dist, anchor_d, anchor_s, s, total, out):
+    """The pairs (their numbers in the order of ``rs`` then ``rr``, into ``out``) whose
+    bound at ``T[0]`` -- the covers', or the anchors' of :func:`_lowest` -- is below
+    ``threshold``: those an exact look must decide. Returns how many."""
+    n = 0
+    n_rs = rs.shape[0]
+    for k in range(n_rs + rr.shape[0]):
+        if anchor_d[k] - total * abs(s - anchor_s[k]) >= threshold:
+            continue
+        if k < n_rs:
+            v = _walk_box(T, 0, rs[k, 0], rs[k, 1], root, node_c, node_r, kids, box_R,
+                          box_t, box_h, threshold, threshold, threshold, stack, dist)
+        else:
+            v = _walk_pair(T, 0, rr[k - n_rs, 0], rr[k - n_rs, 1], root, node_c, node_r,
+                           kids, threshold, threshold, threshold, stack, stack_b, dist)
+        if v < threshold:
+            out[n] = k
+            n += 1
+    return n
 
 
 @njit(cache=True)
@@ -80,18 +139,19 @@ def _state(q_in, consts, joints, stage, tail, root, node_c, node_r, kids, box_R,
         q[0, j] = q_in[j]
     place_bodies(q, consts, joints, stage, tail, T)
     lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, 1e-9, 1e-12,
-                    stack, stack_b, dist)
+                    stack, stack_b, dist, _NO_ANCHORS, _NO_ANCHORS, 0.0, 0.0)
     return 1 if lower > 0.0 else 0
 
 
 @njit(cache=True)
 def _advance(qa, qb, s, total, threshold, resolution, cap, consts, joints, stage, tail,
-             root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist):
+             root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist,
+             anchor_d, anchor_s):
     """Conservative advancement along ``qa + s (qb - qa)`` from ``s`` (a fraction of the
     segment, whose motion measure is ``total`` [m]) to its end. Returns 2.0 when every
-    visited point's cover bound is at least ``threshold``, else the fraction of the first
-    point where it is not (for an exact look), or -1.0 for a non-finite end. The end
-    point is checked too."""
+    visited point's bound (the covers', or the exact anchors') is at least ``threshold``,
+    else the fraction of the first point where it is not (for an exact look; ``q`` and
+    ``T`` are left there), or -1.0 for a non-finite end. The end point is checked too."""
     n = qa.shape[0]
     for j in range(n):
         if not (math.isfinite(qa[j]) and math.isfinite(qb[j])):
@@ -104,7 +164,8 @@ def _advance(qa, qb, s, total, threshold, resolution, cap, consts, joints, stage
         # (plus the threshold) one value certifies the whole rest
         rest = total * (1.0 - s)
         lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr,
-                        min(cap, threshold + rest), threshold, stack, stack_b, dist)
+                        min(cap, threshold + rest), threshold, stack, stack_b, dist,
+                        anchor_d, anchor_s, s, total)
         if lower < threshold:
             return s
         if lower - rest >= threshold:
@@ -147,6 +208,10 @@ class MotionChecker:
         self._T = np.zeros((1, len(fk.stage), 4, 4))
         self._stacks = (np.empty(4096, dtype=np.int64), np.empty(4096, dtype=np.int64),
                         np.empty(4096))
+        self._pair_order = bounds.pair_order
+        n_pairs = len(self._pair_order)
+        self._anchor_d, self._anchor_s = np.empty(n_pairs), np.empty(n_pairs)
+        self._near = np.empty(n_pairs, dtype=np.int64)
 
     def _config(self, q, name: str) -> np.ndarray:
         """``q`` as a float array of the joints' shape (finiteness is the kernels' check)."""
@@ -163,7 +228,8 @@ class MotionChecker:
             raise InputError("q", f"must be finite, got {q}")
         self._q[0] = q
         place_bodies(self._q, *self._fk, self._T)
-        return float(_lowest(self._T, *self._trees, float(cap), -np.inf, *self._stacks))
+        return float(_lowest(self._T, *self._trees, float(cap), -np.inf, *self._stacks,
+                             _NO_ANCHORS, _NO_ANCHORS, 0.0, 0.0))
 
     def free(self, q) -> bool:
         """Whether ``q`` [rad] is collision-free: :meth:`CollisionWorld.in_collision`'s
@@ -179,26 +245,34 @@ class MotionChecker:
 
     def motion_free(self, qa, qb) -> bool:
         """Whether the straight joint-space motion ``qa`` -> ``qb`` [rad] keeps the
-        threshold (see the module docstring), both ends included."""
+        threshold (see the module docstring), both ends included.
+
+        Where the covers cannot certify a point, FCL measures only the pairs they cannot
+        clear, and each measured distance then bounds its pair along the segment
+        (``d - total |s - s_measured|``), so a pair near contact costs one FCL distance
+        per step and the pairs far from anything none."""
         qa, qb = self._config(qa, "qa"), self._config(qb, "qb")
         total = float(np.abs(qb - qa) @ self._radii)
+        anchor_d, anchor_s = self._anchor_d, self._anchor_s
+        anchor_d.fill(-np.inf)
         s = 0.0
         while True:
             s = _advance(qa, qb, s, total, self.threshold, self.resolution, REFINE, *self._fk,
-                         *self._trees, self._q, self._T, *self._stacks)
+                         *self._trees, self._q, self._T, *self._stacks, anchor_d, anchor_s)
             if s > 1.0:
                 return True
             if s < 0.0:
                 raise InputError("qa" if not np.all(np.isfinite(qa)) else "qb",
                                  f"must be finite, got {qa if not np.all(np.isfinite(qa)) else qb}")
             self.exact_calls += 1
-            c = self.world.clearance(self._q[0], _EXACT_CUTOFF).distance
-            if c < self.threshold:
-                return False
-            if s >= 1.0:
-                return True
-            step = max(c - self.threshold, self.resolution)
-            s = min(1.0, s + step / total) if total > 0 else 1.0
+            n = _near(self._T, *self._trees, self.threshold, *self._stacks, anchor_d, anchor_s,
+                      s, total, self._near)
+            for k in self._near[:n]:
+                d = self.world.pair_distance(self._T[0], int(self._pair_order[k]))
+                if d < self.threshold:
+                    return False
+                anchor_d[k], anchor_s[k] = d, s
+            # every pair is now at least the threshold here: _advance steps on from s
 
     def path_free(self, path) -> bool:
         """:meth:`motion_free` along every segment of the joint polyline ``path`` (m, 4)."""

@@ -449,6 +449,21 @@ class CollisionWorld:
                                  (np.array(res.nearest_points[0]), np.array(res.nearest_points[1])))
         return best
 
+    def pair_distance(self, T: np.ndarray, k: int) -> float:
+        """FCL's distance [m] of checked pair ``k`` (in :attr:`checked_pairs` order) at
+        body transforms ``T`` (nr, 4, 4), as :meth:`clearance_of` computes it."""
+        n_rs = len(self._rs_pairs)
+        if k < n_rs:
+            i, j = self._rs_pairs[k]
+            other = self._obstacles[j][1]
+            self._place(T, (int(i),))
+        else:
+            i, j = self._rr_pairs[k - n_rs]
+            other = self._robot[j].obj
+            self._place(T, (int(i), int(j)))
+        return float(self._fcl.distance(self._robot[i].obj, other, self._dreq,
+                                        self._fcl.DistanceResult()))
+
     def clearance_batch(self, qs, cutoff: float = np.inf) -> list[Clearance]:
         qs = self._config(qs, "qs")
         qs = qs.reshape(-1, qs.shape[-1])
