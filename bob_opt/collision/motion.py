@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bob_opt.collision.bounds import _box, _moved, _walk_box, _walk_pair
+from bob_opt.collision.bounds import _box, _moved, _node_box, _walk_box, _walk_pair
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import InputError
 from bob_opt.kinematics.forward import place_bodies
@@ -46,6 +46,9 @@ RESOLUTION = 1e-3
 #: Cover bounds are refined up to this distance [m]: further pairs are taken at their
 #: coarser (smaller) bound, which only shortens the advancement's steps.
 REFINE = 0.03
+#: Motions in worlds of more (body, obstacle) pairs than this first leave out the pairs
+#: that stay far apart (:func:`_cull`); with fewer, that costs more than it saves.
+_CULL_FROM = 200
 
 
 #: No pair's exact distance known (the anchors of :func:`_lowest` for a single
@@ -123,6 +126,37 @@ def _near(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, threshold,
             v = _walk_pair(T, 0, rr[k - n_rs, 0], rr[k - n_rs, 1], root, node_c, node_r,
                            kids, threshold, threshold, threshold, stack, stack_b, dist)
         if v < threshold:
+            out[n] = k
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _cull(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, reach, out):
+    """The rows of ``rs`` (body, box) whose body comes within ``reach`` of its box at
+    ``T[0]``, into ``out``; returns how many. A body is within the union of its cover
+    tree's nodes at any one depth: the root, its two children and their children are
+    tried, a pair is dropped once every node of a depth is at least ``reach`` away."""
+    n = 0
+    for k in range(rs.shape[0]):
+        b, o = rs[k, 0], rs[k, 1]
+        r0 = root[b]
+        keep = _node_box(T, 0, b, node_c, node_r, r0, box_R, box_t, box_h, o) < reach
+        if keep and kids[r0, 0] >= 0:
+            keep = False
+            for c in (kids[r0, 0], kids[r0, 1]):
+                if _node_box(T, 0, b, node_c, node_r, c, box_R, box_t, box_h, o) >= reach:
+                    continue
+                if kids[c, 0] < 0:
+                    keep = True
+                    break
+                for g in (kids[c, 0], kids[c, 1]):
+                    if _node_box(T, 0, b, node_c, node_r, g, box_R, box_t, box_h, o) < reach:
+                        keep = True
+                        break
+                if keep:
+                    break
+        if keep:
             out[n] = k
             n += 1
     return n
@@ -212,6 +246,7 @@ class MotionChecker:
         n_pairs = len(self._pair_order)
         self._anchor_d, self._anchor_s = np.empty(n_pairs), np.empty(n_pairs)
         self._near = np.empty(n_pairs, dtype=np.int64)
+        self._kept = np.empty(len(bounds.rs), dtype=np.int64)
 
     def _config(self, q, name: str) -> np.ndarray:
         """``q`` as a float array of the joints' shape (finiteness is the kernels' check)."""
@@ -253,22 +288,36 @@ class MotionChecker:
         per step and the pairs far from anything none."""
         qa, qb = self._config(qa, "qa"), self._config(qb, "qb")
         total = float(np.abs(qb - qa) @ self._radii)
-        anchor_d, anchor_s = self._anchor_d, self._anchor_s
+        trees, order = self._trees, self._pair_order
+        if np.isfinite(total) and len(trees[7]) > _CULL_FROM:
+            # No body point moves more than total / 2 from where it is at the middle of the
+            # motion: a pair further apart than that plus REFINE there stays above every
+            # cap _advance uses, and is left out of this motion (exactly: its true distance
+            # is above the cap everywhere, so no bound of the others is lifted past it).
+            self._q[0] = 0.5 * (qa + qb)
+            place_bodies(self._q, *self._fk, self._T)
+            rs = trees[7]
+            n = _cull(self._T, *trees[:7], rs, REFINE + 0.5 * total, self._kept)
+            kept = self._kept[:n]
+            trees = (*trees[:7], np.ascontiguousarray(rs[kept]), trees[8])
+            order = np.concatenate([order[kept], order[len(rs):]])
+        n_pairs = len(order)
+        anchor_d, anchor_s = self._anchor_d[:n_pairs], self._anchor_s[:n_pairs]
         anchor_d.fill(-np.inf)
         s = 0.0
         while True:
             s = _advance(qa, qb, s, total, self.threshold, self.resolution, REFINE, *self._fk,
-                         *self._trees, self._q, self._T, *self._stacks, anchor_d, anchor_s)
+                         *trees, self._q, self._T, *self._stacks, anchor_d, anchor_s)
             if s > 1.0:
                 return True
             if s < 0.0:
                 raise InputError("qa" if not np.all(np.isfinite(qa)) else "qb",
                                  f"must be finite, got {qa if not np.all(np.isfinite(qa)) else qb}")
             self.exact_calls += 1
-            n = _near(self._T, *self._trees, self.threshold, *self._stacks, anchor_d, anchor_s,
-                      s, total, self._near)
+            n = _near(self._T, *trees, self.threshold, *self._stacks, anchor_d, anchor_s, s,
+                      total, self._near)
             for k in self._near[:n]:
-                d = self.world.pair_distance(self._T[0], int(self._pair_order[k]))
+                d = self.world.pair_distance(self._T[0], int(order[k]))
                 if d < self.threshold:
                     return False
                 anchor_d[k], anchor_s[k] = d, s
