@@ -69,6 +69,28 @@ def test_motion_free_keeps_its_threshold_and_blocked_means_near_contact(world, c
     assert 5 <= sum(outcomes) <= len(outcomes) - 5
 
 
+def test_a_polyline_is_checked_as_one_motion_with_the_same_guarantee(world, configs):
+    """path_free runs the advancement on through the vertices (a pair measured near
+    contact stays bounded past them); its verdicts keep the threshold as motion_free's
+    do, and on these polylines agree with checking each segment on its own."""
+    checker = MotionChecker(world, margin=0.003)
+    thr, res = checker.threshold, checker.resolution
+    rng = np.random.default_rng(5)
+    verdicts = []
+    for a, b in _segments(world, configs, 40, 0.15, seed=7):
+        mid = np.clip(0.5 * (a + b) + rng.uniform(-0.05, 0.05, 4), world.model.lower,
+                      world.model.upper)
+        path = np.array([a, mid, b])
+        ok = checker.path_free(path)
+        verdicts.append(ok)
+        if ok:
+            assert check_path(world, path, resolution=thr - res - 1e-4).ok
+        else:
+            assert not check_path(world, path, resolution=2 * thr).ok
+        assert ok == (checker.motion_free(a, mid) and checker.motion_free(mid, b))
+    assert 5 <= sum(verdicts) <= len(verdicts) - 5
+
+
 def test_near_contact_fcl_measures_only_the_pairs_the_covers_cannot_clear(world, configs):
     """Where the covers cannot certify a point, FCL is asked for the few pairs below the
     threshold, not for every checked pair, and a measured pair then needs no new look

@@ -65,10 +65,10 @@ def _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, cap, sto
     soon as the value is below ``stop``.
 
     ``anchor_d`` (empty, or one per pair in the order of ``rs`` then ``rr``) holds exact
-    distances [m] taken at segment fractions ``anchor_s``: pair ``p`` is at least
-    ``anchor_d[p] - total |s - anchor_s[p]|`` at fraction ``s`` (no point moves more than
-    the motion measure ``total`` over the whole segment), which stands in where it is
-    the better bound."""
+    distances [m] taken at positions ``anchor_s`` along the motion: pair ``p`` is at
+    least ``anchor_d[p] - total |s - anchor_s[p]|`` at position ``s`` (no point moves
+    more than ``total`` of the motion measure per unit of position), which stands in
+    where it is the better bound."""
     best = cap
     anchored = anchor_d.shape[0] > 0
     n_rs = rs.shape[0]
@@ -178,34 +178,69 @@ def _state(q_in, consts, joints, stage, tail, root, node_c, node_r, kids, box_R,
 
 
 @njit(cache=True)
-def _advance(qa, qb, s, total, threshold, resolution, cap, consts, joints, stage, tail,
-             root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist,
-             anchor_d, anchor_s):
-    """Conservative advancement along ``qa + s (qb - qa)`` from ``s`` (a fraction of the
-    segment, whose motion measure is ``total`` [m]) to its end. Returns 2.0 when every
-    visited point's bound (the covers', or the exact anchors') is at least ``threshold``,
-    else the fraction of the first point where it is not (for an exact look; ``q`` and
-    ``T`` are left there), or -1.0 for a non-finite end. The end point is checked too."""
-    n = qa.shape[0]
-    for j in range(n):
-        if not (math.isfinite(qa[j]) and math.isfinite(qb[j])):
+def _at(qs, cum, p, k, q):
+    """Set ``q[0]`` to the point ``p`` [m of motion] along the polyline ``qs`` whose
+    vertices are at ``cum``, searching from segment ``k``; returns the segment."""
+    m = qs.shape[0]
+    while k < m - 2 and cum[k + 1] <= p:
+        k += 1
+    seg = cum[k + 1] - cum[k]
+    u = min(max((p - cum[k]) / seg, 0.0), 1.0) if seg > 0.0 else 1.0
+    for j in range(qs.shape[1]):
+        q[0, j] = qs[k, j] + u * (qs[k + 1, j] - qs[k, j])
+    return k
+
+
+@njit(cache=True)
+def _measure(qs, radii, cum):
+    """The motion measure [m] from the first vertex of ``qs`` (m, n) to each (into
+    ``cum``, m): ``sum_i R_i |dq_i|`` per segment, summed. Returns the whole, or -1.0
+    for a non-finite vertex."""
+    cum[0] = 0.0
+    for i in range(qs.shape[0]):
+        for j in range(qs.shape[1]):
+            if not math.isfinite(qs[i, j]):
+                return -1.0
+        if i > 0:
+            d = 0.0
+            for j in range(qs.shape[1]):
+                d += radii[j] * abs(qs[i, j] - qs[i - 1, j])
+            cum[i] = cum[i - 1] + d
+    return cum[qs.shape[0] - 1]
+
+
+@njit(cache=True)
+def _advance(qs, radii, cum, p, first, threshold, resolution, cap, consts, joints, stage,
+             tail, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack,
+             stack_b, dist, anchor_d, anchor_p):
+    """Conservative advancement along the joint polyline ``qs`` (m, n) from ``p`` [m of
+    motion measure] to its end; on the ``first`` call of a motion the vertices' positions
+    are measured into ``cum`` first (:func:`_measure`, with the joints' motion radii
+    ``radii``) and the anchors are cleared. Returns
+    a value above the whole measure when every visited point's bound (the covers', or the
+    exact anchors') is at least ``threshold``, else the position [m] of the first point
+    where it is not (for an exact look; ``q`` and ``T`` are left there), or -1.0 for a
+    non-finite vertex. The end point is checked too."""
+    if first:
+        if _measure(qs, radii, cum) < 0.0:
             return -1.0
+        anchor_d[:] = -np.inf  # nothing measured yet
+    total = cum[qs.shape[0] - 1]
+    k = 0
     while True:
-        for j in range(n):
-            q[0, j] = qa[j] + s * (qb[j] - qa[j])
+        k = _at(qs, cum, p, k, q)
         place_bodies(q, consts, joints, stage, tail, T)
         # the bound is refined only as far as it can help: past the rest of the motion
         # (plus the threshold) one value certifies the whole rest
-        rest = total * (1.0 - s)
+        rest = total - p
         lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr,
                         min(cap, threshold + rest), threshold, stack, stack_b, dist,
-                        anchor_d, anchor_s, s, total)
+                        anchor_d, anchor_p, p, 1.0)
         if lower < threshold:
-            return s
+            return p
         if lower - rest >= threshold:
-            return 2.0
-        step = max(lower - threshold, resolution)
-        s = min(1.0, s + step / total)
+            return total + 2.0
+        p = min(total, p + max(lower - threshold, resolution))
 
 
 class MotionChecker:
@@ -247,6 +282,7 @@ class MotionChecker:
         self._anchor_d, self._anchor_s = np.empty(n_pairs), np.empty(n_pairs)
         self._near = np.empty(n_pairs, dtype=np.int64)
         self._kept = np.empty(len(bounds.rs), dtype=np.int64)
+        self._ends, self._cum = np.empty((2, self._n)), np.empty(2)
 
     def _config(self, q, name: str) -> np.ndarray:
         """``q`` as a float array of the joints' shape (finiteness is the kernels' check)."""
@@ -280,54 +316,67 @@ class MotionChecker:
 
     def motion_free(self, qa, qb) -> bool:
         """Whether the straight joint-space motion ``qa`` -> ``qb`` [rad] keeps the
-        threshold (see the module docstring), both ends included.
+        threshold (see the module docstring), both ends included."""
+        qs = self._ends
+        qs[0], qs[1] = self._config(qa, "qa"), self._config(qb, "qb")
+        return self._polyline_free(qs, ("qa", "qb"))
 
-        Where the covers cannot certify a point, FCL measures only the pairs they cannot
-        clear, and each measured distance then bounds its pair along the segment
-        (``d - total |s - s_measured|``), so a pair near contact costs one FCL distance
-        per step and the pairs far from anything none."""
-        qa, qb = self._config(qa, "qa"), self._config(qb, "qb")
-        total = float(np.abs(qb - qa) @ self._radii)
+    def path_free(self, path) -> bool:
+        """:meth:`motion_free` along the joint polyline ``path`` (m, 4) as one motion: the
+        advancement runs on through its vertices, and a pair measured near contact stays
+        bounded past them."""
+        qs = np.asarray(path, dtype=float)
+        if qs.ndim != 2 or len(qs) < 1 or qs.shape[1] != self._n:
+            raise InputError("path", f"expected shape (m, {self._n}), got {qs.shape}")
+        if len(qs) == 1:
+            qs = np.vstack([qs, qs])
+        return self._polyline_free(np.ascontiguousarray(qs), ("path", "path"))
+
+    def _polyline_free(self, qs: np.ndarray, names: tuple[str, str]) -> bool:
+        """The advancement along ``qs`` (m >= 2, n), with FCL's looks where the covers
+        cannot certify a point: FCL measures only the pairs whose bounds are below the
+        threshold there, and each measured distance ``d`` at ``p0`` [m] then bounds its
+        pair by ``d - |p - p0|`` along the rest, so a pair near contact costs one FCL
+        distance per step and the pairs far from anything none."""
+        cum = self._cum if len(qs) == 2 else np.empty(len(qs))
         trees, order = self._trees, self._pair_order
-        if np.isfinite(total) and len(trees[7]) > _CULL_FROM:
-            # No body point moves more than total / 2 from where it is at the middle of the
-            # motion: a pair further apart than that plus REFINE there stays above every
-            # cap _advance uses, and is left out of this motion (exactly: its true distance
-            # is above the cap everywhere, so no bound of the others is lifted past it).
-            self._q[0] = 0.5 * (qa + qb)
+        anchor_d, anchor_p = self._anchor_d, self._anchor_s
+        if len(trees[7]) > _CULL_FROM and (total := _measure(qs, self._radii, cum)) >= 0.0:
+            # No body point moves more than total / 2 from where it is halfway along: a
+            # pair further apart than that plus REFINE there stays above every cap
+            # _advance uses, and is left out of this motion (exactly: its true distance is
+            # above the cap everywhere, so no bound of the others is lifted past it).
+            _at(qs, cum, 0.5 * total, 0, self._q)
             place_bodies(self._q, *self._fk, self._T)
             rs = trees[7]
             n = _cull(self._T, *trees[:7], rs, REFINE + 0.5 * total, self._kept)
             kept = self._kept[:n]
             trees = (*trees[:7], np.ascontiguousarray(rs[kept]), trees[8])
             order = np.concatenate([order[kept], order[len(rs):]])
-        n_pairs = len(order)
-        anchor_d, anchor_s = self._anchor_d[:n_pairs], self._anchor_s[:n_pairs]
-        anchor_d.fill(-np.inf)
-        s = 0.0
+            anchor_d, anchor_p = anchor_d[:len(order)], anchor_p[:len(order)]
+        p, first = 0.0, True
         while True:
-            s = _advance(qa, qb, s, total, self.threshold, self.resolution, REFINE, *self._fk,
-                         *trees, self._q, self._T, *self._stacks, anchor_d, anchor_s)
-            if s > 1.0:
+            p = _advance(qs, self._radii, cum, p, first, self.threshold, self.resolution,
+                         REFINE, *self._fk, *trees, self._q, self._T, *self._stacks, anchor_d,
+                         anchor_p)
+            first = False
+            if p > cum[-1] + 1.0:
                 return True
-            if s < 0.0:
-                raise InputError("qa" if not np.all(np.isfinite(qa)) else "qb",
-                                 f"must be finite, got {qa if not np.all(np.isfinite(qa)) else qb}")
+            if p < 0.0:
+                bad = next(k for k in range(len(qs)) if not np.all(np.isfinite(qs[k])))
+                name = names[0] if bad == 0 else names[1]
+                raise InputError(name, f"must be finite, got {qs[bad]}")
             self.exact_calls += 1
-            n = _near(self._T, *trees, self.threshold, *self._stacks, anchor_d, anchor_s, s,
-                      total, self._near)
+            n = _near(self._T, *trees, self.threshold, *self._stacks, anchor_d, anchor_p, p,
+                      1.0, self._near)
             for k in self._near[:n]:
                 d = self.world.pair_distance(self._T[0], int(order[k]))
                 if d < self.threshold:
                     return False
-                anchor_d[k], anchor_s[k] = d, s
-            # every pair is now at least the threshold here: _advance steps on from s
-
-    def path_free(self, path) -> bool:
-        """:meth:`motion_free` along every segment of the joint polyline ``path`` (m, 4)."""
-        qs = np.asarray(path, dtype=float)
-        if qs.ndim != 2 or len(qs) < 1 or qs.shape[1] != self._n:
-            raise InputError("path", f"expected shape (m, {self._n}), got {qs.shape}")
-        if len(qs) == 1:
-            return self.motion_free(qs[0], qs[0])
-        return all(self.motion_free(a, b) for a, b in zip(qs[:-1], qs[1:]))
+                anchor_d[k], anchor_p[k] = d, p
+            if n == 0:  # (the kernels agree, so never; should they not, still no hang)
+                c = self.world.clearance_of(self._T[0], np.inf).distance
+                if c < self.threshold:
+                    return False
+                anchor_d[:], anchor_p[:] = c, p  # the whole clearance bounds every pair
+            # every pair is now at least the threshold here: _advance steps on from p
