@@ -215,19 +215,8 @@ def _pair_bounds(T, root, node_c, node_r, node_kids, box_R, box_t, box_h, rs, rr
     stack = np.empty(4096, dtype=np.int64)
     stack_b = np.empty(4096, dtype=np.int64)
     dist = np.empty(4096)
-    n_b = root.shape[0]
-    cx, cy, cz = np.empty(n_b), np.empty(n_b), np.empty(n_b)
     for i in range(T.shape[0]):
-        # each body's root sphere placed once: a pair whose roots are apart by refine or
-        # more has the roots' distance as its bound, as its walk would give
-        for b in range(n_b):
-            cx[b], cy[b], cz[b] = _moved(T, i, b, node_c, root[b])
         for k in range(rs.shape[0]):
-            b = rs[k, 0]
-            d = _box(cx[b], cy[b], cz[b], box_R, box_t, box_h, rs[k, 1]) - node_r[root[b]]
-            if d >= refine or node_kids[root[b], 0] < 0:
-                out_rs[i, k] = d
-                continue
             out_rs[i, k] = _walk_box(T, i, rs[k, 0], rs[k, 1], root, node_c, node_r,
                                      node_kids, box_R, box_t, box_h, np.inf, refine,
                                      -np.inf, stack, dist)
