@@ -1,6 +1,6 @@
 """``bob studio``: plan as you drag. A task's scene in the browser (viser), a gizmo on the
-tool tip's target and a pitch slider; each release of the gizmo plans the move from where
-the last kept move ended, times it (TOPP-RA) and verifies the timed motion as the
+tool tip's target and a pitch slider; each release of the gizmo, and each pause of
+:data:`SETTLE` while it is held still, plans the move from where the last kept move ended, times it (TOPP-RA) and verifies the timed motion as the
 verify stage does (limits, the torque the servos have at each 1 ms sample's speed, the
 swept collision check), then shows the tip's path, the arm at the goal, the clearance
 and what each stage took.
@@ -23,6 +23,7 @@ import math
 import os
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -46,6 +47,9 @@ if TYPE_CHECKING:
 GHOST = 0.45
 SHELL = 0.12  # opacity of the reachable shell
 GIZMO = 0.06  # the target gizmo's arrows [m]
+#: [s] A gizmo held still this long plans where it is, as a release does (a release
+#: whose message never reaches the server then still plans, too).
+SETTLE = 0.4
 
 
 @dataclass(frozen=True)
@@ -81,9 +85,17 @@ class Studio:
         server: The viser server (None: no GUI, for benches and tests).
         task: A :class:`~bob_opt.tasks.task.Task` (its scene, its start).
         pitch: The initial tool pitch [rad].
+        settle: [s] How long the gizmo must be held still to plan where it is (None:
+            only on release).
+
+    Attributes:
+        gizmo_phases: The phases of the last 200 gizmo events ("start", "update", "end").
+        gizmo_events: How many gizmo events have come.
+        planned_by: What planned the preview: "release", "pause" or "" (the API).
     """
 
-    def __init__(self, server, task, pitch: float = math.radians(70.0)) -> None:
+    def __init__(self, server, task, pitch: float = math.radians(70.0),
+                 settle: float | None = SETTLE) -> None:
         scene = task.scene
         self.task, self.scene, self.model = task, scene, scene.model
         self.world = scene.world()
@@ -101,6 +113,11 @@ class Studio:
         self._stop: StopRequest | None = None
         self._running: threading.Thread | None = None
         self.run_text = ""
+        self.settle = settle
+        self.gizmo_phases: deque[str] = deque(maxlen=200)
+        self.gizmo_events = 0
+        self.planned_by = ""
+        self._timer: threading.Timer | None = None
         if server is not None:
             self._gui(server)
 
@@ -279,9 +296,42 @@ class Studio:
         self._show()
 
     def on_gizmo(self, event) -> None:
-        """The gizmo's callback: a release (``event.phase == "end"``) replans to where it is."""
-        if getattr(event, "phase", "end") == "end":
-            self.target(self.gizmo.position)
+        """The gizmo's callback: a release (``event.phase == "end"``) replans to where it
+        is; while it is dragged, a pause of :attr:`settle` does the same."""
+        phase = getattr(event, "phase", "end")
+        self.gizmo_phases.append(phase)
+        self.gizmo_events += 1
+        position = np.array(self.gizmo.position, dtype=float)
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        if phase == "end":
+            self._plan_gizmo(position, "release")
+        elif phase == "update" and self.settle is not None:
+            self._timer = threading.Timer(self.settle, self._plan_gizmo, (position, "pause"))
+            self._timer.daemon = True
+            self._timer.start()
+
+    def _plan_gizmo(self, position: np.ndarray, how: str) -> None:
+        """Replan to the gizmo's ``position`` unless the preview is already there (a
+        release after a pause); an unexpected error is shown, not lost in a thread."""
+        with self._lock:
+            if how == "pause" and not np.array_equal(position, self.gizmo.position):
+                return  # moved on since
+            if self.preview is not None and np.array_equal(position, self.preview.target):
+                return
+            try:
+                self.target(position)
+            except Exception as exc:  # noqa: BLE001 - a GUI thread: say it, keep serving
+                self.preview, self.error = None, f"{type(exc).__name__}: {exc}"
+                self._show()
+            else:
+                self.planned_by = how
+
+    def close(self) -> None:
+        """Cancel a pending pause's replan (before the server stops)."""
+        if self._timer is not None:
+            self._timer.cancel()
 
     def _try(self, action) -> None:
         try:
@@ -393,6 +443,8 @@ def serve_studio(task, port: int = 8080, ready=None, stop=None) -> None:
         while stop is None or not stop.is_set():
             time.sleep(0.1)
     finally:
+        if studio is not None:
+            studio.close()
         if studio is not None and not studio.wait_for_run(0.0):
             studio.stop_run()  # the arm to rest before the server goes
             studio.wait_for_run(30.0)

@@ -28,6 +28,33 @@ def studio(task):
     server.stop()
 
 
+def test_a_gizmo_held_still_plans_where_it_is_and_a_release_there_adds_nothing(task):
+    """While the gizmo is dragged, a pause of ``settle`` plans where it is (as a
+    release would); the release at the same place then keeps that plan."""
+    import time
+
+    server = viewer_server()
+    studio = Studio(server, task, settle=0.05)
+    try:
+        studio.gizmo.position = (0.20, 0.05, 0.12)
+        studio.on_gizmo(SimpleNamespace(phase="update"))
+        deadline = time.monotonic() + 60.0  # a hang guard, not a figure
+        while studio.planned_by != "pause" and time.monotonic() < deadline:
+            time.sleep(0.01)
+        p = studio.preview
+        assert p is not None and p.check.ok and studio.planned_by == "pause"
+        np.testing.assert_allclose(p.target, (0.20, 0.05, 0.12), atol=1e-12)
+        studio.on_gizmo(SimpleNamespace(phase="end"))
+        assert studio.preview is p and studio.planned_by == "pause"
+        assert list(studio.gizmo_phases) == ["update", "end"]
+        studio.gizmo.position = (0.21, 0.05, 0.12)  # moved on: the release plans anew
+        studio.on_gizmo(SimpleNamespace(phase="end"))
+        assert studio.preview is not p and studio.planned_by == "release"
+    finally:
+        studio.close()
+        server.stop()
+
+
 def test_a_release_plans_times_checks_and_shows_the_move(studio):
     goal = (0.20, 0.05, 0.12)
     studio.gizmo.position = goal
@@ -189,8 +216,17 @@ def test_a_gizmo_drag_in_chromium_plans_the_move_and_keep_keeps_it(task, chromiu
         grab = page_pixel(camera, rect, start + [0.75 * GIZMO, 0, 0])
         to = page_pixel(camera, rect, start + [0.75 * GIZMO + 0.03, 0, 0])
         browser.drag(grab, to)
-        while studio.preview is None and time.monotonic() < deadline:
-            browser.pump(0.1)
+
+        def at_gizmo() -> bool:  # a preview planned where the gizmo is now
+            return studio.preview is not None and np.array_equal(studio.preview.target,
+                                                                 studio.gizmo.position)
+
+        # until the page has said all it will (no new gizmo event over a pump) and the
+        # preview is where it left the gizmo: a pause mid-drag may have planned before
+        events = -1
+        while not (at_gizmo() and studio.gizmo_events == events) and time.monotonic() < deadline:
+            events = studio.gizmo_events
+            browser.pump(0.5)
         p = studio.preview
         shows = "no preview" if p is None else f"{p.trajectory.duration:.2f} s, clearance"
         after, text = before, ""
@@ -214,7 +250,11 @@ def test_a_gizmo_drag_in_chromium_plans_the_move_and_keep_keeps_it(task, chromiu
         thread.join(timeout=20)
     moved = np.asarray(studio.gizmo.position) - start
     assert moved[0] == pytest.approx(0.03, abs=0.005) and np.allclose(moved[1:], 0, atol=1e-9)
-    assert p is not None and p.check.ok, studio.error
+    # (the release plans it, or, should the page's release message not come, the pause
+    # after the last update does: the same move either way)
+    phases = list(studio.gizmo_phases)
+    assert p is not None and p.check.ok, (studio.error, studio.planned_by, phases)
+    assert "start" in phases and "update" in phases, phases
     np.testing.assert_allclose(p.target, studio.gizmo.position, atol=1e-12)  # where the page left it
     np.testing.assert_allclose(studio.tip(p.q[-1]), p.target, atol=1e-6)
     assert shows in text and _orange(after) > _orange(before) + 100  # the page shows it
