@@ -134,5 +134,12 @@ def test_bad_input_is_named(world):
         checker.free([0.0, np.nan, 0.0, 0.0])
     with pytest.raises(InputError, match="qb"):
         checker.motion_free(np.zeros(4), np.full(4, np.inf))
+    for bad in range(4):  # any vertex of a polyline, long or short
+        path = np.zeros((4, 4))
+        path[bad, 1] = np.nan
+        with pytest.raises(InputError, match="path.*finite"):
+            checker.path_free(path)
+        with pytest.raises(InputError, match="path.*finite"):
+            checker.path_free(path[bad:bad + 2] if bad < 3 else path[2:])
     with pytest.raises(InputError, match="sphere covers"):
         MotionChecker(CollisionWorld(MODEL, spheres=False))

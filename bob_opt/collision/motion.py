@@ -360,12 +360,12 @@ class MotionChecker:
                          REFINE, *self._fk, *trees, self._q, self._T, *self._stacks, anchor_d,
                          anchor_p)
             first = False
-            if p > cum[-1] + 1.0:
-                return True
-            if p < 0.0:
+            if p < 0.0:  # (before cum is read: it is not filled past a bad vertex)
                 bad = next(k for k in range(len(qs)) if not np.all(np.isfinite(qs[k])))
                 name = names[0] if bad == 0 else names[1]
                 raise InputError(name, f"must be finite, got {qs[bad]}")
+            if p > cum[-1] + 1.0:
+                return True
             self.exact_calls += 1
             n = _near(self._T, *trees, self.threshold, *self._stacks, anchor_d, anchor_p, p,
                       1.0, self._near)
