@@ -1,8 +1,9 @@
 """``bob studio``: plan as you drag. A task's scene in the browser (viser), a gizmo on the
 tool tip's target and a pitch slider; each release of the gizmo, and each pause of
-:data:`SETTLE` while it is held still, plans the move from where the last kept move ended, times it (TOPP-RA) and verifies the timed motion as the
-verify stage does (limits, the torque the servos have at each 1 ms sample's speed, the
-swept collision check), then shows the tip's path, the arm at the goal, the clearance
+:data:`SETTLE` while it is held still, plans the move from where the last kept move
+ended, times it (TOPP-RA) and verifies the timed motion as the verify stage does
+(limits, the torque the servos have at each 1 ms sample's speed, the swept collision
+check), then shows the tip's path, the arm at the goal, the clearance
 and what each stage took.
 "Keep" adds the move to the list, "Undo" takes the last one back, "Save" writes the list
 as a ``kind = "moves"`` task file that ``bob run`` accepts (in the task's scene), and
