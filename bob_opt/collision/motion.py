@@ -18,9 +18,9 @@ numba. FCL is asked only where the covers cannot decide, so every answer is FCL'
   ``sum_i R_i |dq_i|`` of :meth:`CollisionWorld.motion_radii`), where ``threshold`` is
   the larger of the margin and the resolution. Where the bound is below the threshold,
   FCL measures the pairs whose bounds are below it, and the advancement resumes: a
-  measured distance ``d`` at fraction ``s0`` bounds its pair by ``d - total |s - s0|``
-  for the rest of the segment, so a pair near contact costs one FCL distance per step
-  and the others none. So every visited point keeps at least ``threshold`` of exact
+  measured distance ``d`` at position ``p0`` (metres of motion measure along the motion)
+  bounds its pair by ``d - |p - p0|`` for the rest of it, so a pair near contact costs
+  one FCL distance per step and the others none. So every visited point keeps at least ``threshold`` of exact
   clearance, and between visited points nothing comes closer than ``threshold -
   resolution``: the guarantee of the swept check, on its own set of points.
 
@@ -279,7 +279,7 @@ class MotionChecker:
                         np.empty(4096))
         self._pair_order = bounds.pair_order
         n_pairs = len(self._pair_order)
-        self._anchor_d, self._anchor_s = np.empty(n_pairs), np.empty(n_pairs)
+        self._anchor_d, self._anchor_p = np.empty(n_pairs), np.empty(n_pairs)
         self._near = np.empty(n_pairs, dtype=np.int64)
         self._kept = np.empty(len(bounds.rs), dtype=np.int64)
         self._ends, self._cum = np.empty((2, self._n)), np.empty(2)
@@ -340,7 +340,7 @@ class MotionChecker:
         distance per step and the pairs far from anything none."""
         cum = self._cum if len(qs) == 2 else np.empty(len(qs))
         trees, order = self._trees, self._pair_order
-        anchor_d, anchor_p = self._anchor_d, self._anchor_s
+        anchor_d, anchor_p = self._anchor_d, self._anchor_p
         if len(trees[7]) > _CULL_FROM and (total := _measure(qs, self._radii, cum)) >= 0.0:
             # No body point moves more than total / 2 from where it is halfway along: a
             # pair further apart than that plus REFINE there stays above every cap
