@@ -25,6 +25,23 @@ def test_crc_matches_the_e_manual_example():
     assert p.build_packet(1, p.PING) == bytes.fromhex("fffffd0001030001194e")
 
 
+def test_crc_a_word_at_a_time_is_the_bytewise_crc():
+    import random
+
+    def bytewise(data, crc=0):  # the e-Manual's update_crc, byte by byte
+        for b in data:
+            crc = ((crc << 8) ^ p._CRC_TABLE[((crc >> 8) ^ b) & 0xFF]) & 0xFFFF
+        return crc
+
+    rng = random.Random(3)
+    for length in range(0, 70):  # odd and even lengths, the empty one too
+        for _ in range(8):
+            data = bytes(rng.randrange(256) for _ in range(length))
+            start = rng.randrange(1 << 16)
+            assert p.crc16(data, start) == bytewise(data, start)
+            assert p.crc16(list(data)) == bytewise(data)
+
+
 def test_stuffing_round_trip_and_parser_resync():
     params = bytes([0x74, 0x00, 0xFF, 0xFF, 0xFD, 0x01, 0xFF, 0xFF, 0xFD])
     packet = p.build_packet(12, p.WRITE, params)

@@ -10,7 +10,8 @@ the header, any FF FF FD is stuffed to FF FF FD FD; the CRC covers the stuffed p
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import struct
+from typing import Callable, NamedTuple
 
 HEADER = bytes([0xFF, 0xFF, 0xFD, 0x00])
 BROADCAST_ID = 0xFE
@@ -32,12 +33,37 @@ for _i in range(256):
         _crc = ((_crc << 1) ^ 0x8005) if _crc & 0x8000 else (_crc << 1)
     _CRC_TABLE.append(_crc & 0xFFFF)
 
+_crc_table16: list[int] = []  # the CRC of every two-byte word (built on first use)
+_words: dict[int, Callable[[bytes], tuple[int, ...]]] = {}  # big-endian word unpackers
+
+
+def _table16() -> list[int]:
+    """The CRC register after the word ``w`` (two bytes, big-endian) from 0: with it the
+    register takes a word at a time, ``crc = T[crc ^ w]`` (a CRC is linear, and a 16-bit
+    register shifts a 16-bit word out whole)."""
+    import numpy as np
+
+    t8 = np.array(_CRC_TABLE, dtype=np.int64)
+    w = np.arange(1 << 16)
+    first = t8[w >> 8]
+    _crc_table16[:] = (((first << 8) & 0xFFFF) ^ t8[((first >> 8) ^ w) & 0xFF]).tolist()
+    return _crc_table16
+
 
 def crc16(data, crc: int = 0) -> int:
     """CRC-16 (polynomial 0x8005, as the e-Manual and dynamixel-sdk compute it) of the
-    bytes ``data`` (bytes, or a list of ints), continuing from ``crc``."""
-    for b in data:
-        crc = ((crc << 8) ^ _CRC_TABLE[((crc >> 8) ^ b) & 0xFF]) & 0xFFFF
+    bytes ``data`` (bytes, or a list of ints), continuing from ``crc``. Two bytes a
+    step, both the host and the emulator taking six per control cycle."""
+    data = bytes(data)
+    n = len(data) >> 1
+    words = _words.get(n)
+    if words is None:
+        words = _words[n] = struct.Struct(f">{n}H").unpack_from
+    table = _crc_table16 or _table16()
+    for w in words(data):
+        crc = table[crc ^ w]
+    if len(data) & 1:
+        crc = ((crc << 8) ^ _CRC_TABLE[((crc >> 8) ^ data[-1]) & 0xFF]) & 0xFFFF
     return crc
 
 
