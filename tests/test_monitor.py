@@ -82,21 +82,53 @@ def test_the_monitor_queries_often_enough_never_to_skip_a_clearance():
     monitor = ClearanceMonitor(world, traj, margin=0.001, every=1000)
     t = np.arange(0.0, traj.duration, 0.0015)
     path = traj.position(t)
-    queries, now, real = [], [0], world.clearance
-
-    def spy(q, cutoff=np.inf):
-        found = real(q, cutoff)
-        queries.append((now[0], found.distance))
-        return found
-
-    world.clearance = spy
+    queries = []  # (cycle, the clearance found: exact, or the cutoff the covers cleared)
     for k, (tk, q) in enumerate(zip(t, path)):
-        now[0] = k
+        before = monitor.queries
         monitor(tk, q)
+        if monitor.queries > before:
+            queries.append((k, monitor._room + monitor.margin))
     assert 3 < len(queries) < len(t) / 2
     step = np.abs(np.diff(path, axis=0)) @ motion_radii(world)  # bound per sample
     for (ka, found), (kb, _) in zip(queries, queries[1:]):
         assert kb == ka + 1 or step[ka:kb].sum() <= found - monitor.margin
+
+
+def test_the_covers_answer_far_queries_as_fcl_does():
+    """A query the sphere covers clear by the cutoff gets the exact query's own answer
+    (the cutoff): on a measured path that passes a box, a monitor with the covers and one
+    asking FCL every time find the same clearances at the same cycles, and the same
+    least clearance; the covers answer most of them."""
+    traj = reference_move(np.array([0.0, -1.05, 0.35, 0.70]), 1.0)
+    tip = forward_kinematics(traj.position(traj.duration / 2), "standard")[:3, 3]
+    obstacles = [Obstacle("table", geometry.table()),
+                 Obstacle("box", geometry.cube(0.03), pose(tip[0], tip[1], tip[2] - 0.045))]
+    rng = np.random.default_rng(8)
+    t = np.arange(0.0, traj.duration, 0.0015)
+    path = traj.position(t) + rng.normal(size=(len(t), 4)) * 2e-3  # tracking error
+    seen = []
+    for covers in (True, False):
+        world = CollisionWorld(MODEL, tool="standard", obstacles=obstacles)
+        monitor = ClearanceMonitor(world, traj, margin=0.001)
+        exact = [0]
+        if not covers:
+            monitor._covers = None
+        real = world.clearance
+
+        def counted(q, cutoff=np.inf):
+            exact[0] += 1
+            return real(q, cutoff)
+
+        world.clearance = counted
+        rooms = []
+        for tk, q in zip(t, path):
+            monitor(tk, q)
+            rooms.append((monitor.queries, monitor._room))
+        seen.append((rooms, monitor.min_clearance, exact[0], monitor.queries))
+    (rooms, least, fcl, queries), (rooms_fcl, least_fcl, fcl_all, queries_fcl) = seen
+    assert rooms == rooms_fcl and least == least_fcl and queries == queries_fcl
+    assert least < 0.01  # the path does pass the box
+    assert fcl_all == queries and fcl < queries / 3
 
 
 def test_the_path_window_is_the_polyline_distance_bit_for_bit():

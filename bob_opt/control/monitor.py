@@ -6,7 +6,9 @@ measured configuration and stops the motion (:class:`~bob_opt.errors.CollisionRi
 
 * when the measured arm's clearance in the phase's collision world (the same world,
   held object and allowed contacts the plan was verified in) falls under ``margin``.
-  An FCL query costs 60-300 us, so it is not made every cycle: as in the swept check
+  A query far from everything is answered by the sphere covers' compiled lower bound
+  (:meth:`~bob_opt.collision.motion.MotionChecker.lower_bound`, microseconds), and
+  only one nearer asks FCL (60-300 us). Neither is made every cycle: as in the swept check
   (:mod:`bob_opt.collision.swept`), no robot point moves more than sum_i R_i |dq_i| for
   a joint motion dq, so after a query that found clearance c the next is due before the
   measured motion since, plus twice the last cycle's, could use up c - margin. Far from
@@ -32,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from bob_opt._geometry import distance_to_segments, polyline_segments
+from bob_opt.collision.motion import MotionChecker
 from bob_opt.collision.swept import motion_radii
 from bob_opt.control.modes import MONITOR_MARGIN
 from bob_opt.errors import CollisionRisk
@@ -44,6 +47,9 @@ MIN_TIP_LIMIT = 0.002
 WINDOW = 0.25
 #: Measured clearances are exact up to margin + this [m]; pairs further apart are skipped.
 CUTOFF = 0.02
+#: [m] A query whose sphere-cover bound clears the cutoff by this much is answered by
+#: the bound (the cutoff, as FCL would give it: FCL's own error is far smaller).
+_CLEAR_BY = 1e-6
 
 
 @njit(cache=True)
@@ -96,6 +102,10 @@ class ClearanceMonitor:
         self.queries = 0  # clearance queries made
         self.min_clearance = math.inf  # the least measured clearance seen [m]
         self._radii = motion_radii(world)
+        # The covers' compiled lower bound answers the queries far from everything (most
+        # of them) in microseconds; they cover the arm's joints only, not a buzzer loop.
+        self._covers = (MotionChecker(world) if loop is None and world.bounds is not None
+                        else None)
         self._previous: np.ndarray | None = None
 
         self._moved = 0.0  # bound on any point's motion since the last query [m]
@@ -160,15 +170,20 @@ class ClearanceMonitor:
         self._moved += step
         self._since += 1
         if self._moved + 2.0 * step >= self._room or self._since >= self.every:
-            found = world.clearance(config, cutoff=self.margin + CUTOFF)
+            cutoff = self.margin + CUTOFF
             self.queries += 1
             self._moved, self._since = 0.0, 0
-            self._room = found.distance - self.margin
-            self.min_clearance = min(self.min_clearance, found.distance)
-            if found.distance < self.margin:
-                a, b = found.pair
+            far = cutoff + _CLEAR_BY
+            if self._covers is not None and self._covers.lower_bound(config, far) >= far:
+                distance, pair = cutoff, ("", "")  # every pair beyond: the exact query's answer
+            else:
+                found = world.clearance(config, cutoff=cutoff)
+                distance, pair = found.distance, found.pair
+            self._room = distance - self.margin
+            self.min_clearance = min(self.min_clearance, distance)
+            if distance < self.margin:
                 raise CollisionRisk(
-                    f"{a} is {found.distance * 1000:.2f} mm from {b} at t = {t:.3f} s, under the "
-                    f"{self.margin * 1000:.1f} mm margin; stopped the arm", found.pair,
-                    found.distance)
+                    f"{pair[0]} is {distance * 1000:.2f} mm from {pair[1]} at t = {t:.3f} s, "
+                    f"under the {self.margin * 1000:.1f} mm margin; stopped the arm", pair,
+                    distance)
         self.cycles += 1

@@ -109,7 +109,8 @@ class DynamixelBus:
         #: (bus time, good replies, replies asked) of recent cycle reads, for messages.
         self._replies: deque[tuple[float, int, int]] = deque(maxlen=256)
         self._fail_since: float | None = None
-        self._gripper_goal: int | None = None
+        self._gripper_goal: int | None = None  # the last goal written [ticks], and from what [rad]
+        self._gripper_position: float | None = None
         self.is_open = False
         self.cycles = 0
         self.failed_reads = 0
@@ -413,12 +414,14 @@ class DynamixelBus:
     def write_gripper(self, position: float) -> None:
         """Goal Position [rad] of the gripper servo, kept within its open/closed range:
         a sync write with no reply to wait for, sent only when the goal changes."""
+        if position == self._gripper_position:  # the usual cycle: the goal it has
+            return
         lo, hi = self._gripper_range
         ticks = int(self.units.ticks_from_rad(min(hi, max(lo, position))))
         if ticks == self._gripper_goal:
             return
         self._sync_write(self._write_gripper, [self.gripper_id], [ticks], "gripper goal position")
-        self._gripper_goal = ticks
+        self._gripper_goal, self._gripper_position = ticks, position
 
     def read_gripper(self) -> tuple[float, float]:
         """The gripper servo's Present Position [rad] and Present Current [A]."""

@@ -91,12 +91,16 @@ def make_classes():
             return crc16(data_blk_ptr[:data_blk_size], crc_accum)
 
         def addStuffing(self, packet):  # noqa: N802 (SDK name)
+            if packet.count(0xFD) == 1:  # the header's alone (a list's count is in C)
+                return packet
             length = packet[5] | (packet[6] << 8)
             if _STUFF not in bytes(packet[5:5 + length]):  # no FF FF FD before a body byte
                 return packet
             return super().addStuffing(packet)
 
         def removeStuffing(self, packet):  # noqa: N802 (SDK name)
+            if packet.count(0xFD) == 1:
+                return packet
             length = packet[5] | (packet[6] << 8)
             if _STUFFED not in bytes(packet[5:6 + length]):
                 return packet

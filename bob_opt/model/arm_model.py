@@ -179,12 +179,18 @@ class ServoUnits:
         return np.rint(np.asarray(q) / self.rad_per_tick + self.zero_tick).astype(np.int64)
 
     def rad_from_ticks(self, ticks: npt.ArrayLike) -> np.ndarray:
+        if isinstance(ticks, list):  # a sync read's, every cycle: the same values, sooner
+            zero, per = self.zero_tick, self.rad_per_tick
+            return np.array([(float(t) - zero) * per for t in ticks])
         return (np.asarray(ticks, dtype=float) - self.zero_tick) * self.rad_per_tick
 
     def velocity_units_from_rad_s(self, v: npt.ArrayLike) -> np.ndarray:
         return np.rint(np.asarray(v) / self.rad_s_per_velocity_unit).astype(np.int64)
 
     def rad_s_from_velocity_units(self, units: npt.ArrayLike) -> np.ndarray:
+        if isinstance(units, list):
+            per = self.rad_s_per_velocity_unit
+            return np.array([float(u) * per for u in units])
         return np.asarray(units, dtype=float) * self.rad_s_per_velocity_unit
 
 
