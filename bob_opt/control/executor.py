@@ -165,13 +165,18 @@ class _Recorder:
         cols = list(zip(*self.rows))
         v = current = None
         if len(self.measured) == len(self.rows):
-            v = np.array([m[0] for m in self.measured])
+            v = _rows([m[0] for m in self.measured])
             if all(m[1] is not None for m in self.measured):
-                current = np.array([m[1] for m in self.measured])
-        return ExecutionRecord(np.array(cols[0]), np.array(cols[1]), np.array(cols[2]),
-                               np.array(cols[3]), np.array(cols[4]), np.array(cols[5]),
+                current = _rows([m[1] for m in self.measured])
+        return ExecutionRecord(np.array(cols[0]), _rows(cols[1]), _rows(cols[2]),
+                               _rows(cols[3]), _rows(cols[4]), _rows(cols[5]),
                                np.array(cols[6], dtype=bool), np.array(cols[7]), duration,
                                start, v, current)
+
+
+def _rows(values) -> np.ndarray:
+    """One array of the cycles' per-joint arrays (np.array's result, many times sooner)."""
+    return np.stack(values) if isinstance(values[0], np.ndarray) else np.array(values)
 
 
 def execute(bus: Bus, traj: Trajectory, config: ExecutorConfig | None = None,
@@ -248,7 +253,8 @@ def execute(bus: Bus, traj: Trajectory, config: ExecutorConfig | None = None,
             q_des = traj.position(t)
             v_ff = traj.velocity(t + cfg.lead) if cfg.feedforward else np.zeros(n)
             e = q_des - state.q
-            worst = int(np.argmax(np.abs(e)))
+            size = np.abs(e)
+            worst = int(size.argmax())
             # (a stale state is the last good one standing in: its error says nothing
             # new, and the bus names the lost replies once the hold window is over)
             if abs(e[worst]) > cfg.path_tolerance and not state.stale:
@@ -267,7 +273,7 @@ def execute(bus: Bus, traj: Trajectory, config: ExecutorConfig | None = None,
             rec.measured.append((state.v, state.current))
             t_prev = t
             if t >= duration:
-                if np.abs(e).max() <= cfg.goal_tolerance:
+                if size[worst] <= cfg.goal_tolerance:
                     break
                 if t > duration + cfg.settle_time:
                     raise TrackingError(

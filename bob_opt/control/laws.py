@@ -56,6 +56,9 @@ class VelocityPID:
         self.v_lim = velocity_limit
         self.integral = np.zeros(len(self.kp))
         self.e_prev = np.zeros(len(self.kp))
+        self._kp, self._ki, self._kd, self._i_lim = (x.tolist() for x in (self.kp, self.ki, self.kd,
+                                                                         self.i_lim))
+        self._v_lim = np.broadcast_to(np.asarray(velocity_limit, dtype=float), self.kp.shape).tolist()
 
     def begin(self, bus: Bus, traj: Trajectory, error: np.ndarray) -> None:
         self.integral = np.zeros(traj.n_joints)
@@ -68,9 +71,16 @@ class VelocityPID:
             # Feedback on held-in data would only wind up: follow the plan open-loop.
             v_cmd = _clip(v_ff, -self.v_lim, self.v_lim)
         else:
-            self.integral = _clip(self.integral + error * dt, -self.i_lim, self.i_lim)
-            v_cmd = v_ff + self.kp * error + self.ki * self.integral + self.kd * (error - self.e_prev) / dt
-            v_cmd = _clip(v_cmd, -self.v_lim, self.v_lim)
+            # numpy's elementwise arithmetic and clip, term by term in the same order, in
+            # Python floats: the same values, without numpy's per-call costs (4 joints)
+            integral, v = [], []
+            for ff, e, e0, i, kp, ki, kd, i_lim, v_lim in zip(
+                    v_ff.tolist(), error.tolist(), self.e_prev.tolist(), self.integral.tolist(),
+                    self._kp, self._ki, self._kd, self._i_lim, self._v_lim):
+                i = min(max(i + e * dt, -i_lim), i_lim)
+                integral.append(i)
+                v.append(min(max(ff + kp * e + ki * i + kd * (e - e0) / dt, -v_lim), v_lim))
+            self.integral, v_cmd = np.array(integral), np.array(v)
         bus.write_velocities(v_cmd)
         self.e_prev = error
         return v_cmd

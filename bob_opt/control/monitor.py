@@ -102,11 +102,12 @@ class ClearanceMonitor:
         self.queries = 0  # clearance queries made
         self.min_clearance = math.inf  # the least measured clearance seen [m]
         self._radii = motion_radii(world)
+        self._radii_list = self._radii.tolist()
         # The covers' compiled lower bound answers the queries far from everything (most
         # of them) in microseconds; they cover the arm's joints only, not a buzzer loop.
         self._covers = (MotionChecker(world) if loop is None and world.bounds is not None
                         else None)
-        self._previous: np.ndarray | None = None
+        self._previous: list[float] | None = None
 
         self._moved = 0.0  # bound on any point's motion since the last query [m]
         self._room = -1.0  # what that motion may reach before the next query [m]
@@ -164,9 +165,11 @@ class ClearanceMonitor:
                 f"stopped the arm", None, deviation)
         config = np.asarray(q, dtype=float) if self.loop is None else np.append(q, self.loop(t))
         step = 0.0
-        if self._previous is not None:
-            step = float(np.abs(config - self._previous) @ self._radii[:len(config)])
-        self._previous = config
+        moved = config.tolist()
+        if self._previous is not None:  # sum_i R_i |dq_i|, in Python floats (4 terms)
+            for a, b, r in zip(moved, self._previous, self._radii_list):
+                step += abs(a - b) * r
+        self._previous = moved
         self._moved += step
         self._since += 1
         if self._moved + 2.0 * step >= self._room or self._since >= self.every:
