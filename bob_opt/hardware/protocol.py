@@ -54,7 +54,8 @@ def crc16(data, crc: int = 0) -> int:
     """CRC-16 (polynomial 0x8005, as the e-Manual and dynamixel-sdk compute it) of the
     bytes ``data`` (bytes, or a list of ints), continuing from ``crc``. Two bytes a
     step, both the host and the emulator taking six per control cycle."""
-    data = bytes(data)
+    if type(data) is not bytes:
+        data = bytes(data)
     n = len(data) >> 1
     words = _words.get(n)
     if words is None:
@@ -98,17 +99,21 @@ def unstuff(body: bytes) -> bytes:
     return bytes(out)
 
 
+_FRAME = struct.Struct("<4sBH")  # header, ID, length
+_CRC = struct.Struct("<H")
+
+
 def build_packet(dxl_id: int, instruction: int, params: bytes = b"") -> bytes:
     """A complete packet: header, ID, length, instruction, stuffed parameters, CRC."""
-    body = stuff(bytes([instruction]) + bytes(params))
-    length = len(body) + 2
-    packet = HEADER + bytes([dxl_id, length & 0xFF, length >> 8]) + body
-    crc = crc16(packet)
-    return packet + bytes([crc & 0xFF, crc >> 8])
+    body = bytes((instruction,)) + bytes(params)
+    if 0xFD in body:  # (stuffing needs one)
+        body = stuff(body)
+    packet = _FRAME.pack(HEADER, dxl_id, len(body) + 2) + body
+    return packet + _CRC.pack(crc16(packet))
 
 
 def status_packet(dxl_id: int, error: int, params: bytes = b"") -> bytes:
-    return build_packet(dxl_id, STATUS, bytes([error]) + bytes(params))
+    return build_packet(dxl_id, STATUS, bytes((error,)) + bytes(params))
 
 
 def fast_status_packet(parts: list[tuple[int, int, bytes]]) -> bytes:
