@@ -282,6 +282,9 @@ class SimulatedClock:
 
     def _sync(self, port) -> None:
         """Wait until the emulator has answered everything sent and its bytes are read."""
+        if (self._consumed == self._tx and self._received == self._emitted and not self._out
+                and not self._records_out and self._clear_at is None and self._timeout is None):
+            return  # in step already (the second and later reads of a transaction)
         self._flush()
         wall_deadline = time.monotonic() + self._wall_timeout
         while self._consumed < self._tx:
