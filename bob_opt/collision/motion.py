@@ -20,8 +20,10 @@ numba. FCL is asked only where the covers cannot decide, so every answer is FCL'
   FCL measures the pairs whose bounds are below it, and the advancement resumes: a
   measured distance ``d`` at position ``p0`` (metres of motion measure along the motion)
   bounds its pair by ``d - |p - p0|`` for the rest of it, so a pair near contact costs
-  one FCL distance per step and the others none. So every visited point keeps at least ``threshold`` of exact
-  clearance, and between visited points nothing comes closer than ``threshold -
+  one FCL distance per step and the others none; a cover bound computed whole bounds
+  its pair the same way, so a pair far from its obstacle is not walked again until the
+  motion could have closed its gap. So every visited point keeps at least
+  ``threshold`` of exact clearance, and between visited points nothing comes closer than ``threshold -
   resolution``: the guarantee of the swept check, on its own set of points.
 
 Only the arm's joints are coordinates here: a buzzer loop keeps the world's angle.
@@ -64,11 +66,15 @@ def _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, cap, sto
     all pairs, so nodes at or above the smallest value so far are not opened. Returns as
     soon as the value is below ``stop``.
 
-    ``anchor_d`` (empty, or one per pair in the order of ``rs`` then ``rr``) holds exact
-    distances [m] taken at positions ``anchor_s`` along the motion: pair ``p`` is at
-    least ``anchor_d[p] - total |s - anchor_s[p]|`` at position ``s`` (no point moves
-    more than ``total`` of the motion measure per unit of position), which stands in
-    where it is the better bound."""
+    ``anchor_d`` (empty, or one per pair in the order of ``rs`` then ``rr``) holds lower
+    bounds [m] on the pairs' distances taken at positions ``anchor_s`` along the motion:
+    pair ``p`` is at least ``anchor_d[p] - total |s - anchor_s[p]|`` at position ``s``
+    (no point moves more than ``total`` of the motion measure per unit of position),
+    which stands in where it is the better bound. FCL's exact distances are kept there
+    (by the caller), and so are the bounds this computes whole -- a root's, or a walk
+    that ran to its end -- where they beat the anchor's: along a forward motion the newer
+    dominates, so a pair away from everything is looked at again only once the motion
+    since could have used up its room."""
     best = cap
     anchored = anchor_d.shape[0] > 0
     n_rs = rs.shape[0]
@@ -84,11 +90,18 @@ def _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, cap, sto
             if a >= best:
                 continue
         b = rs[k, 0]
-        if _box(cx[b], cy[b], cz[b], box_R, box_t, box_h, rs[k, 1]) - node_r[root[b]] >= best:
+        r0 = _box(cx[b], cy[b], cz[b], box_R, box_t, box_h, rs[k, 1]) - node_r[root[b]]
+        if r0 >= best:
+            if anchored and r0 > a:  # the root's bound, kept for the rest of the motion
+                anchor_d[k], anchor_s[k] = r0, s
             continue
         # below the anchor nothing counts: the walk may stop at the first leaf under it
-        v = max(_walk_box(T, 0, rs[k, 0], rs[k, 1], root, node_c, node_r, kids, box_R,
-                          box_t, box_h, best, np.inf, max(stop, a), stack, dist), a)
+        low = max(stop, a)
+        w = _walk_box(T, 0, rs[k, 0], rs[k, 1], root, node_c, node_r, kids, box_R,
+                      box_t, box_h, best, np.inf, low, stack, dist)
+        if anchored and w >= low and w > a:  # a whole walk: a bound, kept likewise
+            anchor_d[k], anchor_s[k] = w, s
+        v = max(w, a)
         if v < best:
             best = v
             if best < stop:
@@ -99,8 +112,12 @@ def _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, cap, sto
             a = anchor_d[n_rs + k] - total * abs(s - anchor_s[n_rs + k])
             if a >= best:
                 continue
-        v = max(_walk_pair(T, 0, rr[k, 0], rr[k, 1], root, node_c, node_r, kids, best,
-                           np.inf, max(stop, a), stack, stack_b, dist), a)
+        low = max(stop, a)
+        w = _walk_pair(T, 0, rr[k, 0], rr[k, 1], root, node_c, node_r, kids, best,
+                       np.inf, low, stack, stack_b, dist)
+        if anchored and w >= low and w > a:
+            anchor_d[n_rs + k], anchor_s[n_rs + k] = w, s
+        v = max(w, a)
         if v < best:
             best = v
             if best < stop:
@@ -172,8 +189,9 @@ def _state(q_in, consts, joints, stage, tail, root, node_c, node_r, kids, box_R,
             return -1
         q[0, j] = q_in[j]
     place_bodies(q, consts, joints, stage, tail, T)
+    none = np.empty(0)  # no anchors (a local: a global array is read-only in a kernel)
     lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, 1e-9, 1e-12,
-                    stack, stack_b, dist, _NO_ANCHORS, _NO_ANCHORS, 0.0, 0.0)
+                    stack, stack_b, dist, none, none, 0.0, 0.0)
     return 1 if lower > 0.0 else 0
 
 
