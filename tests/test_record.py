@@ -345,3 +345,30 @@ def test_a_fault_before_the_port_is_open_is_labelled_start_up(tiny, tmp_path):
     report = _report(tmp_path / "out")
     assert report["status"] == "fault" and report["stage"] == "start-up"
     assert not report["executed"]
+
+
+def test_the_collector_leaves_what_existed_before_the_run_alone_while_it_moves(tiny):
+    """A full collection over the plan's objects stalls the loop for tens of ms; while
+    the arm moves they are frozen (skipped by the collector), and given back after."""
+    import gc
+
+    from bob_opt.control.run import execute_plan
+    from bob_opt.tasks.task import load_task
+
+    task, _ = tiny
+    t = load_task(task)
+    verified = t.plan().time(t.timing).verify()
+    frozen = []
+
+    class Sink:
+        def phase(self, index, name): pass
+        def event(self, kind, **fields): pass
+        def start(self, t0): pass
+        def flush(self): pass
+        def cycle(self, row): frozen.append(gc.get_freeze_count())
+
+    before = gc.get_freeze_count()
+    run = execute_plan(verified, progress=False, sink=Sink())
+    assert run.outcome == "ok"
+    assert frozen and min(frozen) > 10_000  # the plan, its worlds, the modules
+    assert gc.get_freeze_count() == before

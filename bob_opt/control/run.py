@@ -10,6 +10,7 @@ says which phase it was.
 from __future__ import annotations
 
 import contextlib
+import gc
 import time
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Callable
@@ -215,6 +216,19 @@ def execute_plan(verified, port: str | None = None, config: RunConfig | None = N
             name)`` at each phase's start, ``event(kind, **fields)`` for the fault and the
             stop, and each cycle (:class:`~bob_opt.control.executor.CycleSink`).
     """
+    # What exists now (the plan, the worlds, the modules: some 200 000 objects) lives
+    # through the run: frozen, the collector's full passes skip it, which would otherwise
+    # stall the loop for 60-80 ms once or twice a run (a real arm's missed cycles).
+    gc.freeze()
+    try:
+        return _execute_plan(verified, port, config, progress=progress,
+                             emulator_config=emulator_config, bus=bus, stop=stop, sink=sink)
+    finally:
+        gc.unfreeze()
+
+
+def _execute_plan(verified, port, config, *, progress, emulator_config, bus, stop,
+                  sink) -> Run:
     from bob_opt.control.stop import stop_on_signals
     from bob_opt.hardware.bus import BusConfig, DynamixelBus
 
