@@ -175,3 +175,35 @@ def test_track_reports_the_true_angles_error_beside_the_read_one():
     f = track(move, "computed-torque", truth=True)
     assert 0 < f["true_rms_deg"] <= f["true_max_deg"] and 0 < f["rms_deg"] <= f["max_deg"]
     assert "true_rms_deg" not in track(move, "computed-torque")
+
+
+def test_a_write_of_one_whole_item_follows_the_general_rules(monkeypatch):
+    """The firmware's quick path for a write that covers one item exactly gives the
+    code and the control table the general path gives, for every item, in and out of
+    range, with torque on and off."""
+    import random
+
+    from bob_opt.emulator import servo as firmware
+    from bob_opt.hardware import control_table as ct
+
+    rng = random.Random(6)
+    units = default_model().servo
+    cases = []
+    for item in ct.ITEMS:
+        for torque in (0, 1):
+            for _ in range(6):
+                value = rng.choice([item.default, 0, 1, -1, rng.randrange(-(1 << 31), 1 << 31)])
+                data = (value & ((1 << (8 * item.size)) - 1)).to_bytes(item.size, "little")
+                cases.append((item.address, data, torque))
+    outcomes = []
+    for whole in (firmware._WHOLE, {}):
+        monkeypatch.setattr(firmware, "_WHOLE", whole)
+        seen = []
+        for address, data, torque in cases:
+            s = firmware.Servo(11, units)
+            s.table[ct.BY_NAME["torque_enable"].address] = torque
+            seen.append((s.write(address, data), bytes(s.table)))
+        outcomes.append(seen)
+    assert outcomes[0] == outcomes[1]
+    codes = {code for code, _ in outcomes[0]}
+    assert 0 in codes and len(codes) >= 3  # accepted, refused for access, out of range

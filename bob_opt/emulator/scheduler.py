@@ -96,7 +96,9 @@ class _SimulatedServer:
         link.setblocking(False)
 
     def read_link(self) -> bool:
-        """Take in every record waiting on the link; False when the host has gone."""
+        """Take in every record waiting on the link; False when the host has gone. (One
+        read takes all that waits unless it fills the buffer: no second read to find the
+        link empty, once per cycle.)"""
         while True:
             try:
                 data = self.link.recv(65536)
@@ -115,6 +117,8 @@ class _SimulatedServer:
                     self.sent_end = max(self.sent_end, b)
                     self.host_t = max(self.host_t, t)
             del self._records[:n * size]
+            if len(data) < 65536:
+                return True
 
     def host_time_for(self, start: int) -> float:
         """The host's time for the packet starting at offset ``start``."""

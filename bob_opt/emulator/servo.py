@@ -50,6 +50,9 @@ _RAM_NAMES = ("velocity_i_gain", "velocity_p_gain", "position_d_gain", "position
               "profile_acceleration", "profile_velocity", "goal_position")
 _GOAL_CURRENT = _RAM_NAMES.index("goal_current")
 _MOVING = struct.Struct("<B").pack_into
+#: (address, size) -> the one item a write covers exactly (torque enable aside, whose
+#: write has rules of its own): the usual write, checked without staging.
+_WHOLE = {(item.address, item.size): item for item in ct.ITEMS if item.address != _TORQUE}
 #: Present PWM, Present Current, Present Velocity, Present Position (unsigned, masked)
 _PRESENT_BLOCK = struct.Struct("<HHII").pack_into
 
@@ -109,6 +112,15 @@ class Servo:
         """Apply a write; returns the status error code (0 = success)."""
         if address < 0 or address + len(data) > ct.TABLE_SIZE or not data:
             return p.ERR_DATA_LENGTH
+        whole = _WHOLE.get((address, len(data)))
+        if whole is not None:  # the general path's checks, for one item
+            if not whole.writable or (whole.eeprom and self.table[_TORQUE] == 1):
+                return p.ERR_ACCESS
+            code = self._check(whole, int.from_bytes(data, "little", signed=whole.signed))
+            if code:
+                return code
+            self.table[address:address + len(data)] = data
+            return 0
         items = ct.items_at(address, len(data))
         if not items:
             return p.ERR_ACCESS
