@@ -176,3 +176,56 @@ def test_the_compiled_tip_check_is_the_forward_kinematics_and_polyline_distance(
     before = monitor.max_tip_deviation
     monitor(0.5, traj.position(0.5) + 0.002)  # 2 mrad off on every joint: some mm
     assert monitor.max_tip_deviation > before
+
+
+_LOOP_COMPILES = """
+import sys
+from numba.core import event
+import bob_opt.control as control
+import bob_opt.control.executor as executor
+from bob_opt.tasks.task import load_task
+
+inside, seen = [False], []
+
+class Listener(event.Listener):
+    def on_start(self, ev):
+        if inside[0]:
+            seen.append(ev.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, ev):
+        pass
+
+event.register("numba:compile", Listener())
+run_one = executor.execute
+
+def watched(*args, **kwargs):
+    inside[0] = True
+    try:
+        return run_one(*args, **kwargs)
+    finally:
+        inside[0] = False
+
+executor.execute = control.execute = watched
+task = load_task(sys.argv[1])
+run = task.plan().time(task.timing).verify().execute(progress=False)
+print(run.outcome, ",".join(sorted(set(seen))) or "-")
+"""
+
+
+@pytest.mark.slow
+def test_nothing_is_compiled_inside_the_control_loop_on_a_cold_machine(tmp_path):
+    """On a machine whose numba cache is empty, every kernel the loop calls (the
+    monitor's tip and cover checks) is compiled before the bus opens: a compile in the
+    loop is a stall of a second, which a real arm's Bus Watchdog would trip on."""
+    import os
+    import subprocess
+    import sys
+
+    from bob_opt.bench.record_bench import TASK
+
+    task = tmp_path / "tiny.toml"
+    task.write_text(TASK)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    done = subprocess.run([sys.executable, "-c", _LOOP_COMPILES, str(task)], env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split()[-2:] == ["ok", "-"], done.stdout

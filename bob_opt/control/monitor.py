@@ -124,6 +124,14 @@ class ClearanceMonitor:
         self._planned = self._tip(trajectory.position(np.minimum(np.arange(n) * self._dt,
                                                                  trajectory.duration)))[:, 0, :3, 3]
         self._segments = polyline_segments(self._planned) if n > 1 else None
+        # Each kernel once, here: a first call compiles it on a machine whose cache is
+        # cold, which must not happen in the control loop (a stall the servos' Bus
+        # Watchdog would see).
+        q0 = np.ascontiguousarray(trajectory.position(0.0), dtype=float)
+        if self._segments is not None:
+            tip_deviation(q0, *self._placed, *self._segments, 0, min(1, len(self._segments[0])))
+        if self._covers is not None:
+            self._covers.lower_bound(q0, CUTOFF)
 
     def planned_tip(self, t: float) -> np.ndarray:
         """The planned tip [m] at time ``t`` [s] (held at the ends)."""

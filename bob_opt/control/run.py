@@ -256,6 +256,9 @@ def _execute_plan(verified, port, config, *, progress, emulator_config, bus, sto
     clock_kind = "real"
     start_error: BobError | None = None
     event = getattr(sink, "event", lambda kind, **fields: None)
+    # The monitor's compiled kernels, ready before the bus is open: compiling them (on a
+    # machine whose numba cache is cold) while the servos' Bus Watchdog is armed would trip it.
+    _monitor(plan.phases[0], verified.timed.trajectories[0], verified.checks[0], cfg.margin)
     with contextlib.nullcontext(stop) if stop is not None else stop_on_signals() as stop:
         try:
             if bus is None:
