@@ -360,15 +360,15 @@ def test_the_collector_leaves_what_existed_before_the_run_alone_while_it_moves(t
     verified = t.plan().time(t.timing).verify()
     frozen = []
 
-    class Sink:
+    class Sink:  # (the count walks the frozen objects: once per phase, as it starts)
         def phase(self, index, name): pass
         def event(self, kind, **fields): pass
-        def start(self, t0): pass
+        def start(self, t0): frozen.append(gc.get_freeze_count())
         def flush(self): pass
-        def cycle(self, row): frozen.append(gc.get_freeze_count())
+        def cycle(self, row): pass
 
     before = gc.get_freeze_count()
     run = execute_plan(verified, progress=False, sink=Sink())
     assert run.outcome == "ok"
-    assert frozen and min(frozen) > 10_000  # the plan, its worlds, the modules
+    assert len(frozen) == 2 and min(frozen) > 10_000  # the plan, its worlds, the modules
     assert gc.get_freeze_count() == before
