@@ -22,9 +22,9 @@ numba. FCL is asked only where the covers cannot decide, so every answer is FCL'
   bounds its pair by ``d - |p - p0|`` for the rest of it, so a pair near contact costs
   one FCL distance per step and the others none; a cover bound computed whole bounds
   its pair the same way, so a pair far from its obstacle is not walked again until the
-  motion could have closed its gap. So every visited point keeps at least
-  ``threshold`` of exact clearance, and between visited points nothing comes closer than ``threshold -
-  resolution``: the guarantee of the swept check, on its own set of points.
+  motion could have closed its gap. So every visited point keeps at least ``threshold``
+  of exact clearance, and between visited points nothing comes closer than ``threshold
+  - resolution``: the guarantee of the swept check, on its own set of points.
 
 Only the arm's joints are coordinates here: a buzzer loop keeps the world's angle.
 ``bob bench collision`` prints what a call costs.

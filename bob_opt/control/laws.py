@@ -56,9 +56,10 @@ class VelocityPID:
         self.v_lim = velocity_limit
         self.integral = np.zeros(len(self.kp))
         self.e_prev = np.zeros(len(self.kp))
-        self._kp, self._ki, self._kd, self._i_lim = (x.tolist() for x in (self.kp, self.ki, self.kd,
-                                                                         self.i_lim))
-        self._v_lim = np.broadcast_to(np.asarray(velocity_limit, dtype=float), self.kp.shape).tolist()
+        self._kp, self._ki, self._kd, self._i_lim = (
+            x.tolist() for x in (self.kp, self.ki, self.kd, self.i_lim))
+        self._v_lim = np.broadcast_to(np.asarray(velocity_limit, dtype=float),
+                                      self.kp.shape).tolist()
 
     def begin(self, bus: Bus, traj: Trajectory, error: np.ndarray) -> None:
         self.integral = np.zeros(traj.n_joints)

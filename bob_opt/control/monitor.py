@@ -101,8 +101,7 @@ class ClearanceMonitor:
         self.cycles = 0
         self.queries = 0  # clearance queries made
         self.min_clearance = math.inf  # the least measured clearance seen [m]
-        self._radii = motion_radii(world)
-        self._radii_list = self._radii.tolist()
+        self._radii = motion_radii(world).tolist()
         # The covers' compiled lower bound answers the queries far from everything (most
         # of them) in microseconds; they cover the arm's joints only, not a buzzer loop.
         self._covers = (MotionChecker(world) if loop is None and world.bounds is not None
@@ -129,7 +128,7 @@ class ClearanceMonitor:
         # Watchdog would see).
         q0 = np.ascontiguousarray(trajectory.position(0.0), dtype=float)
         if self._segments is not None:
-            tip_deviation(q0, *self._placed, *self._segments, 0, min(1, len(self._segments[0])))
+            tip_deviation(q0, *self._placed, *self._segments, 0, 1)
         if self._covers is not None:
             self._covers.lower_bound(q0, CUTOFF)
 
@@ -175,7 +174,7 @@ class ClearanceMonitor:
         step = 0.0
         moved = config.tolist()
         if self._previous is not None:  # sum_i R_i |dq_i|, in Python floats (4 terms)
-            for a, b, r in zip(moved, self._previous, self._radii_list):
+            for a, b, r in zip(moved, self._previous, self._radii):
                 step += abs(a - b) * r
         self._previous = moved
         self._moved += step

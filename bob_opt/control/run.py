@@ -256,9 +256,11 @@ def _execute_plan(verified, port, config, *, progress, emulator_config, bus, sto
     clock_kind = "real"
     start_error: BobError | None = None
     event = getattr(sink, "event", lambda kind, **fields: None)
-    # The monitor's compiled kernels, ready before the bus is open: compiling them (on a
-    # machine whose numba cache is cold) while the servos' Bus Watchdog is armed would trip it.
-    _monitor(plan.phases[0], verified.timed.trajectories[0], verified.checks[0], cfg.margin)
+    # Every phase's monitor, before the bus is open: the first one built compiles their
+    # kernels on a machine whose numba cache is cold, which while the servos' Bus
+    # Watchdog is armed would trip it.
+    monitors = [_monitor(ph, traj, check, cfg.margin) for ph, traj, check
+                in zip(plan.phases, verified.timed.trajectories, verified.checks)]
     with contextlib.nullcontext(stop) if stop is not None else stop_on_signals() as stop:
         try:
             if bus is None:
@@ -283,7 +285,7 @@ def _execute_plan(verified, port, config, *, progress, emulator_config, bus, sto
             elif bus.clock.simulated:
                 clock_kind = "simulated"
             _check_start(bus, plan, mode)
-            _run_phases(bus, verified, trace, stop, cfg.margin, mode, sink, emu, progress)
+            _run_phases(bus, verified, trace, stop, monitors, mode, sink, emu, progress)
             if mode == ct.MODE_CURRENT:
                 bus.stop()  # from the weightless hold to rest, in velocity mode
             trace.stage = "done"
@@ -361,17 +363,17 @@ def _check_start(bus, plan, mode: int) -> None:
     bus.write_gripper(plan.phases[0].gripper)
 
 
-def _run_phases(bus, verified, trace: _Trace, stop, margin: float, mode: int, sink, emu,
+def _run_phases(bus, verified, trace: _Trace, stop, monitors: list, mode: int, sink, emu,
                 progress: Callable[[str], None]) -> None:
-    """Each phase in turn (the executor, its monitor, its grasp check), into ``trace``;
-    a fault is raised with what it did recorded."""
+    """Each phase in turn (the executor with the phase's monitor, its grasp check), into
+    ``trace``; a fault is raised with what it did recorded."""
     from bob_opt.control import execute
 
     plan = verified.plan
     clock = bus.clock
     t_begin, wall_begin = clock.now(), time.perf_counter()
     trajectories = verified.timed.trajectories
-    for k, (ph, traj, check) in enumerate(zip(plan.phases, trajectories, verified.checks)):
+    for k, (ph, traj, monitor) in enumerate(zip(plan.phases, trajectories, monitors)):
         if stop.requested:
             raise Interrupted(f"interrupted ({stop.reason}) before {ph.name!r}; the arm "
                               f"was commanded to rest")
@@ -379,7 +381,6 @@ def _run_phases(bus, verified, trace: _Trace, stop, margin: float, mode: int, si
         trace.stage = "moving"
         if sink is not None:
             sink.phase(k, ph.name)
-        monitor = _monitor(ph, traj, check, margin)
         try:
             rec = execute(bus, traj, gripper=gripper_schedule(ph, traj), stop=stop,
                           monitor=monitor, computed_torque=(_controller(plan, ph) if
