@@ -105,7 +105,13 @@ def _build_tree(centres: np.ndarray, radii: np.ndarray
     return node_c, node_r, kids
 
 
-@njit(cache=True)
+#: For kernels' helpers, called only from compiled code: numba then builds neither the
+#: Python wrapper nor the C callback of each, which is a tenth of a first run's
+#: compilation of the bounds (``bob bench startup``, cold).
+_inner = njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+
+
+@_inner
 def _moved(T, i, b, c, n):
     """Point ``c[n]`` moved by transform ``T[i, b]``."""
     return (T[i, b, 0, 0] * c[n, 0] + T[i, b, 0, 1] * c[n, 1] + T[i, b, 0, 2] * c[n, 2] + T[i, b, 0, 3],
@@ -113,7 +119,7 @@ def _moved(T, i, b, c, n):
             T[i, b, 2, 0] * c[n, 0] + T[i, b, 2, 1] * c[n, 1] + T[i, b, 2, 2] * c[n, 2] + T[i, b, 2, 3])
 
 
-@njit(cache=True)
+@_inner
 def _box(x, y, z, box_R, box_t, box_h, o):
     """Signed distance of point (x, y, z) to box ``o`` (axes = columns of its R, centre
     t, half extents h). The kernels index whole arrays instead of taking views of them:
@@ -126,17 +132,24 @@ def _box(x, y, z, box_R, box_t, box_h, o):
     return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
 
 
-@njit(cache=True)
+@_inner
 def _node_box(T, i, b, node_c, node_r, node, box_R, box_t, box_h, o):
     x, y, z = _moved(T, i, b, node_c, node)
     return _box(x, y, z, box_R, box_t, box_h, o) - node_r[node]
 
 
-@njit(cache=True)
+@_inner
 def _node_node(T, i, a, b, node_c, node_r, na, nb):
     xa, ya, za = _moved(T, i, a, node_c, na)
     xb, yb, zb = _moved(T, i, b, node_c, nb)
     return math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[na] - node_r[nb]
+
+
+def stacks() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Scratch for the walks (:func:`_walk_box`, :func:`_walk_pair`): two node stacks
+    and their distances. A walk holds at most one node for each level it has gone down
+    (in either tree, for two bodies), far fewer than these 4096."""
+    return (np.empty(4096, dtype=np.int64), np.empty(4096, dtype=np.int64), np.empty(4096))
 
 
 @njit(cache=True, inline="always")
@@ -210,11 +223,9 @@ def _walk_pair(T, i, a, b, root, node_c, node_r, node_kids, best, refine, stop, 
 
 @njit(cache=True)
 def _pair_bounds(T, root, node_c, node_r, node_kids, box_R, box_t, box_h, rs, rr,
-                 refine, out_rs, out_rr):
-    """Each pair's bound at each of the transforms ``T``, refined up to ``refine``."""
-    stack = np.empty(4096, dtype=np.int64)
-    stack_b = np.empty(4096, dtype=np.int64)
-    dist = np.empty(4096)
+                 refine, out_rs, out_rr, stack, stack_b, dist):
+    """Each pair's bound at each of the transforms ``T``, refined up to ``refine``
+    (``stack``, ``stack_b`` and ``dist``: the walks' scratch, :func:`stacks`)."""
     for i in range(T.shape[0]):
         for k in range(rs.shape[0]):
             out_rs[i, k] = _walk_box(T, i, rs[k, 0], rs[k, 1], root, node_c, node_r,
@@ -276,6 +287,7 @@ class SphereBounds:
         self.rs = np.ascontiguousarray(np.vstack([rs_pairs, np.array(as_box, dtype=np.int64).reshape(-1, 2)]))
         self.rr = np.ascontiguousarray(rr_pairs[self._rr_trees])
         self.n_spheres = int(sum(len(c) for c in covers))
+        self._stacks = stacks()
 
     @property
     def pair_order(self) -> np.ndarray:
@@ -292,7 +304,8 @@ class SphereBounds:
         out_rs = np.empty((len(T), len(self.rs)))
         out_rr = np.empty((len(T), len(self.rr)))
         _pair_bounds(T, self.root, self.node_c, self.node_r, self.node_kids, self.box_R,
-                     self.box_t, self.box_h, self.rs, self.rr, float(refine_below), out_rs, out_rr)
+                     self.box_t, self.box_h, self.rs, self.rr, float(refine_below), out_rs,
+                     out_rr, *self._stacks)
         d_rr = np.empty((len(T), self._n_rr))
         d_rr[:, self._rr_boxed] = out_rs[:, self._n_rs:]
         d_rr[:, self._rr_trees] = out_rr

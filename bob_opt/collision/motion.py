@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bob_opt.collision.bounds import _box, _moved, _node_box, _walk_box, _walk_pair
+from bob_opt.collision.bounds import _box, _moved, _node_box, _walk_box, _walk_pair, stacks
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import InputError
 from bob_opt.kinematics.forward import place_bodies
@@ -293,8 +293,7 @@ class MotionChecker:
                        bounds.box_R, bounds.box_t, bounds.box_h, bounds.rs, bounds.rr)
         self._q = np.zeros((1, self._n))
         self._T = np.zeros((1, len(fk.stage), 4, 4))
-        self._stacks = (np.empty(4096, dtype=np.int64), np.empty(4096, dtype=np.int64),
-                        np.empty(4096))
+        self._stacks = stacks()
         self._pair_order = bounds.pair_order
         n_pairs = len(self._pair_order)
         self._anchor_d, self._anchor_p = np.empty(n_pairs), np.empty(n_pairs)

@@ -246,32 +246,37 @@ def place_bodies(q, consts, joints, stage_of, tail, out):
     (n, n_bodies, 4, 4) for configurations ``q`` (n, n_joints), compiled; the stages are
     ``consts[s] @ Rz(q[joints[s]])`` products from the base."""
     n_steps = consts.shape[0]
-    stages = np.zeros((n_steps + 1, 4, 4))
-    tmp = np.empty((4, 4))
+    # stage s is stages[16 s: 16 s + 16] (row-major), the product's temporary the last
+    # 16: one flat scratch (a 3-d array and a matrix each cost a compiled allocation of
+    # their own on a first run)
+    stages = np.empty(16 * (n_steps + 2))
+    tmp = 16 * (n_steps + 1)
     for i in range(q.shape[0]):
         for r in range(4):  # (element by element, like the rest: array expressions and
             for c in range(4):  # views here cost seconds of compilation on a first run)
-                stages[0, r, c] = 1.0 if r == c else 0.0
+                stages[4 * r + c] = 1.0 if r == c else 0.0
         for s in range(n_steps):
-            # stages[s + 1] = stages[s] @ consts[s] @ Rz(q[joint])
+            # stage s + 1 = stage s @ consts[s] @ Rz(q[joint])
+            a, z = 16 * s, 16 * (s + 1)
             for r in range(4):
                 for c in range(4):
                     acc = 0.0
                     for k in range(4):
-                        acc += stages[s, r, k] * consts[s, k, c]
-                    tmp[r, c] = acc
+                        acc += stages[a + 4 * r + k] * consts[s, k, c]
+                    stages[tmp + 4 * r + c] = acc
             th = q[i, joints[s]]
             ct, st = np.cos(th), np.sin(th)
             for r in range(4):
-                stages[s + 1, r, 0] = tmp[r, 0] * ct + tmp[r, 1] * st
-                stages[s + 1, r, 1] = -tmp[r, 0] * st + tmp[r, 1] * ct
-                stages[s + 1, r, 2] = tmp[r, 2]
-                stages[s + 1, r, 3] = tmp[r, 3]
+                t0, t1 = stages[tmp + 4 * r], stages[tmp + 4 * r + 1]
+                stages[z + 4 * r] = t0 * ct + t1 * st
+                stages[z + 4 * r + 1] = -t0 * st + t1 * ct
+                stages[z + 4 * r + 2] = stages[tmp + 4 * r + 2]
+                stages[z + 4 * r + 3] = stages[tmp + 4 * r + 3]
         for b in range(stage_of.shape[0]):
-            sb = stage_of[b]
+            a = 16 * stage_of[b]
             for r in range(4):
                 for c in range(4):
                     acc = 0.0
                     for k in range(4):
-                        acc += stages[sb, r, k] * tail[b, k, c]
+                        acc += stages[a + 4 * r + k] * tail[b, k, c]
                     out[i, b, r, c] = acc

@@ -94,7 +94,7 @@ def _h_py(a: int, b: int, c: int, sx: float, sy: float, sz: float) -> float:
 _h = njit(cache=True)(_h_py)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)  # (compiled callers only)
 def _before(f, g, c, i, j):
     """Heap order: smaller f, then larger g (deeper), then smaller cell."""
     if f[i] != f[j]:
