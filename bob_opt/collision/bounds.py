@@ -22,6 +22,7 @@ query (``bob bench collision`` prints both).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -105,10 +106,11 @@ def _build_tree(centres: np.ndarray, radii: np.ndarray
     return node_c, node_r, kids
 
 
-#: For kernels' helpers, called only from compiled code: numba then builds neither the
-#: Python wrapper nor the C callback of each, which is a tenth of a first run's
-#: compilation of the bounds (``bob bench startup``, cold).
-_inner = njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+#: numba's target options (not in its type stubs) for the kernels' helpers, called only
+#: from compiled code: no Python wrapper or C callback is built for them, which is a
+#: tenth of a first run's compilation of the bounds (``bob bench startup``, cold).
+_HELPER: dict[str, Any] = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+_inner = njit(cache=True, **_HELPER)
 
 
 @_inner

@@ -25,7 +25,7 @@ import heapq
 import itertools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -94,7 +94,12 @@ def _h_py(a: int, b: int, c: int, sx: float, sy: float, sz: float) -> float:
 _h = njit(cache=True)(_h_py)
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)  # (compiled callers only)
+#: numba's target options (not in its type stubs) for a helper called only from compiled
+#: code: no Python wrapper or C callback is built for it, which first runs compile.
+_HELPER: dict[str, Any] = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+
+
+@njit(cache=True, **_HELPER)
 def _before(f, g, c, i, j):
     """Heap order: smaller f, then larger g (deeper), then smaller cell."""
     if f[i] != f[j]:
