@@ -116,9 +116,10 @@ _inner = njit(cache=True, **_HELPER)
 @_inner
 def _moved(T, i, b, c, n):
     """Point ``c[n]`` moved by transform ``T[i, b]``."""
-    return (T[i, b, 0, 0] * c[n, 0] + T[i, b, 0, 1] * c[n, 1] + T[i, b, 0, 2] * c[n, 2] + T[i, b, 0, 3],
-            T[i, b, 1, 0] * c[n, 0] + T[i, b, 1, 1] * c[n, 1] + T[i, b, 1, 2] * c[n, 2] + T[i, b, 1, 3],
-            T[i, b, 2, 0] * c[n, 0] + T[i, b, 2, 1] * c[n, 1] + T[i, b, 2, 2] * c[n, 2] + T[i, b, 2, 3])
+    x, y, z = c[n, 0], c[n, 1], c[n, 2]  # (each element indexed once: compiles faster)
+    return (T[i, b, 0, 0] * x + T[i, b, 0, 1] * y + T[i, b, 0, 2] * z + T[i, b, 0, 3],
+            T[i, b, 1, 0] * x + T[i, b, 1, 1] * y + T[i, b, 1, 2] * z + T[i, b, 1, 3],
+            T[i, b, 2, 0] * x + T[i, b, 2, 1] * y + T[i, b, 2, 2] * z + T[i, b, 2, 3])
 
 
 @_inner
@@ -144,7 +145,8 @@ def _node_box(T, i, b, node_c, node_r, node, box_R, box_t, box_h, o):
 def _node_node(T, i, a, b, node_c, node_r, na, nb):
     xa, ya, za = _moved(T, i, a, node_c, na)
     xb, yb, zb = _moved(T, i, b, node_c, nb)
-    return math.sqrt((xa - xb) ** 2 + (ya - yb) ** 2 + (za - zb) ** 2) - node_r[na] - node_r[nb]
+    dx, dy, dz = xa - xb, ya - yb, za - zb  # (products: a power compiles its own helper)
+    return math.sqrt(dx * dx + dy * dy + dz * dz) - node_r[na] - node_r[nb]
 
 
 def stacks() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
