@@ -39,12 +39,14 @@ import heapq
 import json
 import logging
 import math
-from typing import TypeGuard
+from typing import TYPE_CHECKING, TypeGuard
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:  # (imported where used: the bounds' kernels need only SphereSet)
+    import trimesh
 
 log = logging.getLogger(__name__)
 
@@ -84,6 +86,8 @@ class SphereSet:
 
 
 def _signed_distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    import trimesh
+
     if len(points) == 0:
         return np.zeros(0)
     return trimesh.proximity.signed_distance(mesh, points)
@@ -184,6 +188,8 @@ def file_digest(path: str | Path) -> str:
 def mesh_digest(mesh: trimesh.Trimesh) -> str:
     """The SHA-256 of the mesh as binary STL: the committed file's digest when ``mesh``
     is a fresh generation of it."""
+    import trimesh
+
     return hashlib.sha256(trimesh.exchange.stl.export_stl(mesh)).hexdigest()
 
 
