@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1] / "bob_opt"
 #: them, then what drives them. api chains the stages (bob_opt.plan(...).time().verify()
 #: .execute().report()); tasks sits above it (a task file becomes a scene and steps, and
 #: Task.plan plans them into api's Plan); the studio, the benches and the CLI drive tasks.
-LAYERS = ("errors", "_validate", "_cache", "_lazy", "_geometry", "_sampling", "_toml",
+LAYERS = ("errors", "_validate", "_cache", "_lazy", "_precompile", "_geometry", "_sampling", "_toml",
           "_resources", "model", "kinematics", "ik", "collision", "physics", "scene", "planning", "timing",
           "verify", "hardware", "emulator", "control", "sysid", "report", "api", "tasks",
           "studio", "bench", "cli", "__init__")

@@ -8,6 +8,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from bob_opt import _precompile
 from bob_opt.cli.common import velocity_gains
 from bob_opt.errors import EXIT_EXECUTION, EXIT_INTERRUPTED, EXIT_OUT_OF_TOLERANCE, BobError, InputError
 from bob_opt.hardware.control_table import DEFAULT_BAUD
@@ -81,6 +82,8 @@ def main(args: argparse.Namespace) -> int:
     if not 0.0 <= args.margin <= 50.0:
         raise InputError("--margin", f"must be within 0..50 mm, got {args.margin}")
     recorder = FlightRecorder(args.out, args.task)  # before anything moves: --out writable
+    # a first run on this machine compiles its kernels in a second process meanwhile
+    _precompile.start(["bounds"] if args.plan_only else ["bounds", "motion", "monitor"])
     try:
         return _run_recorded(args, recorder, progress)
     except KeyboardInterrupt:
@@ -97,6 +100,7 @@ def main(args: argparse.Namespace) -> int:
             _finish_failure(recorder, args.task, status, exc)
         raise
     finally:
+        _precompile.stop()
         recorder.close()
 
 

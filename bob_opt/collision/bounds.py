@@ -22,12 +22,15 @@ query (``bob bench collision`` prints both).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
 
-from bob_opt.collision.spheres import SphereSet
+from bob_opt import _precompile
+
+if TYPE_CHECKING:
+    from bob_opt.collision.spheres import SphereSet
 
 
 def _tree(s: SphereSet) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -305,6 +308,7 @@ class SphereBounds:
         (n, n_rs) and robot-robot (n, n_rr); exact distances between the covers where
         they are below ``refine_below``."""
         T = np.ascontiguousarray(T, dtype=float).reshape(-1, *T.shape[-3:])
+        _precompile.ready("bounds")  # (a first run: the helper may be compiling it)
         out_rs = np.empty((len(T), len(self.rs)))
         out_rr = np.empty((len(T), len(self.rr)))
         _pair_bounds(T, self.root, self.node_c, self.node_r, self.node_kids, self.box_R,
@@ -320,3 +324,21 @@ class SphereBounds:
         d_rs, d_rr = self.pair_bounds(T, refine_below)
         both = np.concatenate([d_rs, d_rr], axis=1)
         return both.min(axis=1) if both.shape[1] else np.full(len(d_rs), np.inf)
+
+
+def tiny() -> SphereBounds:
+    """Two one-sphere bodies and a box, checked against each other: a problem for
+    compiling the kernels on (:func:`warm_up`)."""
+    from bob_opt.collision.spheres import SphereSet
+
+    one = SphereSet(np.zeros((1, 3)), np.full(1, 0.01), 0.0)
+    box = np.eye(4)
+    box[0, 3] = 0.1
+    return SphereBounds([one, one], [(box, np.full(3, 0.01))], np.array([[0, 0]]),
+                        np.array([[0, 1]]))
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the bounds' kernel as :meth:`SphereBounds.pair_bounds`
+    calls it (for :mod:`bob_opt._precompile`)."""
+    tiny().pair_bounds(np.broadcast_to(np.eye(4), (1, 2, 4, 4)), 0.03)

@@ -37,7 +37,9 @@ import math
 import numpy as np
 from numba import njit
 
-from bob_opt.collision.bounds import _box, _moved, _node_box, _walk_box, _walk_pair, stacks
+from bob_opt import _precompile
+from bob_opt.collision.bounds import (_box, _moved, _node_box, _walk_box, _walk_pair, stacks,
+                                      tiny)
 from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import InputError
 from bob_opt.kinematics.forward import place_bodies
@@ -278,6 +280,7 @@ class MotionChecker:
                  resolution: float = RESOLUTION) -> None:
         if world.bounds is None:
             raise InputError("world", "the motion checker needs a world with sphere covers")
+        _precompile.ready("motion")  # (a first run: the helper may be compiling them)
         if not resolution > 0:
             raise InputError("resolution", f"must be > 0 m, got {resolution}")
         self.world = world
@@ -397,3 +400,12 @@ class MotionChecker:
                     return False
                 anchor_d[:], anchor_p[:] = c, p  # the whole clearance bounds every pair
             # every pair is now at least the threshold here: _advance steps on from p
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the kernel of :meth:`MotionChecker.lower_bound`,
+    with the argument types it passes (for :mod:`bob_opt._precompile`)."""
+    b = tiny()
+    _lowest(np.zeros((1, 2, 4, 4)), b.root, b.node_c, b.node_r, b.node_kids, b.box_R,
+            b.box_t, b.box_h, b.rs, b.rr, float(REFINE), -np.inf, *stacks(), _NO_ANCHORS,
+            _NO_ANCHORS, 0.0, 0.0)

@@ -33,6 +33,7 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
+from bob_opt import _precompile
 from bob_opt._geometry import distance_to_segments, polyline_segments
 from bob_opt.collision.motion import MotionChecker
 from bob_opt.collision.swept import motion_radii
@@ -127,6 +128,7 @@ class ClearanceMonitor:
         # cold, which must not happen in the control loop (a stall the servos' Bus
         # Watchdog would see).
         q0 = np.ascontiguousarray(trajectory.position(0.0), dtype=float)
+        _precompile.ready("monitor")  # (a first run: the helper may be compiling them)
         if self._segments is not None:
             tip_deviation(q0, *self._placed, *self._segments, 0, 1)
         if self._covers is not None:
@@ -197,3 +199,14 @@ class ClearanceMonitor:
                     f"under the {self.margin * 1000:.1f} mm margin; stopped the arm", pair,
                     distance)
         self.cycles += 1
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) :func:`tip_deviation` with the argument types the
+    monitor passes: a tip carried by a frame, the planned tip path taken out of stacked
+    transforms (for :mod:`bob_opt._precompile`)."""
+    steps = np.ascontiguousarray(np.broadcast_to(np.eye(4), (2, 4, 4)))
+    one = np.zeros(1, dtype=np.int64)
+    planned = np.broadcast_to(np.eye(4), (2, 1, 4, 4)).copy()[:, 0, :3, 3]
+    tip_deviation(np.zeros(2), steps, np.arange(2, dtype=np.int64), one + 2,
+                  np.ascontiguousarray(steps[:1]), *polyline_segments(planned), 0, 1)
