@@ -40,9 +40,15 @@ def test_inverse_dynamics_matches_the_emulated_arm_and_our_kinematics():
 
 def test_available_torque_follows_the_speed_torque_line():
     dyn = ArmDynamics(default_model(), margin=0.7)
-    assert dyn.available(0.0) == pytest.approx(0.7 * 4.1)
-    assert dyn.available(dyn.no_load / 2) == pytest.approx(0.35 * 4.1)
-    assert dyn.available(-2 * dyn.no_load) == 0.0
+    assert dyn.available(0.0) == pytest.approx([0.7 * 4.1] * 4)  # per joint
+    assert dyn.available(dyn.no_load / 2) == pytest.approx([0.35 * 4.1] * 4)
+    assert np.all(dyn.available(-2 * dyn.no_load) == 0.0)
+    # a servo whose torque constant is 10 % low gives 10 % less
+    from dataclasses import replace
+
+    model = default_model()
+    weak = replace(model, joints=(replace(model.joints[0], torque_scale=0.9),) + model.joints[1:])
+    assert ArmDynamics(weak, margin=0.7).available(0.0) == pytest.approx([0.63 * 4.1] + [0.7 * 4.1] * 3)
 
 
 @pytest.fixture(scope="module")

@@ -45,6 +45,35 @@ def _plant_parameters(regressor, plant):
     return pi
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_fit_finds_each_servos_torque_constant_up_to_their_common_factor(regressor, seed):
+    """The torque measured as current times the model's torque constant, on servos whose
+    constants differ: the fit finds each one's factor, their mean taken as 1, and the
+    parameters off by that common factor alone (which current cannot see); a fit that
+    takes the measured torque as it is does worse."""
+    model = regressor.model
+    truth = _plant_parameters(regressor, draw(seed, model))
+    kt = np.array([0.92, 1.08, 1.03, 0.94]) if seed == 0 else np.array([1.09, 0.91, 0.95, 1.06])
+    rng = np.random.default_rng(200 + seed)
+    q, qd, qdd = _samples(model, 1500, seed=20 + seed)
+    tau = regressor.torque(truth, q, qd, qdd) / kt + rng.normal(0.0, NOISE, q.shape)
+    found = fit(regressor, q, qd, qdd, tau)
+    common = kt.mean()
+    assert np.allclose(found.torque_scale, kt / common, rtol=0, atol=0.01)
+    assert found.torque_scale.mean() == pytest.approx(1.0, abs=1e-9)
+    expected = found.basis.of(truth) / common
+    seen = found.well_identified()
+    assert seen.sum() >= 18
+    rel = np.abs(found.base[seen] - expected[seen]) / np.abs(expected[seen])
+    assert np.all(rel <= 0.1)
+    plain = fit(regressor, q, qd, qdd, tau, torque_scales=False)
+    assert np.all(plain.torque_scale == 1.0)
+    rel_plain = np.abs(plain.base[seen] - expected[seen]) / np.abs(expected[seen])
+    assert np.median(rel_plain) > 2 * np.median(rel)
+    # and the residual is the noise's; the plain fit's is larger
+    assert np.all(found.rms < 1.2 * NOISE) and plain.rms.mean() > 1.2 * found.rms.mean()
+
+
 def test_the_regressor_is_the_stacks_inverse_dynamics(regressor):
     model = regressor.model
     q, qd, qdd = _samples(model, 200, seed=0)

@@ -118,3 +118,26 @@ def test_per_joint_friction_and_armature_reach_the_physics(tmp_path):
         bad = path.read_text().replace("armature = 0.03", "armature = -1.0")
         path.write_text(bad)
         load_arm_model(path)
+
+
+def test_a_joints_torque_constant_factor_reaches_the_current_commands(tmp_path):
+    from dataclasses import replace
+
+    from bob_opt.control.computed_torque import ComputedTorque
+    from bob_opt.model.writing import model_toml
+    from bob_opt.physics.dynamics import ArmDynamics
+
+    model = load_arm_model()
+    j3 = replace(model.joints[2], torque_scale=0.9)
+    path = tmp_path / "identified.toml"
+    path.write_text(model_toml(replace(model, joints=model.joints[:2] + (j3, model.joints[3]))))
+    edited = load_arm_model(path)
+    kt = model.servo.torque_constant
+    assert edited.joint_torque_constant.tolist() == [kt, kt, kt * 0.9, kt]
+    assert model.joint_torque_constant.tolist() == [kt] * 4
+    tau = np.array([0.1, 0.2, 0.3, 0.4])
+    assert np.allclose(ComputedTorque(ArmDynamics(edited)).currents(tau),
+                       tau / np.array([kt, kt, 0.9 * kt, kt]), rtol=0, atol=1e-15)
+    with pytest.raises(ModelError, match="torque_scale"):
+        path.write_text(path.read_text().replace("torque_scale = 0.9", "torque_scale = 0.0"))
+        load_arm_model(path)

@@ -5,9 +5,10 @@ Each case is one plant (``bob run --plant SEED``'s): ``bob identify`` on it, the
 
 * the fit against the plant's own parameters (:func:`bob_opt.emulator.plant.as_model`):
   each well-determined base parameter's relative error, and each joint's viscous and
-  Coulomb friction's. The plant's servos have their own torque constants (+-10 %),
-  which a fit from the current cannot tell from the dynamics: they show up here as
-  error, and are what the identified model gets right for the controller;
+  Coulomb friction's. The plant's servos have their own torque constants (+-10 %): the
+  fit finds each one's factor but not their common one (current alone cannot see it),
+  so every parameter is off by that factor, the plant's mean torque constant against
+  the model's (a few per cent); the factors found are compared after dividing it out;
 * validation: a second excitation (another seed) run on the same plant, and the RMS
   error of the torque (current x the model's torque constant) each model predicts from
   its measured motion: the model file's, the identified one's and the plant's own;
@@ -84,9 +85,14 @@ def run_case(case: PlantCase) -> dict:
     regressor = Regressor(model)
     q, qd, qdd, tau, usable = samples(measure(design(model, seed=1), model, plant=plant), model)
     use = moving(qd) & usable
-    prediction = {label: float(np.sqrt(np.mean((regressor.torque(pi, q, qd, qdd) - tau)[use] ** 2)))
-                  for label, pi in (("nominal", regressor.nominal), ("identified", found.pi),
-                                    ("plant", truth))}
+    # each model's torque, in the measured torque's units (current times the model file's
+    # torque constant): divided by the model's own torque-constant factors
+    prediction = {label: float(np.sqrt(np.mean((regressor.torque(pi, q, qd, qdd) / scale
+                                                - tau)[use] ** 2)))
+                  for label, pi, scale in (("nominal", regressor.nominal, 1.0),
+                                           ("identified", found.pi, found.torque_scale),
+                                           ("plant", truth, true_model.joint_torque_constant
+                                            / model.joint_torque_constant))}
     tracking: dict[str, dict] = {}
     true_tracking: dict[str, dict] = {}
     for name, traj in _motions().items():
@@ -101,6 +107,8 @@ def run_case(case: PlantCase) -> dict:
                      "max_rel_error": float(rel[seen].max()),
                      "within_10pct": int((rel[seen] <= 0.1).sum())},
             "friction_rel_error": friction, "rms_residual_nm": found.rms.tolist(),
+            "torque_scale": {"found": found.torque_scale.tolist(),
+                             "plant": list(plant.torque_scale[:4])},
             "validation_rms_nm": prediction,
             "tracking_rms_deg": tracking, "true_tracking_rms_deg": true_tracking}
 
@@ -134,6 +142,15 @@ def run(plants: int = 20, seed: int = 0, out: str | Path = "out/bench_identify",
          f"{max(b['max_rel_error'] for b in base):.1%}")
     echo(f"  friction (8 per plant): worst per plant median {np.median(fr):.1%}, max {fr.max():.1%}; "
          f"{int((fr <= 0.2).sum())} of {len(fr)} plants all within 20 %")
+    kt = [np.array(r["torque_scale"]["found"]) / np.array(r["torque_scale"]["plant"])
+          for r in done if "torque_scale" in r]
+    if kt:
+        spread = np.array([np.abs(k / k.mean() - 1).max() for k in kt])
+        common = np.array([k.mean() - 1 for k in kt])
+        echo(f"  servos' torque constants, found / the plant's: after their common factor, worst "
+             f"joint per plant median {np.median(spread):.1%}, max {spread.max():.1%}; the "
+             f"common factor (what every parameter is off by) median {np.median(np.abs(common)):.1%}, "
+             f"max {np.abs(common).max():.1%}")
     val = {m: np.array([r["validation_rms_nm"][m] for r in done]) for m in MODELS}
     echo(f"  torque predicted on a second excitation (RMS, median over plants): model file "
          f"{np.median(val['nominal']) * 1000:.1f} mN m, identified "

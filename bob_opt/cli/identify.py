@@ -62,7 +62,9 @@ def main(args: argparse.Namespace) -> int:
     f = result.found
     print(f"identified {len(f.base)} base parameters ({int(f.well_identified().sum())} within 2 % "
           f"standard deviation) from {f.samples} samples; RMS residual "
-          f"{', '.join(f'{r * 1000:.1f}' for r in f.rms)} mN m; wrote {model_path} and "
+          f"{', '.join(f'{r * 1000:.1f}' for r in f.rms)} mN m; servos' torque constants "
+          f"{', '.join(f'{s:.3f}' for s in f.torque_scale)} x the model's (their mean taken "
+          f"as 1); wrote {model_path} and "
           f"{figures_path} (use it with bob run --model {model_path})")
     return 0
 

@@ -42,7 +42,7 @@ class ComputedTorque:
         self.gains = gains or ComputedTorqueGains()
         wn = self.gains.natural_frequency
         self.kd, self.kp, self.ki = 3.0 * wn, 3.0 * wn * wn, wn**3
-        self.kt = dynamics.model.servo.torque_constant
+        self.kt = dynamics.model.joint_torque_constant  # [N m / A] per joint
         self.integral = np.zeros(4)
         self._t: float | None = None
 

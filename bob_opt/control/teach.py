@@ -27,7 +27,7 @@ def hold_weightless(bus, dynamics, until: Callable[[float, np.ndarray], bool],
     """Hold the arm weightless on ``bus`` (its joints in current mode) until
     ``until(t, q)`` is true, calling ``on_cycle(t, q)`` every cycle; every way out goes
     through ``bus.stop()``. Returns the last measured q [rad]."""
-    kt = bus.model.servo.torque_constant
+    kt = bus.model.joint_torque_constant
     bus.hold_currents = lambda q: dynamics.gravity(q) / kt
     clock = bus.clock
     t0 = clock.now()

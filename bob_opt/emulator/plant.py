@@ -209,9 +209,10 @@ def plant_for(value, model: ArmModel) -> Plant | None:
 def as_model(plant: Plant, model: ArmModel) -> ArmModel:
     """The plant written as an arm model: each link's mass and inertia scaled and its
     centre shifted, each joint's armature, viscous and (moving) Coulomb friction scaled,
-    as the emulated arm applies them. What a perfect identification would find; what it
-    cannot say: stiction, the servos' torque constants, the encoders' noise, the
-    payload and the gears' play."""
+    as the emulated arm applies them, and each joint's servo's torque constant. What a
+    perfect identification would find; what it cannot say: stiction, the encoders'
+    noise, the payload and the gears' play (and of the torque constants, from current
+    alone, their common factor: :func:`bob_opt.physics.identify.fit`)."""
     from dataclasses import replace
 
     masses = list(model.masses)
@@ -222,7 +223,8 @@ def as_model(plant: Plant, model: ArmModel) -> ArmModel:
                             inertia=tuple(float(i * factor) for i in m.inertia))
     joints = tuple(replace(j, armature=float(a * plant.armature[i]),
                            viscous_friction=float(v * plant.viscous[i]),
-                           coulomb_friction=float(c * plant.coulomb[i]))
+                           coulomb_friction=float(c * plant.coulomb[i]),
+                           torque_scale=float((j.torque_scale or 1.0) * plant.torque_scale[i]))
                    for i, (j, a, v, c) in enumerate(zip(model.joints, model.joint_armature,
                                                         model.joint_viscous, model.joint_coulomb)))
     return replace(model, masses=tuple(masses), joints=joints)

@@ -61,6 +61,9 @@ class Joint:
     armature: float | None = None
     viscous_friction: float | None = None
     coulomb_friction: float | None = None
+    #: The joint's servo's torque constant as a factor of the servo table's (an
+    #: identified model's: servos differ); None: 1.
+    torque_scale: float | None = None
 
     @property
     def timing_velocity(self) -> float:
@@ -250,6 +253,14 @@ class ArmModel:
         """Per-joint viscous friction [N m s/rad], shape (n_joints,)."""
         return np.array([self.servo.viscous_friction if j.viscous_friction is None
                          else j.viscous_friction for j in self.joints])
+
+    @property
+    def joint_torque_constant(self) -> np.ndarray:
+        """Per-joint torque constant [N m / A] on the output shaft, shape (n_joints,): the
+        servo table's, times the joint's ``torque_scale`` where the model has one."""
+        kt = self.servo.torque_constant
+        return np.array([kt if j.torque_scale is None else kt * j.torque_scale
+                         for j in self.joints])
 
     @property
     def joint_coulomb(self) -> np.ndarray:

@@ -56,6 +56,8 @@ def _parse_model(root: Table) -> ArmModel:
                                  if jt.has("trajectory_velocity") else 0.0),
             **{key: jt.number(key, min=0.0) if jt.has(key) else None
                for key in ("armature", "viscous_friction", "coulomb_friction")},
+            torque_scale=(jt.number("torque_scale", positive=True, max=10.0)
+                          if jt.has("torque_scale") else None),
         )
         jt.done()
         if joint.trajectory_velocity > joint.velocity_limit:

@@ -45,7 +45,8 @@ class ArmDynamics:
         self._q = np.array([int(j.qposadr[0]) for j in joints])
         self._d = np.array([int(j.dofadr[0]) for j in joints])
         servo = model.servo
-        self.stall = servo.stall_torque
+        # per joint: a servo's stall torque goes with its torque constant (stall current fixed)
+        self.stall = servo.stall_torque * (model.joint_torque_constant / servo.torque_constant)
         self.no_load = servo.no_load_speed
         self.viscous = model.joint_viscous
         self.coulomb = model.joint_coulomb

@@ -259,6 +259,9 @@ class Identified:
         rms: Per joint, the RMS torque residual of ``pi`` on the fitted samples [N m].
         condition: Condition number of the base regressor (columns scaled).
         samples: How many samples were fitted.
+        torque_scale: Per joint, the factor on the measured torque (on its servo's
+            torque constant) the fit found, their mean 1 (:func:`fit`); all 1 when the
+            fit kept the measured torques as they are.
     """
 
     names: tuple[str, ...]
@@ -270,6 +273,7 @@ class Identified:
     rms: np.ndarray
     condition: float
     samples: int
+    torque_scale: np.ndarray
 
     def well_identified(self, share: float = 0.02) -> np.ndarray:
         """A mask of the base parameters whose standard deviation is below ``share`` of
@@ -283,8 +287,13 @@ def moving(qd, min_speed: float = MIN_SPEED) -> np.ndarray:
     return np.abs(np.asarray(qd, dtype=float)) >= min_speed
 
 
+#: A basis (4, 3) of the per-joint torque-scale changes that keep their mean: the scales
+#: are ``1 + SCALE_BASIS @ u`` (orthonormal columns, each summing to zero).
+SCALE_BASIS = np.linalg.qr(np.eye(4) - 0.25)[0][:, :3]
+
+
 def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
-        prior_weight: float = 1e-6) -> Identified:
+        prior_weight: float = 1e-6, torque_scales: bool = True) -> Identified:
     """Identify the parameters from samples (n, 4) of motion and of the joints' torque.
 
     Rows (sample, joint) where that joint is slower than :data:`MIN_SPEED` are left out,
@@ -292,6 +301,14 @@ def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
     The consistent fit minimises the mean squared residual plus ``prior_weight`` times
     the squared, scaled distance to the model file's parameters (which decides only the
     directions the data do not).
+
+    With ``torque_scales`` each joint's measured torque (its current times the model's
+    torque constant) is taken as ``s_j`` times too small or large, ``s_j`` found with the
+    parameters: servos' torque constants differ (±10 % is assumed for the emulated arm),
+    and a joint's error would otherwise land in the parameters. The links' parameters
+    that several joints' torques share tell the scales' ratios apart; their common
+    factor only scales every parameter alike, which current alone cannot see, so it is
+    fixed by their mean, 1 (the model's torque constant right on average).
     """
     import casadi as ca
 
@@ -299,16 +316,24 @@ def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
     keep = moving(qd) if usable is None else moving(qd) & np.asarray(usable, dtype=bool)
     keep = keep.ravel()
     A = Y.reshape(-1, Y.shape[-1])[keep]
-    b = (np.asarray(tau, dtype=float) - rest).ravel()[keep]
+    measured = np.asarray(tau, dtype=float).ravel()[keep]
+    b = measured - rest.ravel()[keep]
     if len(b) < A.shape[1]:
         raise ValueError(f"{len(b)} usable torque samples for {A.shape[1]} parameters")
+    rows = np.tile(np.arange(4), len(q))[keep]
+    # s_j measured = A pi + rest, s = 1 + SCALE_BASIS u:  A pi - S u = b, S = D SCALE_BASIS
+    # with D the measured torque in its joint's column
+    n_u = 3 if torque_scales else 0
+    S = (measured[:, None] * SCALE_BASIS[rows])[:, :n_u]
     names = regressor.names
     basis = base_parameters(A, names)
-    Ab = A[:, basis.independent]
-    base_ls = np.linalg.lstsq(Ab, b, rcond=None)[0]
+    Ab = np.hstack([A[:, basis.independent], -S])
+    x_ls = np.linalg.lstsq(Ab, b, rcond=None)[0]
     dof = max(len(b) - Ab.shape[1], 1)
-    sigma2 = float(np.sum((Ab @ base_ls - b) ** 2)) / dof
-    base_std = np.sqrt(sigma2 * np.diag(np.linalg.pinv(Ab.T @ Ab)))
+    sigma2 = float(np.sum((Ab @ x_ls - b) ** 2)) / dof
+    n_base = len(basis.independent)
+    base_ls = x_ls[:n_base]
+    base_std = np.sqrt(sigma2 * np.diag(np.linalg.pinv(Ab.T @ Ab)))[:n_base]
     cols = Ab / np.linalg.norm(Ab, axis=0)
     condition = float(np.linalg.cond(cols))
     # the physically consistent fit, on the normal equations (small and exact)
@@ -316,7 +341,8 @@ def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
     scale = np.maximum(np.abs(nominal), 1e-6)
     scale[: regressor.n_inertial] = np.maximum(scale[: regressor.n_inertial],
                                                1e-3 * np.repeat(nominal[0: regressor.n_inertial: 10], 10))
-    G, g = A.T @ A / len(b), A.T @ b / len(b)
+    B = np.hstack([A, -S])
+    G, g = B.T @ B / len(b), B.T @ b / len(b)
     us = []
     pis = []
     x0: list[float] = []
@@ -341,23 +367,26 @@ def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
         # massless links where the data cannot see them)
         lbx += [0.1 * M0[r, c] if r == c else -np.inf for r in range(4) for c in range(r, 4)]
     joint = ca.SX.sym("joint", 12)
-    x = ca.vertcat(*us, joint)
+    u = ca.SX.sym("u", n_u)
+    x = ca.vertcat(*us, joint, u)
     pi = ca.vertcat(*pis, joint)
-    err = ca.DM(G) @ pi
-    cost = ca.dot(pi, err) - 2 * ca.dot(ca.DM(g), pi) + float(b @ b / len(b))
-    dev = (pi - ca.DM(nominal)) / ca.DM(scale)
+    z = ca.vertcat(pi, u)
+    err = ca.DM(G) @ z
+    cost = ca.dot(z, err) - 2 * ca.dot(ca.DM(g), z) + float(b @ b / len(b))
+    # the prior: the model file's parameters, and scales of 1 (±10 % a unit)
+    dev = ca.vertcat((pi - ca.DM(nominal)) / ca.DM(scale), u / 0.1)
     cost = cost + prior_weight * float(b @ b / len(b)) * ca.dot(dev, dev)
-    x0 += list(nominal[regressor.n_inertial:])
-    lbx += [0.0] * 12
+    x0 += list(nominal[regressor.n_inertial:]) + [0.0] * n_u
+    lbx += [0.0] * 12 + [-np.inf] * n_u
     solver = ca.nlpsol("identify", "ipopt", {"x": x, "f": cost},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                         "ipopt.max_iter": 500, "ipopt.tol": 1e-12})
     sol = solver(x0=x0, lbx=lbx)
-    f = ca.Function("pi", [x], [pi])
-    pi_hat = np.array(f(sol["x"])).ravel()
-    residual = (A @ pi_hat - b)
-    rows = np.tile(np.arange(4), len(q))[keep]
+    f = ca.Function("pi", [x], [pi, u])
+    pi_hat, u_hat = (np.array(v).ravel() for v in f(sol["x"]))
+    residual = A @ pi_hat - S @ u_hat - b
     rms = np.array([np.sqrt(np.mean(residual[rows == j] ** 2)) if np.any(rows == j) else np.nan
                     for j in range(4)])
+    torque_scale = 1.0 + SCALE_BASIS[:, :n_u] @ u_hat
     return Identified(names, pi_hat, basis, basis.of(pi_hat), base_ls, base_std, rms, condition,
-                      len(b))
+                      len(b), torque_scale)

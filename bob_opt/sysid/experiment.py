@@ -129,7 +129,7 @@ def samples(record: ExecutionRecord, model: ArmModel, cutoff: float = CUTOFF,
     q = filtfilt(b, a, on_grid(record.q), axis=0)
     raw_v = on_grid(record.v)
     qd = filtfilt(b, a, raw_v, axis=0)
-    tau = filtfilt(b, a, on_grid(record.current), axis=0) * model.servo.torque_constant
+    tau = filtfilt(b, a, on_grid(record.current), axis=0) * model.joint_torque_constant
     qdd = np.gradient(qd, dt, axis=0)
     agree = (np.sign(raw_v) == np.sign(qd)).astype(np.int8)
     usable = minimum_filter1d(agree, size=max(1, int(round(1.0 / (cutoff * dt)))), axis=0) > 0
@@ -139,7 +139,8 @@ def samples(record: ExecutionRecord, model: ArmModel, cutoff: float = CUTOFF,
 
 def identified_model(model: ArmModel, found: Identified) -> ArmModel:
     """``model`` with the identified links (mass, centre, inertia about the centre, in
-    the base frame's axes at q = 0) and joints (armature, viscous, Coulomb friction)."""
+    the base frame's axes at q = 0) and joints (armature, viscous, Coulomb friction, the
+    servo's torque constant as a factor of the servo table's)."""
     pi = found.pi
     by_frame = {m.frame: m for m in model.masses}
     masses = []
@@ -151,7 +152,8 @@ def identified_model(model: ArmModel, found: Identified) -> ArmModel:
     masses += [m for f, m in by_frame.items() if f not in LINKS]
     n = len(LINKS) * 10
     joints = tuple(replace(j, armature=float(pi[n + 3 * i]), viscous_friction=float(pi[n + 3 * i + 1]),
-                           coulomb_friction=float(pi[n + 3 * i + 2]))
+                           coulomb_friction=float(pi[n + 3 * i + 2]),
+                           torque_scale=float((j.torque_scale or 1.0) * found.torque_scale[i]))
                    for i, j in enumerate(model.joints))
     return replace(model, masses=tuple(masses), joints=joints, source="<identified>")
 
@@ -192,7 +194,8 @@ def write(result: IdentifyResult, out: Path, source: str) -> tuple[Path, Path]:
     if result.plant is not None:
         where += f" (plant seed {result.plant.get('seed')})"
     header = (f"{result.model.name}, identified by bob identify on {where}: links' inertials, "
-              f"joints' armature\nand friction fitted to {f.samples} torque samples "
+              f"joints' armature,\nfriction and servos' torque-constant factors (mean 1) fitted "
+              f"to {f.samples} torque samples "
               f"(RMS residual {', '.join(f'{r * 1000:.1f}' for r in f.rms)} mN m per joint).")
     model_path, figures_path = out / "identified.toml", out / "identify.json"
     model_path.write_text(model_toml(result.model, header))
@@ -202,6 +205,7 @@ def write(result: IdentifyResult, out: Path, source: str) -> tuple[Path, Path]:
         "excitation": {"q0": ex.q0.tolist(), "period_s": ex.period, "periods": ex.periods,
                        "harmonics": int(ex.a.shape[1]), "condition": ex.condition},
         "condition": f.condition, "rms_residual_nm": f.rms.tolist(),
+        "torque_scale": f.torque_scale.tolist(),
         "base": [{"name": d, "value": float(v), "least_squares": float(ls), "std": float(s)}
                  for d, v, ls, s in zip(f.basis.describe(f.names), f.base, f.base_ls, f.base_std)],
         "parameters": dict(zip(f.names, f.pi.tolist())),
