@@ -82,8 +82,6 @@ def main(args: argparse.Namespace) -> int:
     if not 0.0 <= args.margin <= 50.0:
         raise InputError("--margin", f"must be within 0..50 mm, got {args.margin}")
     recorder = FlightRecorder(args.out, args.task)  # before anything moves: --out writable
-    # a first run on this machine compiles its kernels in a second process meanwhile
-    _precompile.start(["bounds"] if args.plan_only else ["bounds", "motion", "monitor"])
     try:
         return _run_recorded(args, recorder, progress)
     except KeyboardInterrupt:
@@ -135,7 +133,10 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
         model = load_arm_model(args.model)
     with contextlib.ExitStack() as stack:
         start_q, bus = None, None
-        task = load_task(args.task, model)
+        # once the file is valid, a first run on this machine compiles its kernels in a
+        # second process while this one builds the scene and plans
+        groups = ["bounds"] if args.plan_only else ["bounds", "motion", "monitor"]
+        task = load_task(args.task, model, validated=lambda: _precompile.start(groups))
         if args.port is not None and not args.plan_only:
             # The real arm: opened once for the run, planned from where it stands.
             from bob_opt.control.run import joint_mode

@@ -8,7 +8,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -57,8 +57,10 @@ class Task:
 
 
 
-def load_task(path: str | Path, model: ArmModel | None = None) -> Task:
-    """Read and validate the task file at ``path``.
+def load_task(path: str | Path, model: ArmModel | None = None,
+              validated: Callable[[], None] | None = None) -> Task:
+    """Read and validate the task file at ``path``; ``validated()``, if given, is called
+    once the file is found valid, before its scene and steps are built.
 
     Raises:
         InputError: a bad file (which file, which key, what is wrong).
@@ -79,6 +81,8 @@ def load_task(path: str | Path, model: ArmModel | None = None) -> Task:
     tip_mm = root.number("tip_tolerance_mm", TIP_TOLERANCE_MM, positive=True, max=50.0)
     spec = module.parse(root, model)
     root.done()
+    if validated is not None:
+        validated()
     scene, steps, figures, tolerances = module.describe(spec, model)
     tolerances = (*tolerances, Tolerance("tip_path_max_deviation_mm", tip_mm, True, "tip_tolerance_mm"))
     return Task(str(path), kind, scene, tuple(steps), timing, start, figures, tuple(tolerances))
