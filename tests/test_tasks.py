@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import bob_opt.api  # noqa: F401 (binds the real execute_plan before a test patches it: imported
+#                    first under the patch, the API would keep the patch for the process)
 from bob_opt import cli
 from bob_opt.control import run as run_module
 from bob_opt.planning.steps import arc_points
