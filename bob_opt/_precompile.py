@@ -9,7 +9,7 @@ name on its output once the group is in the cache. The run, at a group's first c
 waits for that name (:func:`ready`) and then loads the kernels from the cache, while it
 has imported, read its task and planned in the meantime.
 
-Where the cache already holds them the helper only loads and names them, well before the
+Where the cache already holds them the helper only looks and names them, well before the
 run needs them. Where it cannot help (no writable cache, a helper that fails, is killed
 or takes longer than :data:`WAIT`), the run compiles the kernel itself, as without it.
 :func:`stop` ends a helper the run no longer needs.
