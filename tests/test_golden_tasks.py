@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from bob_opt.bench.golden import (compute_task_golden, executed_figures, executed_problems,
-                                  task_problems)
+                                  task_baselines, task_problems, task_problems_any)
 from bob_opt.bench.task_timing import METHODS, SHIPPED
 
 BASELINE = Path(__file__).resolve().parent / "golden" / "tasks.json"
@@ -18,16 +18,16 @@ EXECUTED = Path(__file__).resolve().parent / "golden" / "executed.json"
 
 
 def test_task_baseline_covers_every_task_and_method():
-    baseline = json.loads(BASELINE.read_text())
-    assert set(baseline) == set(SHIPPED)
-    assert all(set(m) == set(METHODS) for m in baseline.values())
+    for path in task_baselines(BASELINE.parent):  # each kind of machine's too
+        baseline = json.loads(path.read_text())
+        assert set(baseline) == set(SHIPPED), path.name
+        assert all(set(m) == set(METHODS) for m in baseline.values()), path.name
 
 
 @pytest.mark.slow
 def test_no_task_regression_collision_or_broken_limit(shipped):
-    baseline = json.loads(BASELINE.read_text())
     plans = {name: shipped.plan(name) for name in shipped.TASKS}
-    problems = task_problems(compute_task_golden(plans), baseline)
+    problems = task_problems_any(compute_task_golden(plans), task_baselines(BASELINE.parent))
     assert not problems, "\n".join(problems)
 
 
@@ -69,3 +69,19 @@ def test_executed_check_catches_worse_tracking_and_a_closer_wire():
     better["buzz_wire"]["executed_wire_clearance_mm"] += 0.6
     problems = executed_problems(better, baseline)
     assert len(problems) == 2 and all("re-bless" in p for p in problems)
+
+
+def test_figures_match_when_any_kinds_baseline_fits(tmp_path):
+    baseline = json.loads(BASELINE.read_text())
+    other = json.loads(BASELINE.read_text())
+    other["buzz_wire"]["ruckig"]["duration"] *= 1.01  # another machine's rounding
+    (tmp_path / "tasks.json").write_text(json.dumps(baseline))
+    (tmp_path / "tasks-other.json").write_text(json.dumps(other))
+    paths = task_baselines(tmp_path)
+    assert [p.name for p in paths] == ["tasks.json", "tasks-other.json"]
+    assert task_problems_any(baseline, paths) == [] and task_problems_any(other, paths) == []
+    moved = json.loads(BASELINE.read_text())
+    moved["square"]["toppra"]["duration"] *= 1.001
+    problems = task_problems_any(moved, paths)
+    assert problems[0] == "(against tasks.json, the nearest of 2 baselines)"
+    assert len(problems) == 2 and "square/toppra: duration" in problems[1]

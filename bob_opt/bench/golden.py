@@ -8,7 +8,14 @@ Three committed baselines:
 * ``tests/golden/executed.json`` -- every shipped task as ``bob run`` runs it on the
   emulated arm in simulated time: tracking, and the task's executed figures.
 
-``bob bench timing --bless`` rewrites all three after an intended change. All three are
+``bob bench timing --bless`` rewrites all three after an intended change.
+
+The task baseline has a sibling per other kind of machine, ``tests/golden/tasks-KIND.json``
+(``bob bench timing --bless-machine KIND`` writes one, and the suite passes when the
+figures match any of them). The same code gives task figures that differ by up to about
+1 % between machines whose numpy and OpenBLAS take different SIMD paths (AVX-512 or
+not): the ulp-level differences reach ruckig's and the quintic methods' timings of a
+whole task (buzz_wire's most). Each file is still exact for its kind (``MOVED``). All three are
 two-sided: timing, planning and the emulated runs are exact functions of their inputs, so
 a figure that moves either way, better as well as worse, is a changed behaviour and fails
 until it is re-blessed on purpose. The suite fails when a duration, integrated squared
@@ -188,6 +195,25 @@ def executed_problems(current: dict, baseline: dict) -> list[str]:
                 found.append(f"{name}: {key} {new[key]:.4g} against the baseline {old[key]:.4g}: "
                              f"better by more than {allowed:g}, so the run changed; {REBLESS}")
     return found
+
+
+def task_baselines(folder: str | Path) -> list[Path]:
+    """The task baselines in ``folder``: tasks.json, then each machine kind's."""
+    folder = Path(folder)
+    return [folder / "tasks.json", *sorted(folder.glob("tasks-*.json"))]
+
+
+def task_problems_any(current: dict, baselines: list[Path]) -> list[str]:
+    """Nothing when ``current`` matches one of ``baselines`` (:func:`task_problems`); else
+    the problems against the nearest one, named."""
+    found = []
+    for path in baselines:
+        problems = task_problems(current, json.loads(Path(path).read_text()))
+        if not problems:
+            return []
+        found.append((len(problems), path.name, problems))
+    n, name, problems = min(found)
+    return [f"(against {name}, the nearest of {len(found)} baselines)"] + problems
 
 
 def write_golden(path: str | Path, tasks_path: str | Path | None = None,

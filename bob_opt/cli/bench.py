@@ -106,6 +106,10 @@ def add_parser(sub) -> None:
     timing.add_argument("--bless", action="store_true",
                         help="rewrite the golden baselines tests/golden/{timing,tasks,executed}.json "
                         "instead of benchmarking")
+    timing.add_argument("--bless-machine", metavar="KIND",
+                        help="write this kind of machine's task baseline, "
+                        "tests/golden/tasks-KIND.json, instead of benchmarking (its numpy and "
+                        "BLAS may round differently: the suite accepts any blessed kind)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -256,6 +260,23 @@ def _robustness(args: argparse.Namespace) -> None:
 
 
 def _timing(args: argparse.Namespace) -> None:
+    if args.bless_machine is not None:
+        import json
+        import re
+
+        from bob_opt._resources import CHECKOUT
+        from bob_opt.bench.golden import compute_task_golden
+
+        if not re.fullmatch(r"[a-z0-9][a-z0-9_]*", args.bless_machine):
+            raise InputError("--bless-machine", f"a kind is lower-case letters, digits and _, "
+                             f"got {args.bless_machine!r}")
+        path = CHECKOUT / "tests" / "golden" / f"tasks-{args.bless_machine}.json"
+        if not path.parent.is_dir():
+            raise InputError("--bless-machine", f"the baselines live in a source checkout's "
+                             f"tests/golden/, and {path.parent} is not there")
+        path.write_text(json.dumps(compute_task_golden(), indent=2, sort_keys=True) + "\n")
+        print(f"wrote the task baseline {path}")
+        return
     if args.bless:
         from bob_opt._resources import CHECKOUT
         from bob_opt.bench.golden import write_golden
