@@ -147,8 +147,9 @@ def _run_recorded(args: argparse.Namespace, recorder, progress) -> int:
                                          joint_mode=joint_mode(args.controller),
                                          velocity_gains=gains), task.scene.model)
             stack.callback(bus.close)
-            progress(f"opening {args.port} at {args.baud} bit/s")
             with held_signals():  # start-up runs to its end (torque on), then a signal acts
+                # (said inside: a Ctrl-C after the line waits for the start-up's end)
+                progress(f"opening {args.port} at {args.baud} bit/s")
                 bus.open()
             start_q = bus.read_state().q
         recorder.stage("planning")
