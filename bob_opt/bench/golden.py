@@ -216,14 +216,19 @@ def task_problems_any(current: dict, baselines: list[Path]) -> list[str]:
     return [f"(against {name}, the nearest of {len(found)} baselines)"] + problems
 
 
+def write_task_golden(path: str | Path) -> None:
+    """The task baseline (:func:`compute_task_golden`) into ``path``: tasks.json, or a kind
+    of machine's tasks-KIND.json."""
+    Path(path).write_text(json.dumps(compute_task_golden(), indent=2, sort_keys=True) + "\n")
+
+
 def write_golden(path: str | Path, tasks_path: str | Path | None = None,
                  executed_path: str | Path | None = None) -> dict:
     data = compute_golden()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
     if tasks_path is not None:
-        tasks = compute_task_golden()
-        Path(tasks_path).write_text(json.dumps(tasks, indent=2, sort_keys=True) + "\n")
+        write_task_golden(tasks_path)
     if executed_path is not None:
         executed = compute_executed_golden()
         Path(executed_path).write_text(json.dumps(executed, indent=2, sort_keys=True) + "\n")

@@ -259,32 +259,34 @@ def _robustness(args: argparse.Namespace) -> None:
            backlash=backlash)
 
 
+def _golden_folder(option: str):
+    """The source checkout's tests/golden/, where ``option`` writes its baselines."""
+    from bob_opt._resources import CHECKOUT
+
+    golden = CHECKOUT / "tests" / "golden"
+    if not golden.is_dir():
+        raise InputError(option, f"the baselines live in a source checkout's tests/golden/, "
+                                 f"and {golden} is not there")
+    return golden
+
+
 def _timing(args: argparse.Namespace) -> None:
     if args.bless_machine is not None:
-        import json
         import re
 
-        from bob_opt._resources import CHECKOUT
-        from bob_opt.bench.golden import compute_task_golden
+        from bob_opt.bench.golden import write_task_golden
 
         if not re.fullmatch(r"[a-z0-9][a-z0-9_]*", args.bless_machine):
             raise InputError("--bless-machine", f"a kind is lower-case letters, digits and _, "
                              f"got {args.bless_machine!r}")
-        path = CHECKOUT / "tests" / "golden" / f"tasks-{args.bless_machine}.json"
-        if not path.parent.is_dir():
-            raise InputError("--bless-machine", f"the baselines live in a source checkout's "
-                             f"tests/golden/, and {path.parent} is not there")
-        path.write_text(json.dumps(compute_task_golden(), indent=2, sort_keys=True) + "\n")
+        path = _golden_folder("--bless-machine") / f"tasks-{args.bless_machine}.json"
+        write_task_golden(path)
         print(f"wrote the task baseline {path}")
         return
     if args.bless:
-        from bob_opt._resources import CHECKOUT
         from bob_opt.bench.golden import write_golden
 
-        golden = CHECKOUT / "tests" / "golden"
-        if not golden.is_dir():
-            raise InputError("--bless", f"the baselines live in a source checkout's "
-                             f"tests/golden/, and {golden} is not there")
+        golden = _golden_folder("--bless")
         names = ("timing.json", "tasks.json", "executed.json")
         write_golden(*(golden / name for name in names))
         print(f"wrote the golden baselines {', '.join(str(golden / n) for n in names)}")

@@ -112,8 +112,8 @@ def _build_tree(centres: np.ndarray, radii: np.ndarray
 #: numba's target options (not in its type stubs) for the kernels' helpers, called only
 #: from compiled code: no Python wrapper or C callback is built for them, which is a
 #: tenth of a first run's compilation of the bounds (``bob bench startup``, cold).
-_HELPER: dict[str, Any] = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
-_inner = njit(cache=True, **_HELPER)
+HELPER_OPTIONS: dict[str, Any] = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+_inner = njit(cache=True, **HELPER_OPTIONS)
 
 
 @_inner

@@ -25,11 +25,12 @@ import heapq
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from bob_opt.collision.bounds import HELPER_OPTIONS
 from bob_opt.errors import PlanningError
 from bob_opt.planning.grid import OccupancyGrid
 
@@ -94,12 +95,7 @@ def _h_py(a: int, b: int, c: int, sx: float, sy: float, sz: float) -> float:
 _h = njit(cache=True)(_h_py)
 
 
-#: numba's target options (not in its type stubs) for a helper called only from compiled
-#: code: no Python wrapper or C callback is built for it, which first runs compile.
-_HELPER: dict[str, Any] = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
-
-
-@njit(cache=True, **_HELPER)
+@njit(cache=True, **HELPER_OPTIONS)  # (called only from compiled code)
 def _before(f, g, c, i, j):
     """Heap order: smaller f, then larger g (deeper), then smaller cell."""
     if f[i] != f[j]:
