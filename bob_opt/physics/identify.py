@@ -292,15 +292,26 @@ def moving(qd, min_speed: float = MIN_SPEED) -> np.ndarray:
 SCALE_BASIS = np.linalg.qr(np.eye(4) - 0.25)[0][:, :3]
 
 
+#: The prior's weight in :func:`fit`. The residual of a good fit is about 5e-5 of the mean
+#: squared torque, and a plant's parameters are tens of scale units from the model
+#: file's (a centre of mass 5 mm off is 5 units), so at 1e-6 the prior outweighed the
+#: data and pulled well-seen parameters towards the file (on 20 perturbed plants 379 of
+#: 412 well-determined base parameters came within 10 %, and one plant's friction missed
+#: 20 %); from 1e-7 down to 1e-9 the fit gives the same 387-388 and all 20 frictions,
+#: and below that IPOPT needs more iterations on the directions the data do not see.
+PRIOR_WEIGHT = 1e-8
+
+
 def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
-        prior_weight: float = 1e-6, torque_scales: bool = True) -> Identified:
+        prior_weight: float = PRIOR_WEIGHT, torque_scales: bool = True) -> Identified:
     """Identify the parameters from samples (n, 4) of motion and of the joints' torque.
 
     Rows (sample, joint) where that joint is slower than :data:`MIN_SPEED` are left out,
     and those ``usable`` (n, 4) marks False.
     The consistent fit minimises the mean squared residual plus ``prior_weight`` times
-    the squared, scaled distance to the model file's parameters (which decides only the
-    directions the data do not).
+    the mean squared torque times the squared, scaled distance to the model file's
+    parameters (which decides only the directions the data do not; see
+    :data:`PRIOR_WEIGHT`).
 
     With ``torque_scales`` each joint's measured torque (its current times the model's
     torque constant) is taken as ``s_j`` times too small or large, ``s_j`` found with the
