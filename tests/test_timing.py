@@ -298,6 +298,26 @@ def test_topp3_meets_the_one_joint_time_optimum(joint):
         assert np.abs(q[:, others] - start[others]).max() < 1e-12
 
 
+def test_topp3_on_a_larger_solver_gives_what_its_own_size_gives(monkeypatch):
+    """A path's program solved by a solver of more intervals, the extra ones held at rest
+    after the end, is the same program: the same trajectory as from a solver of exactly
+    its size, to IPOPT's tolerance, in as many iterations."""
+    from bob_opt.timing import topp3
+
+    cases = [via_set("transfer_20"), np.array([[0.0, -0.3, 0.2, 0.4], [0.5, 0.1, -0.2, 0.9]])]
+    padded = [time_path(v, "topp3") for v in cases]
+    intervals = [traj.info["gridpoints"] - 1 for traj in padded]
+    assert all(topp3._size(m) > m for m in intervals)  # both were padded
+    assert topp3._size(57) == topp3._size(62)  # and one solver serves both sizes
+    monkeypatch.setattr(topp3, "_size", lambda m: m)
+    exact = [time_path(v, "topp3") for v in cases]
+    for a, b in zip(padded, exact):
+        assert a.info["iterations"] == b.info["iterations"]
+        assert abs(a.duration - b.duration) <= 1e-9 * b.duration
+        t = np.linspace(0.0, b.duration, 200)
+        np.testing.assert_allclose(a.position(t), b.position(t), atol=1e-9)
+
+
 def test_topp3_falls_back_to_a_minimum_jerk_time_law_when_it_finds_no_optimum(monkeypatch):
     """IPOPT stopped after one iteration from every start: the minimum-jerk time law along
     the path, exact and within the limits but slower; toppra-jerk keeps the average."""

@@ -34,8 +34,9 @@ finds a local optimum, or none from a given start. :func:`topp3_retime` tries th
 of :data:`_START_SLOWDOWNS` in turn. If none converges (seen on paths that turn back on
 themselves through vias micro-radians apart, where q''' is huge), it falls back to a
 minimum-jerk time law along the path, slowed just enough for the limits: exact and
-within them, but slow (``info["fallback"]`` says so). A solver is built once per grid
-size and reused.
+within them, but slow (``info["fallback"]`` says so). A solver is built once per size
+and reused; a path's program is solved by the next size up, with its extra intervals held
+at rest after the end, which is the same program (:func:`_size`, :func:`_bounds`).
 """
 
 from __future__ import annotations
@@ -70,6 +71,22 @@ def _refined(grid: np.ndarray) -> np.ndarray:
     return np.sort(np.concatenate([grid, first, last]))
 
 
+#: A program of ``m`` intervals is solved by the solver of the next size up
+#: (:func:`_size`), its extra intervals held at rest after the path's end
+#: (:func:`_bounds`): one solver serves many paths, and building one costs about as much
+#: as a solve.
+_SIZE_STEP = 1.2
+
+
+def _size(m: int) -> int:
+    """The solver size for ``m`` grid intervals: the first of 8, 9, 10, 12, 14, ... (each
+    about :data:`_SIZE_STEP` times the one before) that is at least ``m``."""
+    size = 8
+    while size < m:
+        size = max(size + 1, int(size * _SIZE_STEP))
+    return size
+
+
 @functools.lru_cache(maxsize=32)
 def _solver(m: int, n: int):
     """The NLP for ``m`` grid intervals and ``n`` joints, in scaled units (s over the path
@@ -99,15 +116,33 @@ def _solver(m: int, n: int):
                      _IPOPT)
 
 
-def _bounds(m: int, n: int) -> tuple[np.ndarray, ...]:
-    lbx = np.concatenate([np.full(m, 1e-6), np.zeros(m + 1), np.full(m + 1, -np.inf),
-                          np.full(m, -np.inf)])
-    ubx = np.concatenate([np.full(m, 10.0), np.full(m + 1, np.inf), np.full(m + 1, np.inf),
-                          np.full(m, np.inf)])
-    for i in (m, 2 * m, 2 * m + 1, 3 * m + 1):  # rest at both ends: s_d, s_dd
+def _bounds(m: int, n: int, size: int) -> tuple[np.ndarray, ...]:
+    """Bounds of the ``size``-interval program on a path of ``m`` intervals. Past the
+    path's end every variable is fixed (at rest, no jerk, the smallest duration), and
+    the rows there, all zero, are bounded by -1 and 1: inactive, where equalities would
+    have no gradient."""
+    M = size
+    lbx = np.concatenate([np.full(M, 1e-6), np.zeros(M + 1), np.full(M + 1, -np.inf),
+                          np.full(M, -np.inf)])
+    ubx = np.concatenate([np.full(M, 10.0), np.full(M + 1, np.inf), np.full(M + 1, np.inf),
+                          np.full(M, np.inf)])
+    for i in (M, M + m, 2 * M + 1, 2 * M + 1 + m):  # rest at both ends: s_d, s_dd
         lbx[i] = ubx[i] = 0.0
-    ubg = np.concatenate([np.zeros(3 * m), np.ones(n * (4 * m + 2))])
+    # past the end: h (from 0), s_d (from M), s_dd (from 2 M + 1), j (from 3 M + 2)
+    for lo, hi, value in ((m, M, 1e-6), (M + m + 1, 2 * M + 1, 0.0),
+                          (2 * M + m + 2, 3 * M + 2, 0.0), (3 * M + 2 + m, 4 * M + 2, 0.0)):
+        lbx[lo:hi] = ubx[lo:hi] = value
+    eq = np.zeros((3, M))
+    eq[:, m:] = 1.0
+    ubg = np.concatenate([eq.ravel(), np.ones(n * (4 * M + 2))])
     return lbx, ubx, -ubg, ubg
+
+
+def _padded(values: np.ndarray, rows: int) -> np.ndarray:
+    """``values`` (k, ...) with rows of zeros after them, ``rows`` in all."""
+    out = np.zeros((rows, *values.shape[1:]))
+    out[: len(values)] = values
+    return out
 
 
 def topp3_retime(vias, limits: JointLimits) -> Trajectory:
@@ -128,9 +163,11 @@ def topp3_retime(vias, limits: JointLimits) -> Trajectory:
     d1, d2, d3 = sp(grid, 1) * L, sp(grid, 2) * L ** 2, 6.0 * sp.c[0, piece, :] * L ** 3
     va, aa, ja = limits.velocity * T, limits.acceleration * T ** 2, limits.jerk * T ** 3
     factors = (d1 / va, d1 / aa, d2 / aa, d1 / ja, 3.0 * d2 / ja, d3 / ja)
-    lbx, ubx, lbg, ubg = _bounds(m, n)
-    solver = _solver(m, n)
-    p = np.concatenate([ds, *(f.ravel(order="F") for f in factors)])
+    M = _size(m)
+    lbx, ubx, lbg, ubg = _bounds(m, n, M)
+    solver = _solver(M, n)
+    p = np.concatenate([_padded(ds, M), *(_padded(f, M + len(f) - m).ravel(order="F")
+                                          for f in factors)])
     sd_opt = prof.sd * (T / L)
     ds_rad = np.diff(grid)
     for attempt, slowdown in enumerate(_START_SLOWDOWNS):
@@ -138,7 +175,9 @@ def topp3_retime(vias, limits: JointLimits) -> Trajectory:
         sd0, h0 = sd_opt / slowdown, dt_opt / T * slowdown
         acc = (sd0[1:] ** 2 - sd0[:-1] ** 2) / (2.0 * ds)
         sdd0 = np.concatenate([[0.0], 0.5 * (acc[1:] + acc[:-1]), [0.0]])
-        x0 = np.concatenate([h0, sd0, sdd0, np.diff(sdd0) / h0])
+        x0 = np.concatenate([_padded(h0, M), _padded(sd0, M + 1), _padded(sdd0, M + 1),
+                             _padded(np.diff(sdd0) / h0, M)])
+        x0[m:M] = 1e-6
         res = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         status = solver.stats()["return_status"]
         if status not in _OK:
@@ -146,7 +185,7 @@ def topp3_retime(vias, limits: JointLimits) -> Trajectory:
         x = np.asarray(res["x"]).ravel()
         # back to seconds and radians
         h = x[:m] * T
-        sd, sdd = x[m:2 * m + 1] * (L / T), x[2 * m + 1:3 * m + 2] * (L / T ** 2)
+        sd, sdd = x[M:M + m + 1] * (L / T), x[2 * M + 1:2 * M + m + 2] * (L / T ** 2)
         sd[[0, -1]], sdd[[0, -1]] = 0.0, 0.0
         # each interval's jerk chosen so that s(t) lands exactly on the next gridpoint
         jj = 6.0 * (ds_rad - sd[:-1] * h - sdd[:-1] * h ** 2 / 2) / h ** 3
