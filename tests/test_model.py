@@ -95,6 +95,14 @@ def test_a_written_model_file_loads_as_the_same_model(tmp_path):
     path.write_text(model_toml(model, "written by a test"))
     assert replace(load_arm_model(path), source=model.source) == model
     assert path.read_text().startswith("# written by a test\n")
+    # the rated payload is optional, and a mass when given
+    assert model.rated_payload == 0.5
+    text = path.read_text()
+    path.write_text(text.replace("rated_payload = 0.5\n", ""))
+    assert load_arm_model(path).rated_payload is None
+    path.write_text(text.replace("rated_payload = 0.5", "rated_payload = -1"))
+    with pytest.raises(ModelError, match="rated_payload"):
+        load_arm_model(path)
 
 
 def test_per_joint_friction_and_armature_reach_the_physics(tmp_path):

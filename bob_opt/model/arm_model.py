@@ -210,6 +210,8 @@ class ArmModel:
     rest_pose: tuple[float, ...] = ()
     masses: tuple[LinkMass, ...] = ()
     source: str = "<memory>"
+    #: [kg] The mass the arm is rated to carry at the tool (None: not given).
+    rated_payload: float | None = None
 
     @property
     def n_joints(self) -> int:

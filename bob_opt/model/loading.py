@@ -115,6 +115,7 @@ def _parse_model(root: Table) -> ArmModel:
         raise ModelError("servo_id", f"servo IDs are not unique: {ids}", src)
 
     rest = root.vector("rest_pose", len(joints))
+    rated = root.number("rated_payload", positive=True) if root.has("rated_payload") else None
     masses = []
     frame_names = {row.frame for row in chain}
     for mt in root.tables("masses"):
@@ -135,4 +136,5 @@ def _parse_model(root: Table) -> ArmModel:
         rest_pose=rest,
         masses=tuple(masses),
         source=src,
+        rated_payload=rated,
     )

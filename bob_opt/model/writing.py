@@ -30,7 +30,10 @@ def _table(header: str, items: dict) -> list[str]:
 def model_toml(model: ArmModel, header: str = "") -> str:
     """The model file of ``model``; ``header`` becomes its first comment lines."""
     lines = [f"# {line}" if line else "#" for line in header.splitlines()]
-    lines += [f"name = {_value(model.name)}", f"rest_pose = {_value(list(model.rest_pose))}", ""]
+    lines += [f"name = {_value(model.name)}", f"rest_pose = {_value(list(model.rest_pose))}"]
+    if model.rated_payload is not None:
+        lines.append(f"rated_payload = {_value(model.rated_payload)}")
+    lines.append("")
     lines += _table("[servo]", {f.name: getattr(model.servo, f.name) for f in fields(model.servo)})
     for m in model.masses:
         lines += _table("[[masses]]", {"frame": m.frame, "mass": m.mass, "com": list(m.com),
