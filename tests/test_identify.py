@@ -74,6 +74,44 @@ def test_a_fit_finds_each_servos_torque_constant_up_to_their_common_factor(regre
     assert np.all(found.rms < 1.2 * NOISE) and plain.rms.mean() > 1.2 * found.rms.mean()
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_known_payload_gives_the_torque_constants_whole(regressor, seed):
+    """A second run holding a known 100 g at the tip: its torque is known in newton
+    metres, so the fit finds each servo's constant itself, their common factor too, and
+    the parameters the plant's (not off by that factor)."""
+    model = regressor.model
+    truth = _plant_parameters(regressor, draw(seed, model))
+    # constants 6 % high or low on average: a common factor the plain fit cannot see
+    kt = np.array([0.98, 1.10, 1.07, 1.09]) if seed == 0 else np.array([0.90, 0.97, 0.93, 0.96])
+    loaded = Regressor(model, payload=0.1)
+    rng = np.random.default_rng(300 + seed)
+    runs = []
+    for k, reg in enumerate((regressor, loaded)):
+        q, qd, qdd = _samples(model, 1500, seed=40 + 2 * seed + k)
+        tau = reg.torque(truth, q, qd, qdd) / kt + rng.normal(0.0, NOISE, q.shape)
+        runs.append((q, qd, qdd, tau))
+    # the payload is in the loaded run's torque, and in nothing the fit estimates
+    q, qd, qdd, _ = runs[1]
+    held = loaded.torque(truth, q, qd, qdd) - regressor.torque(truth, q, qd, qdd)
+    assert np.abs(held[:, 1]).max() > 0.1
+    found = fit(regressor, *runs[0], loaded=(loaded, runs[1]))
+    # (the noise in the measured torque, which the scales multiply, biases joint 1's,
+    # whose torques are the smallest, by about 1.5 %)
+    assert np.allclose(found.torque_scale, kt, rtol=0, atol=0.02)
+    expected = found.basis.of(truth)
+    seen = found.well_identified()
+    rel = np.abs(found.base[seen] - expected[seen]) / np.abs(expected[seen])
+    assert seen.sum() >= 18 and np.all(rel <= 0.1)
+    # without the payload's run, the same data leave the common factor in every parameter
+    alone = fit(regressor, *runs[0])
+    assert alone.torque_scale.mean() == pytest.approx(1.0, abs=1e-9)
+    assert np.abs(alone.torque_scale - kt).min() > 0.04
+    rel_alone = np.abs(alone.base[seen] - expected[seen]) / np.abs(expected[seen])
+    assert np.median(rel_alone) > 3 * np.median(rel)
+    with pytest.raises(ValueError, match="another arm model or tool"):
+        fit(regressor, *runs[0], loaded=(Regressor(model, tool="pen", payload=0.1), runs[1]))
+
+
 def test_the_regressor_is_the_stacks_inverse_dynamics(regressor):
     model = regressor.model
     q, qd, qdd = _samples(model, 200, seed=0)

@@ -60,6 +60,11 @@ def test_identify_refuses_bad_arguments_in_one_line(tmp_path):
     assert code == 2 and "--plant" in err and "Traceback" not in err
     code, out, err = _bob("identify", "--plant", "2", "--port", "/dev/null", "--out", tmp_path)
     assert code == 2 and "not with --port" in err
+    for mass in ("0", "0.8"):  # none, and past the arm's rated 0.5 kg
+        code, out, err = _bob("identify", "--payload", mass, "--out", tmp_path)
+        assert code == 2 and "--payload" in err and "0.5" in err and "Traceback" not in err
+    code, out, err = _bob("identify", "--velocity-gains", "300", "20000", "--out", tmp_path)
+    assert code == 2 and "--velocity-gains" in err
     code, out, err = _bob("identify", "--out", "/proc/no/such/folder")
     assert code == 2 and "--out" in err and "Traceback" not in err
     blocker = tmp_path / "a_file"
@@ -101,6 +106,26 @@ def test_identification_on_a_known_plant_recovers_it_and_its_model_file_runs(mod
 
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["status"] == "ok" and report["model"] == str(model_path)
+
+
+@pytest.mark.slow
+def test_a_known_payload_finds_each_servos_torque_constant_whole(model):
+    """A plant with its servos' own torque constants, identified with a second run
+    holding a known 100 g at the tip (with the stiffer velocity gains the payload needs):
+    each constant is found itself, not only their ratios, and the parameters without the
+    common factor the plain fit leaves in them."""
+    from bob_opt.sysid.experiment import identify
+
+    plant = draw(7, model)
+    kt = np.array(plant.torque_scale[:4])
+    assert abs(kt.mean() - 1.0) > 0.005  # a common factor the plain fit cannot see
+    result = identify(model, plant=plant, candidates=6, payload=0.1, velocity_gains=(300, 3840))
+    assert result.payload == 0.1 and result.loaded_record is not None
+    assert not result.loaded_record.stale.any()
+    found = result.found
+    assert np.abs(found.torque_scale[1:] / kt[1:] - 1).max() < 0.015  # joints 2-4
+    assert abs(found.torque_scale[0] / kt[0] - 1) < 0.05  # joint 1 sees the least torque
+    assert abs(found.torque_scale.mean() / kt.mean() - 1) < 0.01
 
 
 def test_the_real_arms_approach_to_the_excitation_is_checked_before_it_moves(model):

@@ -17,7 +17,8 @@ Each case is one plant (``bob run --plant SEED``'s): ``bob identify`` on it, the
   toppra-torque. RMS tracking error, worst joint.
 
 ``--same-torque-constants`` draws the plants with the model's torque constants: what is
-left is what a fit can find.
+left is what a fit can find. ``--payload KG`` identifies with a second run holding that
+known mass at the tip, which finds the constants whole: then nothing is divided out.
 """
 
 from __future__ import annotations
@@ -37,10 +38,15 @@ MODELS = ("nominal", "identified", "plant")
 class PlantCase:
     plant: int
     torque_constants: bool = True  # the plant's own (False: the model's)
+    payload: float = 0.0  # [kg] held through a second excitation (0: none)
+    velocity_gains: tuple[int, int] | None = None  # (None: the servos')
 
     @property
     def key(self) -> str:
-        return f"plant/{self.plant}" + ("" if self.torque_constants else "/same-kt")
+        return (f"plant/{self.plant}" + ("" if self.torque_constants else "/same-kt")
+                + (f"/payload-{self.payload * 1000:g}g" if self.payload > 0 else "")
+                + ("" if self.velocity_gains is None
+                   else "/gains-{}-{}".format(*self.velocity_gains)))
 
 
 @lru_cache(maxsize=1)
@@ -72,7 +78,8 @@ def run_case(case: PlantCase) -> dict:
     plant = draw(case.plant, model)
     if not case.torque_constants:
         plant = replace(plant, torque_scale=(1.0,) * len(plant.torque_scale))
-    result = identify(model, plant=plant)
+    result = identify(model, plant=plant, payload=case.payload,
+                      velocity_gains=case.velocity_gains)
     found = result.found
     true_model = as_model(plant, model)
     truth = Regressor(true_model).nominal
@@ -83,7 +90,8 @@ def run_case(case: PlantCase) -> dict:
                 for j in range(1, 5) for k in ("viscous", "coulomb")
                 for i in [found.names.index(f"joint{j}.{k}")]}
     regressor = Regressor(model)
-    q, qd, qdd, tau, usable = samples(measure(design(model, seed=1), model, plant=plant), model)
+    q, qd, qdd, tau, usable = samples(measure(design(model, seed=1), model, plant=plant,
+                                              velocity_gains=case.velocity_gains), model)
     use = moving(qd) & usable
     # each model's torque, in the measured torque's units (current times the model file's
     # torque constant): divided by the model's own torque-constant factors
@@ -108,7 +116,7 @@ def run_case(case: PlantCase) -> dict:
                      "within_10pct": int((rel[seen] <= 0.1).sum())},
             "friction_rel_error": friction, "rms_residual_nm": found.rms.tolist(),
             "torque_scale": {"found": found.torque_scale.tolist(),
-                             "plant": list(plant.torque_scale[:4])},
+                             "plant": list(plant.torque_scale[:4])}, "payload_kg": case.payload,
             "validation_rms_nm": prediction,
             "tracking_rms_deg": tracking, "true_tracking_rms_deg": true_tracking}
 
@@ -118,12 +126,15 @@ def _stderr(text: str) -> None:
 
 
 def run(plants: int = 20, seed: int = 0, out: str | Path = "out/bench_identify", jobs: int = 1,
-        ray: str | None = None, echo=print, torque_constants: bool = True) -> dict:
+        ray: str | None = None, echo=print, torque_constants: bool = True,
+        payload: float = 0.0, velocity_gains: tuple[int, int] | None = None) -> dict:
     """Every plant of ``seed .. seed + plants - 1`` as a case of the sweep engine."""
     from bob_opt.bench.sweep import run_cases, write_results
 
     out = Path(out)
-    records = run_cases([PlantCase(seed + k, torque_constants) for k in range(plants)], run_case,
+    records = run_cases([PlantCase(seed + k, torque_constants, payload, velocity_gains)
+                         for k in range(plants)],
+                        run_case,
                         out / "cases.jsonl", jobs, ray, _stderr)
     write_results(records, out / "results.jsonl")
     done = [r for r in records if r.get("status") == "ok"]
@@ -151,6 +162,14 @@ def run(plants: int = 20, seed: int = 0, out: str | Path = "out/bench_identify",
              f"joint per plant median {np.median(spread):.1%}, max {spread.max():.1%}; the "
              f"common factor (what every parameter is off by) median {np.median(np.abs(common)):.1%}, "
              f"max {np.abs(common).max():.1%}")
+        if payload > 0:
+            whole = np.array([np.abs(k - 1).max() for k in kt])
+            joint1 = np.abs(np.array([k[0] for k in kt]) - 1)
+            rest = np.array([np.abs(k[1:] - 1).max() for k in kt])
+            echo(f"  (with the {payload * 1000:g} g payload run the constants are found whole: "
+                 f"worst joint per plant median {np.median(whole):.1%}, max {whole.max():.1%}; "
+                 f"joint 1 median {np.median(joint1):.1%}, max {joint1.max():.1%}; joints 2-4 "
+                 f"median {np.median(rest):.1%}, max {rest.max():.1%})")
     val = {m: np.array([r["validation_rms_nm"][m] for r in done]) for m in MODELS}
     echo(f"  torque predicted on a second excitation (RMS, median over plants): model file "
          f"{np.median(val['nominal']) * 1000:.1f} mN m, identified "

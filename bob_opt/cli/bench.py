@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
-from bob_opt.cli.common import velocity_gains
+from bob_opt.cli.common import add_velocity_gains, velocity_gains
 from bob_opt.errors import InputError
 
 
@@ -72,6 +73,11 @@ def add_parser(sub) -> None:
     idb.add_argument("--seed", type=int, default=0, help="the first plant's seed (default 0)")
     idb.add_argument("--same-torque-constants", action="store_true",
                      help="plants whose servos keep the model's torque constant")
+    idb.add_argument("--payload", type=float, default=0.0, metavar="KG",
+                     help="identify with a second run holding this known mass at the tip "
+                     "(bob identify --payload), which finds the torque constants whole")
+    add_velocity_gains(idb, "the joints' Velocity P and I Gain in every run (default: the "
+                       "servos'; a payload needs stiffer ones, e.g. 300 3840)")
     add_options(idb, "out/bench_identify")
     rob = bench_sub.add_parser("robustness", help="the shipped tasks x controllers x timings on "
                                "perturbed emulated arms (bob run --plant), simulated time")
@@ -87,8 +93,7 @@ def add_parser(sub) -> None:
     rob.add_argument("--model", type=Path, default=None, metavar="FILE",
                      help="plan and control with this arm model file (e.g. bob identify's); "
                      "the plants are still drawn around the package's")
-    rob.add_argument("--velocity-gains", type=int, nargs=2, default=None, metavar=("P", "I"),
-                     help="the joints' Velocity P and I Gain in every run (default: the servos')")
+    add_velocity_gains(rob, "the joints' Velocity P and I Gain in every run (default: the servos')")
     rob.add_argument("--torque-margins", nargs="+", type=float, default=None, metavar="SHARE",
                      help="toppra-torque at each of these margins, in (0, 1] (default: 0.7)")
     rob.add_argument("--backlash", type=float, default=None, metavar="DEG",
@@ -215,13 +220,19 @@ def _plan(args: argparse.Namespace) -> None:
 
 def _identify(args: argparse.Namespace) -> None:
     from bob_opt.bench import identify_bench
+    from bob_opt.model.arm_model import default_model
 
     for name, value, low in (("--plants", args.plants, 1), ("--seed", args.seed, 0),
                              ("--jobs", args.jobs, 1)):
         if value < low:
             raise InputError(name, f"must be >= {low}")
+    rated = default_model().rated_payload or math.inf
+    if not 0 <= args.payload <= rated:
+        raise InputError("--payload", f"a mass in kg, 0 (none) up to the arm's rated {rated:g}, "
+                         f"got {args.payload:g}")
     identify_bench.run(plants=args.plants, seed=args.seed, out=args.out, jobs=args.jobs,
-                       ray=args.ray, torque_constants=not args.same_torque_constants)
+                       ray=args.ray, torque_constants=not args.same_torque_constants,
+                       payload=args.payload, velocity_gains=velocity_gains(args.velocity_gains))
 
 
 def _robustness(args: argparse.Namespace) -> None:

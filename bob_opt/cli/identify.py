@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
 
+from bob_opt.cli.common import add_velocity_gains, velocity_gains
 from bob_opt.errors import InputError
 
 
@@ -26,6 +28,15 @@ def add_parser(sub) -> None:
     ident.add_argument("--period", type=float, default=10.0,
                        help="the excitation's period [s] (default 10)")
     ident.add_argument("--periods", type=int, default=2, help="periods run (default 2)")
+    ident.add_argument("--payload", type=float, default=None, metavar="KG",
+                       help="mass [kg] of a weighed object: the excitation runs a second "
+                       "time holding it at the tool tip (in the closed gripper, centred on "
+                       "the tip), which finds the servos' torque constants whole, not only "
+                       "their ratios; on the real arm bob waits for it between the runs")
+    add_velocity_gains(ident, "write the joints' Velocity P and I Gain at start-up, for both "
+                       "runs (factory 100 1920, left as they are by default); with a payload "
+                       "the factory gains make the emulated arm oscillate at ~5 Hz, 300 3840 "
+                       "hold it")
     ident.add_argument("--out", type=Path, default=Path("out/identify"),
                        help="output folder: identified.toml and identify.json (default "
                        "out/identify)")
@@ -42,7 +53,12 @@ def main(args: argparse.Namespace) -> int:
     if not args.period > 0 or args.periods < 1:
         raise InputError("--period" if not args.period > 0 else "--periods",
                          "must be > 0 s" if not args.period > 0 else "must be >= 1")
+    gains = velocity_gains(args.velocity_gains)
     model = load_arm_model(args.model)
+    rated = model.rated_payload
+    if args.payload is not None and not (0 < args.payload <= (rated or math.inf)):
+        most = f" and at most the arm's rated {rated:g}" if rated else ""
+        raise InputError("--payload", f"a mass in kg, > 0{most}, got {args.payload:g}")
     try:  # before anything moves: --out writable
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -53,8 +69,22 @@ def main(args: argparse.Namespace) -> int:
     def progress(text: str) -> None:
         print(f"bob: {text}", file=sys.stderr, flush=True)
 
+    def attach(payload: float) -> None:
+        """Between the runs on the real arm: wait for the payload (the emulated arm holds
+        it by itself)."""
+        if args.port is None:
+            return
+        progress(f"fix the {payload * 1000:.0f} g payload at the tool tip (in the closed "
+                 f"gripper, centred on the tip), then press Enter")
+        try:
+            input()
+        except EOFError:
+            raise InputError("--payload", "no Enter on standard input to say the payload is "
+                             "fixed (the first run's fit is not written)") from None
+
     result = identify(model, plant=args.plant, port=args.port, seed=args.seed, progress=progress,
-                      period=args.period, periods=args.periods)
+                      period=args.period, periods=args.periods, payload=args.payload or 0.0,
+                      attach=attach, velocity_gains=gains)
     try:
         model_path, figures_path = write(result, args.out, args.port or "emulated")
     except OSError as exc:  # the arm is at rest by now; the fit is lost with the files
@@ -63,8 +93,9 @@ def main(args: argparse.Namespace) -> int:
     print(f"identified {len(f.base)} base parameters ({int(f.well_identified().sum())} within 2 % "
           f"standard deviation) from {f.samples} samples; RMS residual "
           f"{', '.join(f'{r * 1000:.1f}' for r in f.rms)} mN m; servos' torque constants "
-          f"{', '.join(f'{s:.3f}' for s in f.torque_scale)} x the model's (their mean taken "
-          f"as 1); wrote {model_path} and "
+          f"{', '.join(f'{s:.3f}' for s in f.torque_scale)} x the model's "
+          f"{'(from the payload run)' if result.payload > 0 else '(their mean taken as 1)'}; "
+          f"wrote {model_path} and "
           f"{figures_path} (use it with bob run --model {model_path})")
     return 0
 

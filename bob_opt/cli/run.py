@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from bob_opt import _precompile
-from bob_opt.cli.common import velocity_gains
+from bob_opt.cli.common import add_velocity_gains, velocity_gains
 from bob_opt.errors import EXIT_EXECUTION, EXIT_INTERRUPTED, EXIT_OUT_OF_TOLERANCE, BobError, InputError
 from bob_opt.hardware.control_table import DEFAULT_BAUD
 
@@ -47,8 +47,7 @@ def add_parser(sub) -> None:
                      help="plan, time and control with this arm model file (e.g. bob identify's "
                      "identified.toml; default: the package's). The emulated arm stays the "
                      "package's model (with --plant, perturbed)")
-    run.add_argument("--velocity-gains", type=int, nargs=2, default=None, metavar=("P", "I"),
-                     help="write the joints' Velocity P and I Gain at start-up (factory 100 "
+    add_velocity_gains(run, help="write the joints' Velocity P and I Gain at start-up (factory 100 "
                      "1920, left as they are by default); 300 3840 holds heavier arms "
                      "(bob bench robustness --velocity-gains)")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")

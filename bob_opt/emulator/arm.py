@@ -41,7 +41,8 @@ class EmulatedArm:
         q0 = list(self.model.rest_pose if self.config.q0 is None else self.config.q0) + [g.open_position]
         self.plant = plant_for(self.config.plant, self.model)
         self.physics = ArmPhysics(self.model, q0, self.config.scene, gravity=self.config.gravity,
-                                  friction=self.config.friction, plant=self.plant)
+                                  friction=self.config.friction, plant=self.plant,
+                                  payload=self.config.payload)
         for k, s in enumerate(self._servo_list):
             s.set("present_position", int(units.ticks_from_rad(q0[k])))
             s.set("goal_position", int(units.ticks_from_rad(q0[k])))

@@ -47,6 +47,9 @@ class EmulatorConfig:
         record_truth: Keep the joints' true angles after every physics step, for the
             ``("truth",)`` command: what the encoders' quantisation and noise hide from
             the host (benches only; off, the run is the same and nothing is kept).
+        payload: Mass [kg] of a body fixed at the tool tip, centred on it (a 25 mm
+            cube's inertia): the known payload of ``bob identify --payload``. 0: none.
+            A plant's payload factor does not touch it (it is weighed, not guessed).
     """
 
     realtime: bool = False
@@ -66,6 +69,7 @@ class EmulatorConfig:
     scene: dict | None = None
     plant: dict | None = None
     record_truth: bool = False
+    payload: float = 0.0
 
     def to_json(self) -> str:
         d = asdict(self)

@@ -43,10 +43,12 @@ def _selector(indices: list[int]):
 
 class ArmPhysics:
     """The arm (and its scene) in MuJoCo. ``q``, ``v`` (5,): the four joints [rad, rad/s]
-    and the gripper servo's angle and rate; ``motor_torque`` (5,) [N m] the last step's."""
+    and the gripper servo's angle and rate; ``motor_torque`` (5,) [N m] the last step's.
+    ``payload`` [kg]: a body fixed at the tool tip (:class:`EmulatorConfig`), or 0."""
 
     def __init__(self, model: ArmModel, q0, scene: dict | None = None, gravity: bool = True,
-                 friction: bool = True, plant: Plant | None = None) -> None:
+                 friction: bool = True, plant: Plant | None = None,
+                 payload: float = 0.0) -> None:
         import mujoco
 
         self._mj = mujoco
@@ -56,7 +58,7 @@ class ArmPhysics:
         self.no_load_speed = model.servo.no_load_speed
         self.plant = plant if plant is not None and not plant.is_nominal else None
         play = self.plant.backlash if self.plant is not None else None
-        self.xml = mjcf.build_mjcf(model, scene, backlash=play)
+        self.xml = mjcf.build_mjcf(model, scene, payload=mjcf.tip_payload(payload), backlash=play)
         self.mj = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.mj)
         if not gravity:

@@ -30,6 +30,7 @@ Samples slower than :data:`MIN_SPEED` are left out of a fit: there static fricti
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,21 +106,24 @@ def from_pseudo_inertia(J) -> list:
 
 
 class Regressor:
-    """``tau = Y pi + tau_rest`` for the arm with ``tool`` (its held parts fixed).
+    """``tau = Y pi + tau_rest`` for the arm with ``tool`` (its held parts fixed), and
+    ``payload`` [kg] fixed at the tool tip (:func:`bob_opt.physics.mjcf.tip_payload`):
+    known, so it is part of ``tau_rest``.
 
     Attributes:
         names: The parameters, ``"link2.mcx"`` or ``"joint3.viscous"``, in ``pi``'s order.
         nominal: ``pi`` of the arm model file.
     """
 
-    def __init__(self, model: ArmModel, tool: str = "standard") -> None:
+    def __init__(self, model: ArmModel, tool: str = "standard", payload: float = 0.0) -> None:
         import mujoco
 
         from bob_opt.physics import mjcf
 
         self._mj = mujoco
-        self.model, self.tool = model, tool
-        xml = mjcf.build_mjcf(model, {"tool": tool, "obstacles": [], "objects": []})
+        self.model, self.tool, self.payload = model, tool, float(payload)
+        xml = mjcf.build_mjcf(model, {"tool": tool, "obstacles": [], "objects": []},
+                              payload=mjcf.tip_payload(self.payload))
         self.mj = mujoco.MjModel.from_xml_string(xml)
         self.mj.dof_damping[:] = 0.0
         self.mj.dof_frictionloss[:] = 0.0
@@ -260,8 +264,9 @@ class Identified:
         condition: Condition number of the base regressor (columns scaled).
         samples: How many samples were fitted.
         torque_scale: Per joint, the factor on the measured torque (on its servo's
-            torque constant) the fit found, their mean 1 (:func:`fit`); all 1 when the
-            fit kept the measured torques as they are.
+            torque constant) the fit found, their mean 1 unless a run held a known
+            payload (:func:`fit`); all 1 when the fit kept the measured torques as they
+            are.
     """
 
     names: tuple[str, ...]
@@ -302,8 +307,22 @@ SCALE_BASIS = np.linalg.qr(np.eye(4) - 0.25)[0][:, :3]
 PRIOR_WEIGHT = 1e-8
 
 
+def _rows(regressor: Regressor, q, qd, qdd, tau, usable=None
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The fitted rows of one run: ``(A, measured, b, joint)``, the regressor's rows, the
+    measured torque, what the parameters must explain (the measured torque less
+    ``tau_rest``) and each row's joint, for the (sample, joint) pairs :func:`fit` keeps."""
+    Y, rest = regressor.matrix(q, qd, qdd)
+    keep = moving(qd) if usable is None else moving(qd) & np.asarray(usable, dtype=bool)
+    keep = keep.ravel()
+    measured = np.asarray(tau, dtype=float).ravel()[keep]
+    return (Y.reshape(-1, Y.shape[-1])[keep], measured, measured - rest.ravel()[keep],
+            np.tile(np.arange(4), len(q))[keep])
+
+
 def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
-        prior_weight: float = PRIOR_WEIGHT, torque_scales: bool = True) -> Identified:
+        prior_weight: float = PRIOR_WEIGHT, torque_scales: bool = True,
+        loaded: tuple[Regressor, tuple] | None = None) -> Identified:
     """Identify the parameters from samples (n, 4) of motion and of the joints' torque.
 
     Rows (sample, joint) where that joint is slower than :data:`MIN_SPEED` are left out,
@@ -320,22 +339,42 @@ def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
     that several joints' torques share tell the scales' ratios apart; their common
     factor only scales every parameter alike, which current alone cannot see, so it is
     fixed by their mean, 1 (the model's torque constant right on average).
+
+    ``loaded``: a second run's regressor and samples ``(q, qd, qdd, tau[, usable])``,
+    made holding a payload of known mass (the regressor's ``payload``). Its torque is
+    known in newton metres, not in current, so it fixes the common factor too: the four
+    scales are found whole from both runs together, and the parameters then from the
+    first run alone, its torque so scaled. (Fitted with both runs, the parameters came
+    out worse: on 20 emulated plants link 4's inertia about the wrist took up tens of
+    per cent of something the payload's run does not fit; ``bob bench identify``.)
     """
+    empty = _rows(regressor, q, qd, qdd, tau, usable)
+    if loaded is None:
+        return _fit(regressor, [empty], SCALE_BASIS if torque_scales else None, prior_weight)
+    if loaded[0].model != regressor.model or loaded[0].tool != regressor.tool:
+        raise ValueError("the loaded run's regressor is of another arm model or tool")
+    whole = _fit(regressor, [empty, _rows(loaded[0], *loaded[1])], np.eye(4), prior_weight)
+    A, measured, b, rows = empty
+    scaled = measured * whole.torque_scale[rows]
+    found = _fit(regressor, [(A, scaled, b + scaled - measured, rows)], None, prior_weight)
+    return dataclasses.replace(found, torque_scale=whole.torque_scale)
+
+
+def _fit(regressor: Regressor, runs: list, directions: np.ndarray | None,
+         prior_weight: float) -> Identified:
+    """:func:`fit` on the rows of ``runs`` (:func:`_rows`), with the torque scales
+    ``1 + directions @ u`` (None: measured torques taken as they are)."""
     import casadi as ca
 
-    Y, rest = regressor.matrix(q, qd, qdd)
-    keep = moving(qd) if usable is None else moving(qd) & np.asarray(usable, dtype=bool)
-    keep = keep.ravel()
-    A = Y.reshape(-1, Y.shape[-1])[keep]
-    measured = np.asarray(tau, dtype=float).ravel()[keep]
-    b = measured - rest.ravel()[keep]
+    A, measured, b, rows = (np.concatenate(parts) for parts in zip(*runs))
     if len(b) < A.shape[1]:
         raise ValueError(f"{len(b)} usable torque samples for {A.shape[1]} parameters")
-    rows = np.tile(np.arange(4), len(q))[keep]
-    # s_j measured = A pi + rest, s = 1 + SCALE_BASIS u:  A pi - S u = b, S = D SCALE_BASIS
-    # with D the measured torque in its joint's column
-    n_u = 3 if torque_scales else 0
-    S = (measured[:, None] * SCALE_BASIS[rows])[:, :n_u]
+    # s_j measured = A pi + rest, s = 1 + E u:  A pi - S u = b, S = D E with D the
+    # measured torque in its joint's column; E = SCALE_BASIS keeps the scales' mean at 1
+    if directions is None:
+        directions = np.zeros((4, 0))
+    n_u = directions.shape[1]
+    S = measured[:, None] * directions[rows]
     names = regressor.names
     basis = base_parameters(A, names)
     Ab = np.hstack([A[:, basis.independent], -S])
@@ -398,6 +437,6 @@ def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
     residual = A @ pi_hat - S @ u_hat - b
     rms = np.array([np.sqrt(np.mean(residual[rows == j] ** 2)) if np.any(rows == j) else np.nan
                     for j in range(4)])
-    torque_scale = 1.0 + SCALE_BASIS[:, :n_u] @ u_hat
+    torque_scale = 1.0 + directions[:, :n_u] @ u_hat
     return Identified(names, pi_hat, basis, basis.of(pi_hat), base_ls, base_std, rms, condition,
                       len(b), torque_scale)

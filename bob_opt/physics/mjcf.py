@@ -106,6 +106,12 @@ def _inertial(mass) -> str:
             f'fullinertia="{_v([ixx, iyy, izz, ixy, ixz, iyz])}"/>')
 
 
+def tip_payload(mass: float) -> tuple[float, tuple[float, float, float]] | None:
+    """:func:`build_mjcf`'s ``payload`` for ``mass`` [kg] centred on the tool tip (None
+    for 0)."""
+    return (float(mass), (0.0, 0.0, 0.0)) if mass > 0 else None
+
+
 def build_mjcf(model: ArmModel, scene: dict | None = None, payload=None,
                backlash=None) -> str:
     """The MJCF XML of the arm with ``scene`` (a :meth:`bob_opt.scene.scene.Scene.spec`);

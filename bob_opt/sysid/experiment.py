@@ -5,7 +5,8 @@
    with ``plant``) or on the real arm (``port``), reading Present Position, Velocity and
    Current every cycle. On the real arm the motion is preceded by a move from where the
    arm is to the excitation's centre. Every way out ends with the arm commanded to rest
-   (the bus's close); Ctrl-C stops it.
+   (the bus's close); Ctrl-C stops it. With a known payload it runs a second time,
+   holding that mass at the tool tip.
 3. :func:`samples` turns the record into fitting samples: stale cycles dropped, the
    signals put on a uniform grid, low-passed forwards and backwards (no lag) with the
    same filter, the acceleration the filtered velocity's derivative, the torque the
@@ -15,9 +16,12 @@
    centre of mass and inertia, each joint's armature and friction.
 
 What the identified figures mean: the torque is measured as current times the model's
-torque constant, so a servo whose real constant differs shows up in its joint's
-parameters; a model identified this way commands the currents the arm needs, which is
-what the computed-torque controller uses it for.
+torque constant, and the fit finds each servo's factor on it. Without a known payload
+only their ratios can be seen (current alone cannot tell a stronger motor from a heavier
+arm), so their mean is taken as 1 and every parameter is off by the servos' common
+factor; a model identified this way still commands the currents the arm needs, which is
+what the computed-torque controller uses it for. A run holding a payload of known mass
+adds a torque known in newton metres, which fixes that common factor too.
 """
 
 from __future__ import annotations
@@ -43,8 +47,12 @@ TRIM = 0.5
 
 
 def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | None = None,
-            progress: Callable[[str], None] = lambda _: None) -> ExecutionRecord:
-    """Run ``excitation`` on the arm and record it, Present Current included."""
+            progress: Callable[[str], None] = lambda _: None,
+            payload: float = 0.0, velocity_gains: tuple[int, int] | None = None
+            ) -> ExecutionRecord:
+    """Run ``excitation`` on the arm and record it, Present Current included. ``payload``
+    [kg]: the emulated arm holds that mass at the tool tip (the real arm holds what it
+    was given; the figure only goes into the progress lines)."""
     from bob_opt.control.executor import execute
     from bob_opt.control.stop import stop_on_signals
     from bob_opt.emulator import EmulatorConfig
@@ -60,19 +68,22 @@ def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | Non
 
             drawn = plant_for(plant, model)
             config = EmulatorConfig(q0=tuple(excitation.q0), plant=None if drawn is None
-                                    else drawn.to_dict())
+                                    else drawn.to_dict(), payload=float(payload))
             with EmulatorProcess(config) as emu:
-                bus = DynamixelBus(BusConfig(emu.port, latency=0.003, read_current=True), model,
+                bus = DynamixelBus(BusConfig(emu.port, latency=0.003, read_current=True,
+                                             velocity_gains=velocity_gains), model,
                                    clock=emu.clock).open()
                 try:
                     progress(f"running the {traj.duration:.0f} s excitation on the emulated arm "
-                             f"(simulated time{'' if drawn is None else f', plant {drawn.seed}'})")
+                             f"(simulated time{'' if drawn is None else f', plant {drawn.seed}'}"
+                             f"{_holding(payload)})")
                     return execute(bus, traj, stop=stop)
                 finally:
                     bus.close()
         if plant is not None:
             raise InputError("--plant", "a perturbed plant is the emulated arm's; not with --port")
-        bus = DynamixelBus(BusConfig(port, read_current=True), model).open()
+        bus = DynamixelBus(BusConfig(port, read_current=True, velocity_gains=velocity_gains),
+                           model).open()
         try:
             here = bus.read_state().q
             if np.abs(here - excitation.q0).max() > 0.02:
@@ -81,10 +92,15 @@ def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | Non
                                      JointLimits.from_model(model, scale=0.5))
                 progress(f"moving to the excitation's start ({approach.duration:.1f} s)")
                 execute(bus, approach, stop=stop)
-            progress(f"running the {traj.duration:.0f} s excitation on the arm at {port}")
+            progress(f"running the {traj.duration:.0f} s excitation on the arm at {port}"
+                     f"{_holding(payload).replace(',', '', 1)}")
             return execute(bus, traj, stop=stop)
         finally:
             bus.close()
+
+
+def _holding(payload: float) -> str:
+    return f", holding {payload * 1000:.0f} g at the tip" if payload > 0 else ""
 
 
 def check_approach(model: ArmModel, here, q0, clearance: float = 0.01) -> None:
@@ -167,21 +183,39 @@ class IdentifyResult:
     found: Identified
     model: ArmModel
     plant: dict | None
+    payload: float = 0.0
+    loaded_record: ExecutionRecord | None = None
 
 
 def identify(model: ArmModel, plant=None, port: str | None = None, seed: int = 0,
-             progress: Callable[[str], None] = lambda _: None, **design_args) -> IdentifyResult:
-    """Design, run and fit (see the module's steps)."""
+             progress: Callable[[str], None] = lambda _: None, payload: float = 0.0,
+             attach: Callable[[float], None] = lambda _: None,
+             velocity_gains: tuple[int, int] | None = None, **design_args) -> IdentifyResult:
+    """Design, run and fit (see the module's steps). With a ``payload`` [kg] > 0 the
+    excitation runs twice, the second time holding that known mass at the tool tip
+    (``attach(payload)`` is called in between, the arm at rest: on the real arm it
+    asks for the payload), and the fit finds the servos' torque constants whole
+    (:func:`bob_opt.physics.identify.fit`'s ``loaded``). ``velocity_gains``: the joints'
+    Velocity P and I Gain in both runs (None: the servos' own)."""
     from bob_opt.emulator.plant import plant_for
 
     progress("designing the excitation")
     ex = design(model, seed=seed, **design_args)
-    record = measure(ex, model, plant=plant, port=port, progress=progress)
-    progress(f"fitting {len(record.t)} cycles")
-    found = fit(Regressor(model), *samples(record, model))
+    record = measure(ex, model, plant=plant, port=port, progress=progress,
+                     velocity_gains=velocity_gains)
+    loaded, loaded_record = None, None
+    if payload > 0:
+        attach(payload)
+        loaded_record = measure(ex, model, plant=plant, port=port, progress=progress,
+                                payload=payload, velocity_gains=velocity_gains)
+        loaded = (Regressor(model, payload=payload), samples(loaded_record, model))
+    cycles = len(record.t) + (0 if loaded_record is None else len(loaded_record.t))
+    progress(f"fitting {cycles} cycles")
+    found = fit(Regressor(model), *samples(record, model), loaded=loaded)
     drawn = plant_for(plant, model) if port is None else None
     return IdentifyResult(ex, record, found, identified_model(model, found),
-                          None if drawn is None else drawn.to_dict())
+                          None if drawn is None else drawn.to_dict(), float(payload),
+                          loaded_record)
 
 
 def write(result: IdentifyResult, out: Path, source: str) -> tuple[Path, Path]:
@@ -193,15 +227,18 @@ def write(result: IdentifyResult, out: Path, source: str) -> tuple[Path, Path]:
     where = "the emulated arm" if source == "emulated" else f"the arm at {source}"
     if result.plant is not None:
         where += f" (plant seed {result.plant.get('seed')})"
+    factors = (f"(from a second run holding a known {result.payload * 1000:.0f} g)"
+               if result.payload > 0 else "(mean 1)")
     header = (f"{result.model.name}, identified by bob identify on {where}: links' inertials, "
-              f"joints' armature,\nfriction and servos' torque-constant factors (mean 1) fitted "
-              f"to {f.samples} torque samples "
+              f"joints' armature,\nfriction and servos' torque-constant factors {factors} "
+              f"fitted to {f.samples} torque samples "
               f"(RMS residual {', '.join(f'{r * 1000:.1f}' for r in f.rms)} mN m per joint).")
     model_path, figures_path = out / "identified.toml", out / "identify.json"
     model_path.write_text(model_toml(result.model, header))
     ex = result.excitation
     figures = {
-        "source": source, "plant": result.plant, "samples": f.samples,
+        "source": source, "plant": result.plant, "payload_kg": result.payload,
+        "samples": f.samples,
         "excitation": {"q0": ex.q0.tolist(), "period_s": ex.period, "periods": ex.periods,
                        "harmonics": int(ex.a.shape[1]), "condition": ex.condition},
         "condition": f.condition, "rms_residual_nm": f.rms.tolist(),
