@@ -132,10 +132,8 @@ def run(plants: int = 20, seed: int = 0, out: str | Path = "out/bench_identify",
     from bob_opt.bench.sweep import run_cases, write_results
 
     out = Path(out)
-    records = run_cases([PlantCase(seed + k, torque_constants, payload, velocity_gains)
-                         for k in range(plants)],
-                        run_case,
-                        out / "cases.jsonl", jobs, ray, _stderr)
+    cases = [PlantCase(seed + k, torque_constants, payload, velocity_gains) for k in range(plants)]
+    records = run_cases(cases, run_case, out / "cases.jsonl", jobs, ray, _stderr)
     write_results(records, out / "results.jsonl")
     done = [r for r in records if r.get("status") == "ok"]
     failed = [r for r in records if r.get("status") != "ok"]

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
-from bob_opt.cli.common import add_velocity_gains, velocity_gains
+from bob_opt.cli.common import add_velocity_gains, payload_mass, velocity_gains
 from bob_opt.errors import InputError
 
 
@@ -226,13 +225,10 @@ def _identify(args: argparse.Namespace) -> None:
                              ("--jobs", args.jobs, 1)):
         if value < low:
             raise InputError(name, f"must be >= {low}")
-    rated = default_model().rated_payload or math.inf
-    if not 0 <= args.payload <= rated:
-        raise InputError("--payload", f"a mass in kg, 0 (none) up to the arm's rated {rated:g}, "
-                         f"got {args.payload:g}")
+    payload = payload_mass(args.payload, default_model().rated_payload, " (or 0 for none)")
     identify_bench.run(plants=args.plants, seed=args.seed, out=args.out, jobs=args.jobs,
                        ray=args.ray, torque_constants=not args.same_torque_constants,
-                       payload=args.payload, velocity_gains=velocity_gains(args.velocity_gains))
+                       payload=payload, velocity_gains=velocity_gains(args.velocity_gains))
 
 
 def _robustness(args: argparse.Namespace) -> None:

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 from pathlib import Path
 
-from bob_opt.cli.common import add_velocity_gains, velocity_gains
+from bob_opt.cli.common import add_velocity_gains, payload_mass, velocity_gains
 from bob_opt.errors import InputError
 
 
@@ -55,10 +54,7 @@ def main(args: argparse.Namespace) -> int:
                          "must be > 0 s" if not args.period > 0 else "must be >= 1")
     gains = velocity_gains(args.velocity_gains)
     model = load_arm_model(args.model)
-    rated = model.rated_payload
-    if args.payload is not None and not (0 < args.payload <= (rated or math.inf)):
-        most = f" and at most the arm's rated {rated:g}" if rated else ""
-        raise InputError("--payload", f"a mass in kg, > 0{most}, got {args.payload:g}")
+    payload = payload_mass(args.payload, model.rated_payload)
     try:  # before anything moves: --out writable
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -83,7 +79,7 @@ def main(args: argparse.Namespace) -> int:
                              "fixed (the first run's fit is not written)") from None
 
     result = identify(model, plant=args.plant, port=args.port, seed=args.seed, progress=progress,
-                      period=args.period, periods=args.periods, payload=args.payload or 0.0,
+                      period=args.period, periods=args.periods, payload=payload,
                       attach=attach, velocity_gains=gains)
     try:
         model_path, figures_path = write(result, args.out, args.port or "emulated")

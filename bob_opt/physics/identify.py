@@ -344,9 +344,9 @@ def fit(regressor: Regressor, q, qd, qdd, tau, usable=None,
     made holding a payload of known mass (the regressor's ``payload``). Its torque is
     known in newton metres, not in current, so it fixes the common factor too: the four
     scales are found whole from both runs together, and the parameters then from the
-    first run alone, its torque so scaled. (Fitted with both runs, the parameters came
-    out worse: on 20 emulated plants link 4's inertia about the wrist took up tens of
-    per cent of something the payload's run does not fit; ``bob bench identify``.)
+    first run alone, its torque so scaled. (Fitted from both runs, the parameters came
+    out worse: on 20 emulated plants link 4's inertia about the wrist axis was off by
+    tens of per cent, for a cause not found; ``bob bench identify``.)
     """
     empty = _rows(regressor, q, qd, qdd, tau, usable)
     if loaded is None:
