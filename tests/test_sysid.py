@@ -48,6 +48,20 @@ def test_the_excitation_keeps_to_the_limits_and_starts_and_ends_at_rest(model, e
     assert np.isfinite(excitation.condition) and excitation.condition < 30
 
 
+def test_an_excitation_holding_a_payload_keeps_it_clear(model, excitation):
+    """With a 40 mm cube held at the tip the default excitation would bring it within
+    the clearance; the design then picks one that keeps the cube clear too."""
+    from bob_opt.collision import geometry
+    from bob_opt.collision.bodies import Attachment
+
+    cube = Attachment("payload", geometry.box([0.04] * 3))
+    world = CollisionWorld(model, obstacles=pick_and_place_scene(()), attached=cube)
+    t = np.linspace(0.0, excitation.period, 401)
+    assert not MotionChecker(world, margin=0.01).path_free(excitation.sample(t)[0])
+    held = design(model, seed=0, candidates=6, held=0.04)
+    assert MotionChecker(world, margin=0.009).path_free(held.sample(t)[0])
+
+
 def test_the_excitation_is_seeded_and_refuses_a_colliding_centre(model, excitation):
     again = design(model, seed=0, candidates=6)
     assert np.array_equal(again.a, excitation.a) and np.array_equal(again.b, excitation.b)
@@ -63,6 +77,8 @@ def test_identify_refuses_bad_arguments_in_one_line(tmp_path):
     for mass in ("0", "0.8"):  # none, and past the arm's rated 0.5 kg
         code, out, err = _bob("identify", "--payload", mass, "--out", tmp_path)
         assert code == 2 and "--payload" in err and "0.5" in err and "Traceback" not in err
+    code, out, err = _bob("identify", "--payload-size", "0.03", "--out", tmp_path)
+    assert code == 2 and "--payload-size" in err and "only with --payload" in err
     code, out, err = _bob("identify", "--velocity-gains", "300", "20000", "--out", tmp_path)
     assert code == 2 and "--velocity-gains" in err
     code, out, err = _bob("identify", "--out", "/proc/no/such/folder")

@@ -32,6 +32,9 @@ def add_parser(sub) -> None:
                        "time holding it at the tool tip (in the closed gripper, centred on "
                        "the tip), which finds the servos' torque constants whole, not only "
                        "their ratios; on the real arm bob waits for it between the runs")
+    ident.add_argument("--payload-size", type=float, default=None, metavar="M",
+                       help="edge [m] of a cube centred on the tip that the payload fits in, "
+                       "kept clear of the table and the arm in both runs (default 0.025)")
     add_velocity_gains(ident, "write the joints' Velocity P and I Gain at start-up, for both "
                        "runs (factory 100 1920, left as they are by default); with a payload "
                        "the factory gains make the emulated arm oscillate at ~5 Hz, 300 3840 "
@@ -44,7 +47,7 @@ def add_parser(sub) -> None:
 def main(args: argparse.Namespace) -> int:
     """Design, run, fit and write (:mod:`bob_opt.sysid.experiment`)."""
     from bob_opt.model.arm_model import load_arm_model
-    from bob_opt.sysid.experiment import identify, write
+    from bob_opt.sysid.experiment import PAYLOAD_SIZE, identify, write
 
     if args.plant is not None and (args.port is not None or args.plant < 0):
         raise InputError("--plant", "a plant seed is an integer >= 0" if args.plant < 0 else
@@ -55,6 +58,9 @@ def main(args: argparse.Namespace) -> int:
     gains = velocity_gains(args.velocity_gains)
     model = load_arm_model(args.model)
     payload = payload_mass(args.payload, model.rated_payload)
+    if args.payload_size is not None and (payload == 0 or not 0 < args.payload_size <= 0.2):
+        raise InputError("--payload-size", "only with --payload" if payload == 0 else
+                         f"an edge in m, > 0 and at most 0.2, got {args.payload_size:g}")
     try:  # before anything moves: --out writable
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -70,8 +76,9 @@ def main(args: argparse.Namespace) -> int:
         it by itself)."""
         if args.port is None:
             return
-        progress(f"fix the {payload * 1000:.0f} g payload at the tool tip (in the closed "
-                 f"gripper, centred on the tip), then press Enter")
+        size = args.payload_size or PAYLOAD_SIZE
+        progress(f"fix the {payload * 1000:.0f} g payload (at most {size * 1000:.0f} mm across) "
+                 f"at the tool tip, in the closed gripper, centred on the tip; then press Enter")
         try:
             input()
         except EOFError:
@@ -80,7 +87,8 @@ def main(args: argparse.Namespace) -> int:
 
     result = identify(model, plant=args.plant, port=args.port, seed=args.seed, progress=progress,
                       period=args.period, periods=args.periods, payload=payload,
-                      attach=attach, velocity_gains=gains)
+                      attach=attach, velocity_gains=gains,
+                      **({} if args.payload_size is None else {"payload_size": args.payload_size}))
     try:
         model_path, figures_path = write(result, args.out, args.port or "emulated")
     except OSError as exc:  # the arm is at rest by now; the fit is lost with the files

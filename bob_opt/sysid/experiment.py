@@ -44,6 +44,9 @@ from bob_opt.sysid.excitation import Excitation, design
 CUTOFF = 4.0
 #: [s] Cut from each end of the record after filtering (the filter's edges).
 TRIM = 0.5
+#: [m] The default edge of the cube a known payload fits in: the project's cubes' (a
+#: 25 mm steel cube weighs 122 g); with it the default excitation is the same as without.
+PAYLOAD_SIZE = 0.025
 
 
 def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | None = None,
@@ -190,17 +193,20 @@ class IdentifyResult:
 def identify(model: ArmModel, plant=None, port: str | None = None, seed: int = 0,
              progress: Callable[[str], None] = lambda _: None, payload: float = 0.0,
              attach: Callable[[float], None] = lambda _: None,
-             velocity_gains: tuple[int, int] | None = None, **design_args) -> IdentifyResult:
+             velocity_gains: tuple[int, int] | None = None, payload_size: float = PAYLOAD_SIZE,
+             **design_args) -> IdentifyResult:
     """Design, run and fit (see the module's steps). With a ``payload`` [kg] > 0 the
     excitation runs twice, the second time holding that known mass at the tool tip
     (``attach(payload)`` is called in between, the arm at rest: on the real arm it
     asks for the payload), and the fit finds the servos' torque constants whole
     (:func:`bob_opt.physics.identify.fit`'s ``loaded``). ``velocity_gains``: the joints'
-    Velocity P and I Gain in both runs (None: the servos' own)."""
+    Velocity P and I Gain in both runs (None: the servos' own). ``payload_size`` [m]: the
+    edge of a cube centred on the tip that the payload fits in; the excitation keeps it
+    clear of the table and the arm in both runs."""
     from bob_opt.emulator.plant import plant_for
 
     progress("designing the excitation")
-    ex = design(model, seed=seed, **design_args)
+    ex = design(model, seed=seed, held=payload_size if payload > 0 else 0.0, **design_args)
     record = measure(ex, model, plant=plant, port=port, progress=progress,
                      velocity_gains=velocity_gains)
     loaded, loaded_record = None, None
