@@ -148,5 +148,10 @@ def test_the_real_arms_approach_to_the_excitation_is_checked_before_it_moves(mod
     from bob_opt.sysid.experiment import check_approach
 
     check_approach(model, model.rest_pose, (0.0, -0.35, 0.25, 0.35))  # folded to forward: clear
+    low = (0.0, 0.443, -0.351, 1.479)  # the tip 45 mm above the table, pointing down
+    check_approach(model, low, (0.0, -0.35, 0.25, 0.35))
+    check_approach(model, low, (0.0, -0.35, 0.25, 0.35), held=0.06)  # 15 mm under it: clear
+    with pytest.raises(InputError, match="nothing moved"):  # 5 mm under an 80 mm cube
+        check_approach(model, low, (0.0, -0.35, 0.25, 0.35), held=0.08)
     with pytest.raises(InputError, match="nothing moved"):
         check_approach(model, (0.0, 1.4, 1.2, 1.0), (0.0, -0.35, 0.25, 0.35))  # from the table

@@ -61,6 +61,7 @@ def main(args: argparse.Namespace) -> int:
     if args.payload_size is not None and (payload == 0 or not 0 < args.payload_size <= 0.2):
         raise InputError("--payload-size", "only with --payload" if payload == 0 else
                          f"an edge in m, > 0 and at most 0.2, got {args.payload_size:g}")
+    size = args.payload_size or PAYLOAD_SIZE
     try:  # before anything moves: --out writable
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -76,7 +77,6 @@ def main(args: argparse.Namespace) -> int:
         it by itself)."""
         if args.port is None:
             return
-        size = args.payload_size or PAYLOAD_SIZE
         progress(f"fix the {payload * 1000:.0f} g payload (at most {size * 1000:.0f} mm across) "
                  f"at the tool tip, in the closed gripper, centred on the tip; then press Enter")
         try:
@@ -87,8 +87,7 @@ def main(args: argparse.Namespace) -> int:
 
     result = identify(model, plant=args.plant, port=args.port, seed=args.seed, progress=progress,
                       period=args.period, periods=args.periods, payload=payload,
-                      attach=attach, velocity_gains=gains,
-                      **({} if args.payload_size is None else {"payload_size": args.payload_size}))
+                      attach=attach, velocity_gains=gains, payload_size=size)
     try:
         model_path, figures_path = write(result, args.out, args.port or "emulated")
     except OSError as exc:  # the arm is at rest by now; the fit is lost with the files

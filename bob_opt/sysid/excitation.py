@@ -109,6 +109,21 @@ def _scaled(model: ArmModel, q0, a, b, period, share) -> tuple[np.ndarray, np.nd
     return a * k, b * k
 
 
+def clearance_world(model: ArmModel, tool: str = "standard", held: float = 0.0):
+    """The collision world an excitation keeps clear of: the arm with ``tool`` over the
+    bare table, holding a cube of edge ``held`` [m] centred on the tip (0: none)."""
+    from bob_opt.collision.world import CollisionWorld
+    from bob_opt.scene.library import pick_and_place_scene
+
+    attached = None
+    if held > 0:
+        from bob_opt.collision import geometry
+        from bob_opt.collision.bodies import Attachment
+
+        attached = Attachment("payload", geometry.box([held] * 3))
+    return CollisionWorld(model, tool, obstacles=pick_and_place_scene(()), attached=attached)
+
+
 def design(model: ArmModel, seed: int = 0, q0=CENTRE, period: float = 10.0,
            harmonics: int = 5, periods: int = 2, candidates: int = 20, share: float = 0.9,
            clearance: float = 0.01, tool: str = "standard", held: float = 0.0) -> Excitation:
@@ -117,22 +132,13 @@ def design(model: ArmModel, seed: int = 0, q0=CENTRE, period: float = 10.0,
     ``held`` [m]: the edge of a cube centred on the tool tip that the arm holds (a
     payload), kept as clear; 0 for none."""
     from bob_opt.collision.motion import MotionChecker
-    from bob_opt.collision.world import CollisionWorld
     from bob_opt.physics.identify import Regressor, base_parameters
-    from bob_opt.scene.library import pick_and_place_scene
 
     if not (period > 0 and harmonics >= 1 and periods >= 1 and candidates >= 1 and 0 < share <= 1):
         raise InputError("excitation", "needs period > 0, harmonics, periods and candidates "
                          ">= 1, and a share of the limits in (0, 1]")
     q0 = np.asarray(q0, dtype=float)
-    attached = None
-    if held > 0:
-        from bob_opt.collision import geometry
-        from bob_opt.collision.bodies import Attachment
-
-        attached = Attachment("payload", geometry.box([held] * 3))
-    checker = MotionChecker(CollisionWorld(model, tool, obstacles=pick_and_place_scene(()),
-                                           attached=attached), margin=clearance)
+    checker = MotionChecker(clearance_world(model, tool, held), margin=clearance)
     if not checker.free(q0):
         raise InputError("excitation centre", f"the pose {q0.round(3).tolist()} is in collision")
     regressor = Regressor(model, tool)

@@ -51,11 +51,12 @@ PAYLOAD_SIZE = 0.025
 
 def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | None = None,
             progress: Callable[[str], None] = lambda _: None,
-            payload: float = 0.0, velocity_gains: tuple[int, int] | None = None
-            ) -> ExecutionRecord:
+            payload: float = 0.0, velocity_gains: tuple[int, int] | None = None,
+            payload_size: float = PAYLOAD_SIZE) -> ExecutionRecord:
     """Run ``excitation`` on the arm and record it, Present Current included. ``payload``
     [kg]: the emulated arm holds that mass at the tool tip (the real arm holds what it
-    was given; the figure only goes into the progress lines)."""
+    was given, a cube of ``payload_size`` [m] at most, which the approach to the
+    excitation's start keeps clear)."""
     from bob_opt.control.executor import execute
     from bob_opt.control.stop import stop_on_signals
     from bob_opt.emulator import EmulatorConfig
@@ -90,7 +91,8 @@ def measure(excitation: Excitation, model: ArmModel, plant=None, port: str | Non
         try:
             here = bus.read_state().q
             if np.abs(here - excitation.q0).max() > 0.02:
-                check_approach(model, here, excitation.q0)
+                check_approach(model, here, excitation.q0,
+                               held=payload_size if payload > 0 else 0.0)
                 approach = time_path(np.array([here, excitation.q0]), "toppra",
                                      JointLimits.from_model(model, scale=0.5))
                 progress(f"moving to the excitation's start ({approach.duration:.1f} s)")
@@ -106,15 +108,15 @@ def _holding(payload: float) -> str:
     return f", holding {payload * 1000:.0f} g at the tip" if payload > 0 else ""
 
 
-def check_approach(model: ArmModel, here, q0, clearance: float = 0.01) -> None:
+def check_approach(model: ArmModel, here, q0, clearance: float = 0.01,
+                   held: float = 0.0) -> None:
     """Refuse a straight joint move from ``here`` to the excitation's start that would
-    come within ``clearance`` [m] of the table or of the arm itself."""
+    come within ``clearance`` [m] of the table or of the arm itself; ``held`` [m]: the
+    edge of a cube held centred on the tip, kept as clear (0: none)."""
     from bob_opt.collision.motion import MotionChecker
-    from bob_opt.collision.world import CollisionWorld
-    from bob_opt.scene.library import pick_and_place_scene
+    from bob_opt.sysid.excitation import clearance_world
 
-    checker = MotionChecker(CollisionWorld(model, obstacles=pick_and_place_scene(())),
-                            margin=clearance)
+    checker = MotionChecker(clearance_world(model, held=held), margin=clearance)
     if not checker.motion_free(np.asarray(here, dtype=float), np.asarray(q0, dtype=float)):
         raise InputError("the arm", f"the straight move from where it stands "
                          f"({np.round(here, 2).tolist()} rad) to the excitation's start "
@@ -213,7 +215,8 @@ def identify(model: ArmModel, plant=None, port: str | None = None, seed: int = 0
     if payload > 0:
         attach(payload)
         loaded_record = measure(ex, model, plant=plant, port=port, progress=progress,
-                                payload=payload, velocity_gains=velocity_gains)
+                                payload=payload, velocity_gains=velocity_gains,
+                                payload_size=payload_size)
         loaded = (Regressor(model, payload=payload), samples(loaded_record, model))
     cycles = len(record.t) + (0 if loaded_record is None else len(loaded_record.t))
     progress(f"fitting {cycles} cycles")
