@@ -47,9 +47,9 @@ def add_parser(sub) -> None:
                      help="plan, time and control with this arm model file (e.g. bob identify's "
                      "identified.toml; default: the package's). The emulated arm stays the "
                      "package's model (with --plant, perturbed)")
-    add_velocity_gains(run, help="write the joints' Velocity P and I Gain at start-up (factory 100 "
-                     "1920, left as they are by default); 300 3840 holds heavier arms "
-                     "(bob bench robustness --velocity-gains)")
+    add_velocity_gains(run, "write the joints' Velocity P and I Gain at start-up (factory 100 "
+                       "1920, left as they are by default); 300 3840 holds heavier arms "
+                       "(bob bench robustness --velocity-gains)")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     run.add_argument("--plots", action=argparse.BooleanOptionalAction, default=None,
                      help="write the PNG plots (default: yes, but not with --plan-only)")
