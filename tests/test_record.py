@@ -268,6 +268,22 @@ def test_an_interrupt_at_each_stage_is_exit_130_with_the_stage(stage, target, ti
     assert report["status"] == "interrupted" and report["stage"] == stage, report
 
 
+def test_a_bug_at_any_stage_still_ends_the_record_as_a_fault(tiny, tmp_path, monkeypatch):
+    """An exception that is not the project's (a bug) while planning: it propagates, with
+    its traceback, and report.json says fault, the stage and the error, not running."""
+    task, _ = tiny
+
+    def broken(*a, **k):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr("bob_opt.tasks.task.Task.plan", broken)
+    with pytest.raises(ZeroDivisionError):
+        _bob("run", task, "--out", tmp_path / "out")
+    report = _report(tmp_path / "out")
+    assert report["status"] == "fault" and report["stage"] == "planning", report
+    assert report["faults"] == ["internal error while planning: ZeroDivisionError: a bug"]
+
+
 def _spawn(task, out, *extra):
     return subprocess.Popen([sys.executable, "-m", "bob_opt.cli", "run", str(task), "--out",
                              str(out), "--no-plots", "--no-replay", *extra],

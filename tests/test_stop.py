@@ -223,6 +223,7 @@ def test_ctrl_c_at_20_instants_always_leaves_the_arm_at_rest(tmp_path, standalon
         assert goals == [0, 0, 0, 0], (delay, err)
         assert torque == [1, 1, 1, 1, 1], (delay, err)
         report = json.loads((out / "report.json").read_text())
+        assert report["status"] != "running", (delay, proc.returncode, err)  # a final record
         if report["status"] == "fault" or not report["faults"][0].startswith("interrupted"):
             # a fault came first (the arm is still at rest, read above); the signal then
             # found the run writing the fault's pictures, if it found it at all

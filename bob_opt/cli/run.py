@@ -96,6 +96,12 @@ def main(args: argparse.Namespace) -> int:
         with held_signals():
             _finish_failure(recorder, args.task, status, exc)
         raise
+    except Exception as exc:  # a bug: its traceback follows, and the record still ends
+        with held_signals():
+            _finish_failure(recorder, args.task, "fault",
+                            f"internal error while {recorder.stage_name}: "
+                            f"{type(exc).__name__}: {exc}")
+        raise
     finally:
         _precompile.stop()
         recorder.close()
