@@ -143,3 +143,63 @@ def test_bad_input_is_named(world):
             checker.path_free(path[bad:bad + 2] if bad < 3 else path[2:])
     with pytest.raises(InputError, match="sphere covers"):
         MotionChecker(CollisionWorld(MODEL, spheres=False))
+
+
+def _polylines(world, configs, n, seed):
+    """Joint polylines of 1-6 vertices round free configurations, some of them
+    repeating a vertex: the shapes the planner's shortcut search checks."""
+    rng = np.random.default_rng(seed)
+    free = configs[world.collision_free_batch(configs)]
+    near = free[[world.clearance(q, 0.02).distance < 0.015 for q in free]]  # the hard cases
+    for _ in range(n):
+        starts = near if rng.random() < 0.7 else free
+        a = starts[rng.integers(len(starts))]
+        m = int(rng.integers(1, 7))
+        path = a + np.cumsum(rng.uniform(-0.1, 0.1, (m, 4)), axis=0) * (np.arange(m) > 0)[:, None]
+        if m > 2 and rng.random() < 0.3:
+            path[1] = path[0]
+        yield np.clip(path, world.model.lower, world.model.upper)
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.003, 0.01])
+def test_points_clear_is_check_paths_verdict(world, configs, margin):
+    """points_clear says what the shortcut search asked check_path: every checked point
+    at least the margin (the resolution when smaller), the same on every polyline, both
+    verdicts occurring."""
+    checker = MotionChecker(world)
+    verdicts = []
+    for path in _polylines(world, configs, 150, seed=int(margin * 1e3) + 1):
+        res = check_path(world, path, checker.resolution, exact_below=margin, first_contact=False)
+        ok = checker.points_clear(path, margin)
+        assert ok == (res.ok and res.min_clearance >= margin), path
+        verdicts.append(ok)
+    assert 10 <= sum(verdicts) <= len(verdicts) - 10
+
+
+def test_points_clear_among_many_boxes_leaves_out_only_far_pairs():
+    """In a world of more than 200 pairs the pairs far from a motion are left out first;
+    the verdicts stay check_path's."""
+    from bob_opt.bench.plan_bench import scaling_scenes
+
+    world = CollisionWorld(MODEL, obstacles=scaling_scenes(0, (64,))[0])
+    assert len(world.checked_pairs) > 200
+    configs = reachable_configs(world, 300, seed=4)
+    checker = MotionChecker(world)
+    verdicts = []
+    for path in _polylines(world, configs, 60, seed=9):
+        res = check_path(world, path, checker.resolution, exact_below=0.003, first_contact=False)
+        ok = checker.points_clear(path, 0.003)
+        assert ok == (res.ok and res.min_clearance >= 0.003), path
+        verdicts.append(ok)
+    assert 5 <= sum(verdicts) <= len(verdicts) - 5
+
+
+def test_points_clear_names_bad_input(world):
+    checker = MotionChecker(world)
+    with pytest.raises(InputError, match="path.*shape"):
+        checker.points_clear(np.zeros((3, 3)), 0.003)
+    with pytest.raises(InputError, match="path.*finite"):
+        checker.points_clear(np.array([[0.0, 0.0, 0.0, 0.0], [0.0, np.inf, 0.0, 0.0]]), 0.003)
+    for q in ([0.0, -0.5, 0.3, 0.7], [0.0, 1.2, 0.6, 0.5]):  # one point: a path of one
+        res = check_path(world, np.array([q]), checker.resolution, exact_below=0.003)
+        assert checker.points_clear(np.array([q]), 0.003) == (res.ok and res.min_clearance >= 0.003)

@@ -55,6 +55,15 @@ REFINE = 0.03
 _CULL_FROM = 200
 
 
+#: The cover trees and pairs as the kernels take them: root, node_c, node_r, kids,
+#: box_R, box_t, box_h, rs, rr.
+_Trees = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+               np.ndarray, np.ndarray, np.ndarray]
+
+#: :meth:`MotionChecker.points_clear` first looks for the deepest of every this many
+#: points (a failing one ends the check at once).
+_PROBE_STRIDE = 8
+
 #: No pair's exact distance known (the anchors of :func:`_lowest` for a single
 #: configuration).
 _NO_ANCHORS = np.empty(0)
@@ -263,6 +272,66 @@ def _advance(qs, radii, cum, p, first, threshold, resolution, cap, consts, joint
         p = min(total, p + max(lower - threshold, resolution))
 
 
+@njit(cache=True)
+def _walk_points(q_grid, pos, i, threshold, cap, consts, joints, stage, tail, root, node_c,
+                 node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist,
+                 anchor_d, anchor_p):
+    """The points ``q_grid`` (k, n) at motion positions ``pos`` [m], from point ``i`` on:
+    a point whose bound is at least ``threshold`` clears the next ones within the bound
+    less the threshold (clearance changes by at most the motion), which are skipped.
+    Returns the number of the first point the bounds cannot clear (``q`` and ``T`` left
+    there, for an exact look), or k when all are."""
+    k = q_grid.shape[0]
+    total = pos[k - 1]
+    while i < k:
+        for j in range(q_grid.shape[1]):
+            q[0, j] = q_grid[i, j]
+        place_bodies(q, consts, joints, stage, tail, T)
+        rest = total - pos[i]
+        lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr,
+                        min(cap, threshold + rest), threshold, stack, stack_b, dist,
+                        anchor_d, anchor_p, pos[i], 1.0)
+        if lower < threshold:
+            return i
+        if lower - rest >= threshold:
+            return k
+        reach = pos[i] + (lower - threshold)
+        i += 1
+        while i < k and pos[i] <= reach:
+            i += 1
+    return k
+
+
+@njit(cache=True)
+def _deepest(q_grid, stride, threshold, consts, joints, stage, tail, root, node_c, node_r,
+             kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist):
+    """Of every ``stride``-th point of ``q_grid`` (and the last), the first whose cover
+    bound is below zero, else the one of the smallest bound below ``threshold``, else -1
+    (``q`` and ``T`` left at the one found)."""
+    k = q_grid.shape[0]
+    none = np.empty(0)  # no anchors (a local: a global array is read-only in a kernel)
+    best, at = threshold, -1
+    i = 0
+    while True:
+        for j in range(q_grid.shape[1]):
+            q[0, j] = q_grid[i, j]
+        place_bodies(q, consts, joints, stage, tail, T)
+        lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, best,
+                        0.0, stack, stack_b, dist, none, none, 0.0, 0.0)
+        if lower < best:
+            best, at = lower, i
+            if best < 0.0:
+                return at
+        if i == k - 1:
+            break
+        i = min(i + stride, k - 1)
+    if at >= 0:
+        for j in range(q_grid.shape[1]):
+            q[0, j] = q_grid[at, j]
+        place_bodies(q, consts, joints, stage, tail, T)
+    return at
+
+
 class MotionChecker:
     """Compiled :meth:`free` and :meth:`motion_free` for one collision world.
 
@@ -352,20 +421,56 @@ class MotionChecker:
             qs = np.vstack([qs, qs])
         return self._polyline_free(np.ascontiguousarray(qs), ("path", "path"))
 
-    def _polyline_free(self, qs: np.ndarray, names: tuple[str, str]) -> bool:
-        """The advancement along ``qs`` (m >= 2, n), with FCL's looks where the covers
-        cannot certify a point: FCL measures only the pairs whose bounds are below the
-        threshold there, and each measured distance ``d`` at ``p0`` [m] then bounds its
-        pair by ``d - |p - p0|`` along the rest, so a pair near contact costs one FCL
-        distance per step and the pairs far from anything none."""
-        cum = self._cum if len(qs) == 2 else np.empty(len(qs))
+    def points_clear(self, path, margin: float) -> bool:
+        """Whether every point :func:`~bob_opt.collision.swept.check_path` checks along
+        the joint polyline ``path`` (m, n) [rad] -- evenly spaced, at most the resolution
+        of motion apart -- has at least ``max(margin, resolution)`` [m] of FCL's exact
+        clearance: the verdict ``res.ok and res.min_clearance >= margin`` of
+        ``check_path(world, path, resolution, exact_below=margin)``, found by walking
+        the points in order (the covers skip those that the last bound clears, FCL looks
+        where they cannot tell) and stopping at the first that fails."""
+        from bob_opt.collision.swept import check_points
+
+        qs = np.asarray(path, dtype=float)
+        if qs.ndim != 2 or len(qs) < 1 or qs.shape[1] != self._n:
+            raise InputError("path", f"expected shape (m, {self._n}), got {qs.shape}")
+        if len(qs) == 1:
+            qs = np.vstack([qs, qs])
+        if not np.all(np.isfinite(qs)):
+            bad = next(k for k in range(len(qs)) if not np.all(np.isfinite(qs[k])))
+            raise InputError("path", f"must be finite, got {qs[bad]}")
+        q_grid, pos, _ = check_points(qs, self._radii, self.resolution)
+        threshold = max(float(margin), self.resolution)
+        trees, order, anchor_d, anchor_p = self._pairs(
+            qs, self._cum if len(qs) == 2 else np.empty(len(qs)))
+        anchor_d[:] = -np.inf  # nothing measured yet
+        # a point that fails decides at once: the deepest of a coarse pass is looked at first
+        i = _deepest(q_grid, _PROBE_STRIDE, threshold, *self._fk, *trees, self._q, self._T,
+                     *self._stacks)
+        if i >= 0 and not self._exact_look(trees, order, anchor_d, anchor_p, float(pos[i]),
+                                           threshold):
+            return False
+        i = 0
+        while True:
+            i = _walk_points(q_grid, pos, i, threshold, REFINE, *self._fk, *trees, self._q,
+                             self._T, *self._stacks, anchor_d, anchor_p)
+            if i >= len(pos):
+                return True
+            if not self._exact_look(trees, order, anchor_d, anchor_p, float(pos[i]), threshold):
+                return False
+
+    def _pairs(self, qs: np.ndarray, cum: np.ndarray
+               ) -> tuple[_Trees, np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs a motion along ``qs`` must watch, with their anchor arrays: all of
+        them, or in a world of more than ``_CULL_FROM`` pairs those that come near
+        enough (``cum``: scratch for the vertices' positions)."""
         trees, order = self._trees, self._pair_order
         anchor_d, anchor_p = self._anchor_d, self._anchor_p
         if len(trees[7]) > _CULL_FROM and (total := _measure(qs, self._radii, cum)) >= 0.0:
             # No body point moves more than total / 2 from where it is halfway along: a
             # pair further apart than that plus REFINE there stays above every cap
-            # _advance uses, and is left out of this motion (exactly: its true distance is
-            # above the cap everywhere, so no bound of the others is lifted past it).
+            # the walks use, and is left out of this motion (exactly: its true distance
+            # is above the cap everywhere, so no bound of the others is lifted past it).
             _at(qs, cum, 0.5 * total, 0, self._q)
             place_bodies(self._q, *self._fk, self._T)
             rs = trees[7]
@@ -374,6 +479,36 @@ class MotionChecker:
             trees = (*trees[:7], np.ascontiguousarray(rs[kept]), trees[8])
             order = np.concatenate([order[kept], order[len(rs):]])
             anchor_d, anchor_p = anchor_d[:len(order)], anchor_p[:len(order)]
+        return trees, order, anchor_d, anchor_p
+
+    def _exact_look(self, trees: _Trees, order: np.ndarray, anchor_d: np.ndarray,
+                    anchor_p: np.ndarray, p: float, threshold: float) -> bool:
+        """FCL on the pairs whose bounds are below ``threshold`` at the transforms in
+        ``self._T`` (position ``p`` [m] of the motion): False if one is closer; else each
+        measured distance anchors its pair, and True."""
+        self.exact_calls += 1
+        n = _near(self._T, *trees, threshold, *self._stacks, anchor_d, anchor_p, p, 1.0,
+                  self._near)
+        for k in self._near[:n]:
+            d = self.world.pair_distance(self._T[0], int(order[k]))
+            if d < threshold:
+                return False
+            anchor_d[k], anchor_p[k] = d, p
+        if n == 0:  # (the kernels agree, so never; should they not, still no hang)
+            c = self.world.clearance_of(self._T[0], np.inf).distance
+            if c < threshold:
+                return False
+            anchor_d[:], anchor_p[:] = c, p  # the whole clearance bounds every pair
+        return True
+
+    def _polyline_free(self, qs: np.ndarray, names: tuple[str, str]) -> bool:
+        """The advancement along ``qs`` (m >= 2, n), with FCL's looks where the covers
+        cannot certify a point: FCL measures only the pairs whose bounds are below the
+        threshold there, and each measured distance ``d`` at ``p0`` [m] then bounds its
+        pair by ``d - |p - p0|`` along the rest, so a pair near contact costs one FCL
+        distance per step and the pairs far from anything none."""
+        cum = self._cum if len(qs) == 2 else np.empty(len(qs))
+        trees, order, anchor_d, anchor_p = self._pairs(qs, cum)
         p, first = 0.0, True
         while True:
             p = _advance(qs, self._radii, cum, p, first, self.threshold, self.resolution,
@@ -386,26 +521,24 @@ class MotionChecker:
                 raise InputError(name, f"must be finite, got {qs[bad]}")
             if p > cum[-1] + 1.0:
                 return True
-            self.exact_calls += 1
-            n = _near(self._T, *trees, self.threshold, *self._stacks, anchor_d, anchor_p, p,
-                      1.0, self._near)
-            for k in self._near[:n]:
-                d = self.world.pair_distance(self._T[0], int(order[k]))
-                if d < self.threshold:
-                    return False
-                anchor_d[k], anchor_p[k] = d, p
-            if n == 0:  # (the kernels agree, so never; should they not, still no hang)
-                c = self.world.clearance_of(self._T[0], np.inf).distance
-                if c < self.threshold:
-                    return False
-                anchor_d[:], anchor_p[:] = c, p  # the whole clearance bounds every pair
+            if not self._exact_look(trees, order, anchor_d, anchor_p, p, self.threshold):
+                return False
             # every pair is now at least the threshold here: _advance steps on from p
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) the kernel of :meth:`MotionChecker.lower_bound`,
-    with the argument types it passes (for :mod:`bob_opt._precompile`)."""
+    """Compile (or load from the cache) the kernels of :meth:`MotionChecker.lower_bound`
+    and :meth:`MotionChecker.points_clear` (the planner's), with the argument types they
+    pass (for :mod:`bob_opt._precompile`)."""
     b = tiny()
-    _lowest(np.zeros((1, 2, 4, 4)), b.root, b.node_c, b.node_r, b.node_kids, b.box_R,
-            b.box_t, b.box_h, b.rs, b.rr, float(REFINE), -np.inf, *stacks(), _NO_ANCHORS,
+    trees = (b.root, b.node_c, b.node_r, b.node_kids, b.box_R, b.box_t, b.box_h, b.rs, b.rr)
+    _lowest(np.zeros((1, 2, 4, 4)), *trees, float(REFINE), -np.inf, *stacks(), _NO_ANCHORS,
             _NO_ANCHORS, 0.0, 0.0)
+    # one joint, two bodies on the base's frame: place_bodies' argument types
+    fk = (np.eye(4)[None], np.zeros(1, dtype=np.int64), np.zeros(2, dtype=np.int64),
+          np.broadcast_to(np.eye(4), (2, 4, 4)).copy())
+    q_grid, pos = np.zeros((2, 1)), np.array([0.0, RESOLUTION])
+    q, T = np.zeros((1, 1)), np.zeros((1, 2, 4, 4))
+    anchors = np.full(len(b.rs) + len(b.rr), -np.inf), np.zeros(len(b.rs) + len(b.rr))
+    _deepest(q_grid, _PROBE_STRIDE, RESOLUTION, *fk, *trees, q, T, *stacks())
+    _walk_points(q_grid, pos, 0, RESOLUTION, REFINE, *fk, *trees, q, T, *stacks(), *anchors)

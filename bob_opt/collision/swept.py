@@ -41,6 +41,7 @@ planner asks for exactness below its margin only.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,6 +97,33 @@ def motion_radii(world: CollisionWorld) -> np.ndarray:
     return world.motion_radii()
 
 
+def check_points(qs: np.ndarray, radii: np.ndarray, resolution: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points :func:`check_path` checks along the joint polyline ``qs`` (m >= 2, n):
+    evenly spaced, at most ``resolution`` [m] of motion measure (``radii``, per joint)
+    apart, both ends included. Returns them (k, n), their positions [m of motion] and
+    their fractional vertex indices."""
+    step = np.diff(qs, axis=0)
+    seg = np.abs(step) @ radii
+    ell = np.empty(len(qs))
+    ell[0] = 0.0
+    np.cumsum(seg, out=ell[1:])
+    total = float(ell[-1])
+    n = math.ceil(total / resolution)
+    if n > 0:  # np.linspace(0.0, total, n + 1), as it computes it, without its overhead
+        pos = np.arange(n + 1, dtype=float) * (total / n)
+        pos[-1] = total
+    else:
+        pos = np.zeros(1)
+    k = np.searchsorted(ell, pos, side="right") - 1
+    np.minimum(np.maximum(k, 0, out=k), len(qs) - 2, out=k)
+    sk = seg[k]
+    u = np.ones(len(pos))
+    np.divide(pos - ell[k], sk, out=u, where=sk > 0)
+    np.minimum(np.maximum(u, 0.0, out=u), 1.0, out=u)
+    return qs[k] + u[:, None] * step[k], pos, k + u
+
+
 def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTION,
                cutoff: float = DEFAULT_CUTOFF, exact_below: float | None = None,
                first_contact: bool = True) -> SweptResult:
@@ -113,22 +141,13 @@ def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTI
     cutoff = max(cutoff, 2.0 * resolution)
     if len(qs) == 1:
         qs = np.vstack([qs, qs])
-    radii = motion_radii(world)[: qs.shape[1]]
-    seg = np.abs(np.diff(qs, axis=0)) @ radii
-    ell = np.concatenate([[0.0], np.cumsum(seg)])
-    total = float(ell[-1])
     # Candidate check points every ``resolution`` of motion, their body transforms
     # computed in one batch; the advancement below visits a few of them.
-    n = int(np.ceil(total / resolution))
-    pos_grid = np.linspace(0.0, total, n + 1)
-    k = np.clip(np.searchsorted(ell, pos_grid, side="right") - 1, 0, len(qs) - 2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.where(seg[k] > 0, (pos_grid - ell[k]) / seg[k], 1.0)
-    u = np.clip(u, 0.0, 1.0)
-    q_grid = qs[k] + u[:, None] * (qs[k + 1] - qs[k])
+    q_grid, pos_grid, where = check_points(qs, motion_radii(world)[: qs.shape[1]], resolution)
+    n = len(pos_grid) - 1
     if world.bounds is not None:
         exact_below = cutoff if exact_below is None else min(float(exact_below), cutoff)
-        return _check_bounded(world, q_grid, pos_grid, k + u, resolution, cutoff, exact_below,
+        return _check_bounded(world, q_grid, pos_grid, where, resolution, cutoff, exact_below,
                               first_contact)
     T_all = world.body_transforms(q_grid)
     idx, checks = 0, 0
@@ -139,7 +158,7 @@ def check_path(world: CollisionWorld, path, resolution: float = DEFAULT_RESOLUTI
         if c.distance < min_c:
             min_c, min_pair = c.distance, c.pair
         if c.distance < resolution:
-            return SweptResult(False, min_c, min_pair, float(k[idx] + u[idx]), c.pair,
+            return SweptResult(False, min_c, min_pair, float(where[idx]), c.pair,
                                q_grid[idx], checks, resolution)
         if idx == n:
             break

@@ -132,6 +132,14 @@ class Planner:
             held = float(np.linalg.norm(world.attached.mesh.bounds, axis=1).max())
         self.inflation = self.config.inflation + held
         self._layers: dict[tuple[tuple[str, float], ...], ObstacleLayer] = {}
+        self._checker_cache: MotionChecker | None = None
+
+    @property
+    def _checker(self) -> MotionChecker:
+        """The shortcut search's motion checker (built at its first use)."""
+        if self._checker_cache is None:
+            self._checker_cache = MotionChecker(self.world, resolution=self.config.resolution)
+        return self._checker_cache
 
     # ------------------------------------------------------------------ public
 
@@ -341,6 +349,9 @@ class Planner:
         # the margin is relaxed to the ends' own clearance where they are closer than it
         ends = (world.clearance(start_q, cfg.clearance_margin).distance,
                 world.clearance(goal_q, cfg.clearance_margin).distance)
+        # (the compiled walk gives check_path's verdict, identically: shortcuts are tried
+        # on it, and check_path names the contact where a grid step itself is blocked)
+        checker = self._checker if world.bounds is not None else None
         m = len(nodes)
         i = 0
         pieces: list[np.ndarray] = []
@@ -353,16 +364,22 @@ class Planner:
                     seg[0] = pieces[-1][-1] if pieces else start_q
                     if j == m - 1:
                         seg[-1] = goal_q
-                    res = check_path(world, seg, cfg.resolution, exact_below=cfg.clearance_margin,
-                                     first_contact=False)
                     margin = min(cfg.clearance_margin, ends[0] if i == 0 else np.inf,
                                  ends[1] if j == m - 1 else np.inf)
-                    margin_ok = res.ok and res.min_clearance >= margin
+                    if checker is not None:  # check_path's verdict below, compiled
+                        margin_ok = checker.points_clear(seg, margin)
+                    else:
+                        res = check_path(world, seg, cfg.resolution,
+                                         exact_below=cfg.clearance_margin, first_contact=False)
+                        margin_ok = res.ok and res.min_clearance >= margin
                     if margin_ok:
                         chosen = seg
                         break
                     if direct_only:
                         return False
+                    if j == i + 1 and checker is not None:  # what blocks it, by name
+                        res = check_path(world, seg, cfg.resolution,
+                                         exact_below=cfg.clearance_margin, first_contact=False)
                     if j == i + 1 and not res.ok:
                         pair = res.contact_pair or ("", "")
                         robot = set(world.robot_names)
