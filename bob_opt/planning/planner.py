@@ -133,6 +133,17 @@ class Planner:
         self.inflation = self.config.inflation + held
         self._layers: dict[tuple[tuple[str, float], ...], ObstacleLayer] = {}
         self._checker_cache: MotionChecker | None = None
+        self._ends_memo: tuple[tuple[bytes, bytes], tuple[float, float]] | None = None
+
+    def _ends_clearance(self, start_q: np.ndarray, goal_q: np.ndarray) -> tuple[float, float]:
+        """The clearances [m] of a move's ends up to the margin (FCL's; asked for once
+        per move, however often it is refined)."""
+        key = (start_q.tobytes(), goal_q.tobytes())
+        if self._ends_memo is None or self._ends_memo[0] != key:
+            margin = self.config.clearance_margin
+            self._ends_memo = key, (self.world.clearance(start_q, margin).distance,
+                                    self.world.clearance(goal_q, margin).distance)
+        return self._ends_memo[1]
 
     @property
     def _checker(self) -> MotionChecker:
@@ -287,7 +298,9 @@ class Planner:
         cfg, world = self.config, self.world
         prefix = f"no collision-free path from the {start_label} to the {goal_label}"
         reason = str(grid_error).removeprefix(prefix).lstrip(": ")
-        checker = MotionChecker(world, rrt_margin(world, start_q, goal_q, cfg), cfg.resolution)
+        checker = MotionChecker(world, rrt_margin(world, start_q, goal_q, cfg,
+                                                  self._ends_clearance(start_q, goal_q)),
+                                cfg.resolution)
         model = world.model
         path = rrt_connect(checker, start_q, goal_q, model.lower, model.upper, cfg.rrt)
         if path is None:
@@ -347,8 +360,7 @@ class Planner:
         With ``direct_only`` just the first-to-last segment is tried (False if it fails)."""
         cfg, world = self.config, self.world
         # the margin is relaxed to the ends' own clearance where they are closer than it
-        ends = (world.clearance(start_q, cfg.clearance_margin).distance,
-                world.clearance(goal_q, cfg.clearance_margin).distance)
+        ends = self._ends_clearance(start_q, goal_q)
         # (the compiled walk gives check_path's verdict, identically: shortcuts are tried
         # on it, and check_path names the contact where a grid step itself is blocked)
         checker = self._checker if world.bounds is not None else None
@@ -429,13 +441,16 @@ class Planner:
         return np.vstack(out), float(min_c), min_pair
 
 
-def rrt_margin(world: CollisionWorld, start_q, goal_q, config: PlannerConfig) -> float:
+def rrt_margin(world: CollisionWorld, start_q, goal_q, config: PlannerConfig,
+               ends: tuple[float, float] | None = None) -> float:
     """The clearance [m] a joint-space search keeps between ``start_q`` and ``goal_q``:
     the planner's margin, relaxed to just under the ends' own clearance where they are
-    closer than it, and at least the resolution (the contact distance)."""
-    ends = min(world.clearance(start_q, config.clearance_margin).distance,
-               world.clearance(goal_q, config.clearance_margin).distance)
-    return max(min(config.clearance_margin, 0.999 * ends), config.resolution)
+    closer than it, and at least the resolution (the contact distance). ``ends``: the
+    ends' clearances up to the margin, where the caller has them."""
+    if ends is None:
+        ends = (world.clearance(start_q, config.clearance_margin).distance,
+                world.clearance(goal_q, config.clearance_margin).distance)
+    return max(min(config.clearance_margin, 0.999 * min(ends)), config.resolution)
 
 
 def _pairs_text(pairs) -> str:
