@@ -123,6 +123,6 @@ def test_after_the_helper_a_run_compiles_none_of_its_kernels(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     outcome, compiled = done.stdout.split()[-2:]
     assert outcome == "ok"
-    kernels = {"_pair_bounds", "_lowest", "_deepest", "_walk_points", "tip_deviation",
+    kernels = {"_pair_bounds", "_lowest", "_coarse", "_walk_points", "tip_deviation",
                "place_bodies"}
     assert not kernels & set(compiled.split(",")), compiled

@@ -26,6 +26,13 @@ numba. FCL is asked only where the covers cannot decide, so every answer is FCL'
   of exact clearance, and between visited points nothing comes closer than ``threshold
   - resolution``: the guarantee of the swept check, on its own set of points.
 
+* :meth:`MotionChecker.points_clear` -- the verdict the planner's shortcut search asks
+  of :func:`bob_opt.collision.swept.check_path` (every point it checks at least a
+  margin from everything), exactly, on the same points: a coarse pass looks at the
+  deepest point first, where a blocked shortcut is most likely caught, then the points
+  are walked in order, each bound clearing the next ones within it less the margin, FCL
+  measuring where the covers cannot tell.
+
 Only the arm's joints are coordinates here: a buzzer loop keeps the world's angle.
 ``bob bench collision`` prints what a call costs.
 """
@@ -60,9 +67,12 @@ _CULL_FROM = 200
 _Trees = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                np.ndarray, np.ndarray, np.ndarray]
 
-#: :meth:`MotionChecker.points_clear` first looks for the deepest of every this many
-#: points (a failing one ends the check at once).
+#: :meth:`MotionChecker.points_clear`'s coarse pass: the bounds of every this many
+#: points (the deepest is looked at first: a failing one ends the check at once) ...
 _PROBE_STRIDE = 8
+#: ... refined up to the threshold plus this many resolutions (enough for two bounds to
+#: reach over the stretch between them, as in :mod:`.swept`'s first pass)
+_PROBE_REACH = _PROBE_STRIDE / 2 + 1.5
 
 #: No pair's exact distance known (the anchors of :func:`_lowest` for a single
 #: configuration).
@@ -273,17 +283,56 @@ def _advance(qs, radii, cum, p, first, threshold, resolution, cap, consts, joint
 
 
 @njit(cache=True)
-def _walk_points(q_grid, pos, i, threshold, cap, consts, joints, stage, tail, root, node_c,
-                 node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist,
-                 anchor_d, anchor_p):
-    """The points ``q_grid`` (k, n) at motion positions ``pos`` [m], from point ``i`` on:
-    a point whose bound is at least ``threshold`` clears the next ones within the bound
-    less the threshold (clearance changes by at most the motion), which are skipped.
-    Returns the number of the first point the bounds cannot clear (``q`` and ``T`` left
-    there, for an exact look), or k when all are."""
+def _coarse(q_grid, stride, cap, threshold, first, consts, joints, stage, tail, root, node_c,
+            node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist, out):
+    """Cover bounds capped at ``cap`` at every ``stride``-th point of ``q_grid`` and the
+    last (into ``out``; one found below zero may stand for a deeper one). Returns the
+    point of the smallest below ``threshold``, ``q`` and ``T`` left there, or -1; with
+    ``first``, the first point found below zero at once, as ``-2 - point`` (``out``
+    then filled only so far)."""
+    k = q_grid.shape[0]
+    none = np.empty(0)  # no anchors (a local: a global array is read-only in a kernel)
+    best, at = threshold, -1
+    c, i = 0, 0
+    while True:
+        for j in range(q_grid.shape[1]):
+            q[0, j] = q_grid[i, j]
+        place_bodies(q, consts, joints, stage, tail, T)
+        out[c] = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, cap,
+                         0.0, stack, stack_b, dist, none, none, 0.0, 0.0)
+        if out[c] < best:
+            best, at = out[c], i
+            if first and best < 0.0:
+                return -2 - i
+        if i == k - 1:
+            break
+        c, i = c + 1, min(i + stride, k - 1)
+    if at >= 0:
+        for j in range(q_grid.shape[1]):
+            q[0, j] = q_grid[at, j]
+        place_bodies(q, consts, joints, stage, tail, T)
+    return at
+
+
+@njit(cache=True)
+def _walk_points(q_grid, pos, i, coarse, stride, threshold, cap, consts, joints, stage, tail,
+                 root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack,
+                 stack_b, dist, anchor_d, anchor_p):
+    """The points ``q_grid`` (k, n) at motion positions ``pos`` [m], from point ``i`` on.
+    A stretch between two points of :func:`_coarse` (``coarse``, every ``stride``-th and
+    the last) whose bounds reach over it together is clear whole: a point x from one end
+    and y from the other is at least max(La - x, Lb - y). Elsewhere a point whose bound
+    is at least ``threshold`` clears the next ones within the bound less the threshold
+    (clearance changes by at most the motion). Returns the first point the bounds cannot
+    clear (``q`` and ``T`` left there, for an exact look), or k when all are."""
     k = q_grid.shape[0]
     total = pos[k - 1]
     while i < k:
+        c = i // stride
+        a, b = c * stride, min(c * stride + stride, k - 1)
+        if b > a and coarse[c] + coarse[c + 1] - (pos[b] - pos[a]) >= 2.0 * threshold:
+            i = b + 1  # (b too: its side of the stretch says so)
+            continue
         for j in range(q_grid.shape[1]):
             q[0, j] = q_grid[i, j]
         place_bodies(q, consts, joints, stage, tail, T)
@@ -300,36 +349,6 @@ def _walk_points(q_grid, pos, i, threshold, cap, consts, joints, stage, tail, ro
         while i < k and pos[i] <= reach:
             i += 1
     return k
-
-
-@njit(cache=True)
-def _deepest(q_grid, stride, threshold, consts, joints, stage, tail, root, node_c, node_r,
-             kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist):
-    """Of every ``stride``-th point of ``q_grid`` (and the last), the first whose cover
-    bound is below zero, else the one of the smallest bound below ``threshold``, else -1
-    (``q`` and ``T`` left at the one found)."""
-    k = q_grid.shape[0]
-    none = np.empty(0)  # no anchors (a local: a global array is read-only in a kernel)
-    best, at = threshold, -1
-    i = 0
-    while True:
-        for j in range(q_grid.shape[1]):
-            q[0, j] = q_grid[i, j]
-        place_bodies(q, consts, joints, stage, tail, T)
-        lower = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, best,
-                        0.0, stack, stack_b, dist, none, none, 0.0, 0.0)
-        if lower < best:
-            best, at = lower, i
-            if best < 0.0:
-                return at
-        if i == k - 1:
-            break
-        i = min(i + stride, k - 1)
-    if at >= 0:
-        for j in range(q_grid.shape[1]):
-            q[0, j] = q_grid[at, j]
-        place_bodies(q, consts, joints, stage, tail, T)
-    return at
 
 
 class MotionChecker:
@@ -444,16 +463,26 @@ class MotionChecker:
         trees, order, anchor_d, anchor_p = self._pairs(
             qs, self._cum if len(qs) == 2 else np.empty(len(qs)))
         anchor_d[:] = -np.inf  # nothing measured yet
-        # a point that fails decides at once: the deepest of a coarse pass is looked at first
-        i = _deepest(q_grid, _PROBE_STRIDE, threshold, *self._fk, *trees, self._q, self._T,
-                     *self._stacks)
-        if i >= 0 and not self._exact_look(trees, order, anchor_d, anchor_p, float(pos[i]),
-                                           threshold):
-            return False
+        # A coarse pass first: its deepest point, where a blocked motion is most likely
+        # caught, is looked at at once, and the stretches it clears are not walked.
+        coarse = np.empty(len(pos) // _PROBE_STRIDE + 2)
+        first = True
+        while True:
+            i = _coarse(q_grid, _PROBE_STRIDE, threshold + _PROBE_REACH * self.resolution,
+                        threshold, first, *self._fk, *trees, self._q, self._T,
+                        *self._stacks, coarse)
+            at = -2 - i if i <= -2 else i
+            if at >= 0 and not self._exact_look(trees, order, anchor_d, anchor_p,
+                                                float(pos[at]), threshold):
+                return False
+            if i > -2:
+                break
+            first = False  # (the point below zero was not: the whole pass, for the walk)
         i = 0
         while True:
-            i = _walk_points(q_grid, pos, i, threshold, REFINE, *self._fk, *trees, self._q,
-                             self._T, *self._stacks, anchor_d, anchor_p)
+            i = _walk_points(q_grid, pos, i, coarse, _PROBE_STRIDE, threshold, REFINE,
+                             *self._fk, *trees, self._q, self._T, *self._stacks, anchor_d,
+                             anchor_p)
             if i >= len(pos):
                 return True
             if not self._exact_look(trees, order, anchor_d, anchor_p, float(pos[i]), threshold):
@@ -540,5 +569,8 @@ def warm_up() -> None:
     q_grid, pos = np.zeros((2, 1)), np.array([0.0, RESOLUTION])
     q, T = np.zeros((1, 1)), np.zeros((1, 2, 4, 4))
     anchors = np.full(len(b.rs) + len(b.rr), -np.inf), np.zeros(len(b.rs) + len(b.rr))
-    _deepest(q_grid, _PROBE_STRIDE, RESOLUTION, *fk, *trees, q, T, *stacks())
-    _walk_points(q_grid, pos, 0, RESOLUTION, REFINE, *fk, *trees, q, T, *stacks(), *anchors)
+    coarse = np.empty(2)
+    _coarse(q_grid, _PROBE_STRIDE, 2 * RESOLUTION, RESOLUTION, True, *fk, *trees, q, T,
+            *stacks(), coarse)
+    _walk_points(q_grid, pos, 0, coarse, _PROBE_STRIDE, RESOLUTION, REFINE, *fk, *trees, q, T,
+                 *stacks(), *anchors)

@@ -8,8 +8,10 @@
 5. **Refinement**: the grid knows only the tip. Straight task-space segments between
    grid-path nodes are swept-checked against the full arm, tool and held object;
    shortcutting keeps the longest segment from each node that stays collision-free with
-   at least ``clearance_margin`` of clearance. If even the grid path's own next step
-   collides, the obstacle in contact is inflated in the grid and the move replanned.
+   at least ``clearance_margin`` of clearance (the swept check's verdict, from the
+   compiled motion checker: :meth:`~bob_opt.collision.motion.MotionChecker.points_clear`).
+   If even the grid path's own next step collides, the obstacle in contact is inflated in
+   the grid and the move replanned.
 6. **Fallback**: where the grid cannot start, finish or connect (a tip in a cell the
    inflation filled, a tip outside the grid, a gap narrower than the inflation), a
    joint-space RRTConnect on the compiled motion checker plans the move (:mod:`.rrt`).
