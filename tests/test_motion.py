@@ -115,6 +115,53 @@ def test_near_contact_fcl_measures_only_the_pairs_the_covers_cannot_clear(world,
     assert len(world.checked_pairs) > 50
 
 
+@pytest.mark.parametrize("boxes", [0, 128])
+@pytest.mark.parametrize("margin", [0.0, 0.003])
+def test_the_blocked_motion_probe_keeps_the_advancements_verdict(world, configs, boxes, margin):
+    """motion_free probes a motion for a blocking point (one FCL look where the covers'
+    bound is deepest) at its first point near contact, or at once where it is long; its
+    verdicts are the advancement's alone, on sampling-planner steps from free
+    configurations, here and among 128 boxes, and the probe decides most blocked ones."""
+    from bob_opt.bench.plan_bench import scaling_scenes
+
+    if boxes:
+        world = CollisionWorld(MODEL, obstacles=scaling_scenes(0, (boxes,))[0])
+        configs = reachable_configs(world, 300, seed=4)
+    checker = MotionChecker(world, margin=margin)
+    decided = []
+    real = checker._blocked
+
+    def spy(*args):
+        out = real(*args)
+        decided.append(out)
+        return out
+
+    checker._blocked = spy
+    verdicts = []
+    for scale in (0.05, 0.15, 0.3):
+        for a, b in _segments(world, configs, 50, scale, seed=int(scale * 100) + boxes):
+            ok = checker.motion_free(a, b)
+            assert ok == checker._polyline_free(np.array([a, b]), ("qa", "qb"), probe=False)
+            verdicts.append(ok)
+    assert 10 <= sum(verdicts) <= len(verdicts) - 10
+    assert sum(decided) > 0.5 * (len(verdicts) - sum(verdicts))
+
+
+def test_the_blocked_motion_probe_keeps_the_verdict_at_every_margin(world, configs):
+    """Near a motion's own clearance, where the verdict turns, the probe's FCL distance
+    lies within a resolution of the threshold: swept over margins a quarter of a
+    resolution apart, the verdicts are still the advancement's alone."""
+    segments = list(_segments(world, configs, 30, 0.15, seed=21))
+    turned = 0
+    for margin in np.arange(0.001, 0.02, 0.00025):
+        checker = MotionChecker(world, margin=float(margin))
+        for a, b in segments:
+            ok = checker.motion_free(a, b)
+            assert ok == checker._polyline_free(np.array([a, b]), ("qa", "qb"), probe=False)
+            turned += ok
+    assert 0 < turned < len(segments) * 76
+
+
 def test_a_thin_plate_cannot_be_passed_through():
     world = CollisionWorld(MODEL, obstacles=[thin_plate()])
     checker = MotionChecker(world)

@@ -24,7 +24,11 @@ numba. FCL is asked only where the covers cannot decide, so every answer is FCL'
   its pair the same way, so a pair far from its obstacle is not walked again until the
   motion could have closed its gap. So every visited point keeps at least ``threshold``
   of exact clearance, and between visited points nothing comes closer than ``threshold
-  - resolution``: the guarantee of the swept check, on its own set of points.
+  - resolution``: the guarantee of the swept check, on its own set of points. Where it
+  first comes near contact (on a long motion, at once), a probe looks further on, where
+  the covers' bound is deepest: FCL there below ``threshold - resolution`` is a point the advancement cannot
+  pass, so the verdict is the same, and most of a sampling planner's blocked motions
+  end after one look instead of a walk in 1 mm steps up to the obstacle.
 
 * :meth:`MotionChecker.points_clear` -- the verdict the planner's shortcut search asks
   of :func:`bob_opt.collision.swept.check_path` (every point it checks at least a
@@ -73,6 +77,17 @@ _PROBE_STRIDE = 8
 #: ... refined up to the threshold plus this many resolutions (enough for two bounds to
 #: reach over the stretch between them, as in :mod:`.swept`'s first pass)
 _PROBE_REACH = _PROBE_STRIDE / 2 + 1.5
+
+#: Where :meth:`MotionChecker.motion_free`'s advancement first comes near contact, it
+#: probes the rest of the motion for a blocking point: the covers' bounds every this many
+#: resolutions of motion (and at its end) ...
+_BLOCK_SPACING = 32
+#: ... and the first this many resolutions below zero, else the deepest, looked at with
+#: FCL.
+_BLOCK_DEEP = 3
+#: A motion longer than this many probe spacings is probed before its advancement
+#: starts (a long one is more often blocked); a shorter one once it comes near contact.
+_BLOCK_AT_ONCE = 3
 
 #: No pair's exact distance known (the anchors of :func:`_lowest` for a single
 #: configuration).
@@ -283,6 +298,36 @@ def _advance(qs, radii, cum, p, first, threshold, resolution, cap, consts, joint
 
 
 @njit(cache=True)
+def _probe(qs, cum, p, spacing, below, deep, consts, joints, stage, tail, root, node_c,
+           node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist):
+    """Cover bounds, capped at ``below``, at points ``spacing`` [m of motion measure]
+    apart along the polyline ``qs`` (vertices at ``cum``) from position ``p`` [m] to its
+    end, the end included. Returns the position [m] of the first point found below
+    ``deep``, else of the smallest bound below ``below``, ``q`` and ``T`` left there;
+    -1.0 where none is."""
+    none = np.empty(0)  # no anchors (a local: a global array is read-only in a kernel)
+    total = cum[qs.shape[0] - 1]
+    best, at = below, -1.0
+    k = 0
+    while True:
+        k = _at(qs, cum, p, k, q)
+        place_bodies(q, consts, joints, stage, tail, T)
+        v = _lowest(T, root, node_c, node_r, kids, box_R, box_t, box_h, rs, rr, best, deep,
+                    stack, stack_b, dist, none, none, 0.0, 0.0)
+        if v < best:
+            best, at = v, p
+            if best < deep:
+                return p
+        if p >= total:
+            break
+        p = min(total, p + spacing)
+    if at >= 0.0:
+        _at(qs, cum, at, 0, q)
+        place_bodies(q, consts, joints, stage, tail, T)
+    return at
+
+
+@njit(cache=True)
 def _coarse(q_grid, stride, cap, threshold, first, consts, joints, stage, tail, root, node_c,
             node_r, kids, box_R, box_t, box_h, rs, rr, q, T, stack, stack_b, dist, out):
     """Cover bounds capped at ``cap`` at every ``stride``-th point of ``q_grid`` and the
@@ -391,6 +436,9 @@ class MotionChecker:
         self._near = np.empty(n_pairs, dtype=np.int64)
         self._kept = np.empty(len(bounds.rs), dtype=np.int64)
         self._ends, self._cum = np.empty((2, self._n)), np.empty(2)
+        # the blocked-motion probe's own configuration, transforms and (empty) anchors
+        self._probe_q, self._probe_T = np.zeros_like(self._q), np.zeros_like(self._T)
+        self._probe_anchors = np.full(n_pairs, -np.inf)
 
     def _config(self, q, name: str) -> np.ndarray:
         """``q`` as a float array of the joints' shape (finiteness is the kernels' check)."""
@@ -530,15 +578,52 @@ class MotionChecker:
             anchor_d[:], anchor_p[:] = c, p  # the whole clearance bounds every pair
         return True
 
-    def _polyline_free(self, qs: np.ndarray, names: tuple[str, str]) -> bool:
+    def _blocked(self, qs: np.ndarray, cum: np.ndarray, trees: _Trees, order: np.ndarray,
+                 p: float) -> bool:
+        """Whether a probe finds the motion along ``qs`` (vertices at ``cum``) blocked past
+        position ``p`` [m]. It looks with FCL where the covers' bound is deepest (or at the
+        first well below zero: :func:`_probe`). A pair there closer than the threshold
+        less the resolution, or in contact, is a point the advancement cannot pass: it
+        passes nothing closer (the module docstring) nor, where that is 0, anything within
+        half a resolution (two visited points, each at least the threshold and at most a
+        resolution apart, leave nothing between them nearer than the threshold less half
+        of it). So True is the advancement's verdict too. The probe has buffers of its own:
+        the advancement's transforms and anchors are left as they were."""
+        res = self.resolution
+        below = max(self.threshold - res, 0.0)
+        q, T, anchor_d = self._probe_q, self._probe_T, self._probe_anchors
+        at = _probe(qs, cum, p, _BLOCK_SPACING * res, below, -_BLOCK_DEEP * res, *self._fk,
+                    *trees, q, T, *self._stacks)
+        if at < 0.0:
+            return False
+        self.exact_calls += 1
+        # (a pair whose bound is at least this is neither closer than below nor in contact)
+        n = _near(T, *trees, max(below, 0.5 * res), *self._stacks, anchor_d[:len(order)],
+                  anchor_d[:len(order)], at, 1.0, self._near)
+        for k in self._near[:n]:
+            d = self.world.pair_distance(T[0], int(order[k]))
+            if d < below or d <= 0.0:  # (FCL's distance of a mesh pair in contact is 0)
+                return True
+        return False
+
+    def _polyline_free(self, qs: np.ndarray, names: tuple[str, str],
+                       probe: bool = True) -> bool:
         """The advancement along ``qs`` (m >= 2, n), with FCL's looks where the covers
         cannot certify a point: FCL measures only the pairs whose bounds are below the
         threshold there, and each measured distance ``d`` at ``p0`` [m] then bounds its
         pair by ``d - |p - p0|`` along the rest, so a pair near contact costs one FCL
-        distance per step and the pairs far from anything none."""
+        distance per step and the pairs far from anything none. With ``probe``, the rest
+        of the motion is probed for a blocking point (:meth:`_blocked`) at the first point
+        the covers cannot certify, or at once where the motion is long: the same verdict,
+        sooner where it is False."""
         cum = self._cum if len(qs) == 2 else np.empty(len(qs))
         trees, order, anchor_d, anchor_p = self._pairs(qs, cum)
         p, first = 0.0, True
+        if probe and (_measure(qs, self._radii, cum)
+                      > _BLOCK_AT_ONCE * _BLOCK_SPACING * self.resolution):
+            probe = False  # (a long motion: probed at once)
+            if self._blocked(qs, cum, trees, order, 0.0):
+                return False
         while True:
             p = _advance(qs, self._radii, cum, p, first, self.threshold, self.resolution,
                          REFINE, *self._fk, *trees, self._q, self._T, *self._stacks, anchor_d,
@@ -550,6 +635,10 @@ class MotionChecker:
                 raise InputError(name, f"must be finite, got {qs[bad]}")
             if p > cum[-1] + 1.0:
                 return True
+            if probe:  # (once: a motion near contact is most often blocked further on)
+                probe = False
+                if self._blocked(qs, cum, trees, order, p):
+                    return False
             if not self._exact_look(trees, order, anchor_d, anchor_p, p, self.threshold):
                 return False
             # every pair is now at least the threshold here: _advance steps on from p
