@@ -5,6 +5,7 @@ import io
 import json
 from contextlib import redirect_stderr, redirect_stdout
 
+import numpy as np
 import pytest
 
 from bob_opt import cli
@@ -40,6 +41,24 @@ def test_bench_plan_against_typical_and_fair_ompl():
                 "OMPL PRM*, fair"):
         assert out.count(row) == 2, row
     assert out.count("against fair OMPL RRTConnect: success") == 2
+    assert out.count("motion time (TOPP-RA) on the") == 2
+
+
+def test_bench_plan_times_every_path_alike():
+    """A path's motion time is TOPP-RA's through vias on its segments: one joint's
+    1 rad is the bang-bang optimum 2 sqrt(d / a), and a corner is a stop."""
+    from bob_opt.bench.plan_bench import motion_duration
+    from bob_opt.model.arm_model import default_model
+    from bob_opt.timing.limits import JointLimits
+
+    limits = JointLimits.from_model(default_model())
+    a = float(limits.acceleration[0])
+    assert 1.0 * float(limits.velocity[0]) ** 2 / a > 1.0  # (it never cruises)
+    one = motion_duration(np.array([[0.0] * 4, [1.0, 0, 0, 0]]), limits)
+    assert one == pytest.approx(2 * (1.0 / a) ** 0.5, rel=2e-3)
+    corner = motion_duration(np.array([[0.0] * 4, [0.5, 0, 0, 0], [0.5, 0.5, 0, 0]]), limits)
+    assert corner == pytest.approx(2 * 2 * (0.5 / a) ** 0.5, rel=0.03)
+    assert corner > one  # (the same 1 rad, with a stop in it)
 
 
 @pytest.mark.slow

@@ -21,7 +21,8 @@ Every OMPL planner gets :data:`BUDGET` seconds of wall time per move; bob_opt ha
 limit (its budgets are cells and samples). Every returned path, from any planner, is
 judged by one check the planners do not use: the 1 mm swept check on a world *without*
 sphere covers (FCL with bounding boxes only). A move counts as a success only if it
-passes.
+passes. Each successful path is also timed the same way (:func:`motion_duration`): how
+long the arm takes along it, which a planning time of milliseconds is beside.
 
 Generators (every seed is printed):
 
@@ -52,11 +53,15 @@ from bob_opt.ik.closed_form import solve_closed_form
 from bob_opt.model.arm_model import default_model
 from bob_opt.planning.planner import Planner, PlannerConfig, path_lengths, rrt_margin
 from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
+from bob_opt.timing import time_path
+from bob_opt.timing.limits import JointLimits
 
 #: The judge's contact distance [m]: the swept check's resolution.
 RESOLUTION = 1e-3
 APPROACHES = (0.05, 0.012)  # [m] tip above the cube top: high transfers and low ones
 PITCH = math.radians(70.0)
+#: [rad] The longest step between the vias a path is timed through (:func:`motion_duration`).
+MOTION_STEP = 0.02
 #: Wall time [s] each OMPL planner gets per move.
 BUDGET = 1.0
 OLD = "bob_opt, FCL + Python A*"
@@ -229,11 +234,22 @@ def _summary(rows: list[dict]) -> dict:
     out = {"success": len(ok) / max(len(rows), 1), "n": len(rows),
            "median_ms": float(np.median(times)) if len(times) else math.nan,
            "p95_ms": float(np.percentile(times, 95)) if len(times) else math.nan}
-    for key in ("joint_length", "tip_length", "min_clearance"):
+    for key in ("joint_length", "tip_length", "min_clearance", "motion"):
         vals = np.array([r[key] for r in ok]) if ok else np.array([np.nan])
         out[key] = float(np.median(vals))
     out["worst_clearance"] = float(min((r["min_clearance"] for r in ok), default=np.nan))
     return out
+
+
+def motion_duration(q: np.ndarray, limits: JointLimits, step: float = MOTION_STEP) -> float:
+    """How long [s] the arm takes along the joint polyline ``q`` (m, 4): TOPP-RA under
+    ``limits`` through vias at most ``step`` [rad] apart on it (every planner's path
+    alike, so the spline keeps to the segments that were checked)."""
+    out = [q[:1]]
+    for a, b in zip(q[:-1], q[1:]):
+        n = max(1, int(math.ceil(float(np.abs(b - a).max()) / step)))
+        out.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
+    return float(time_path(np.vstack(out), "toppra", limits).duration)
 
 
 def _judged(judge: CollisionWorld, world: CollisionWorld, q: np.ndarray | None, dt: float,
@@ -243,8 +259,9 @@ def _judged(judge: CollisionWorld, world: CollisionWorld, q: np.ndarray | None, 
         return {"ok": False, "time": dt}
     check = check_path(judge, q)
     joint, tip = path_lengths(world, q)
+    motion = motion_duration(q, JointLimits.from_model(world.model)) if check.ok else math.nan
     return {"ok": check.ok, "time": dt, "joint_length": joint, "tip_length": tip,
-            "min_clearance": check.min_clearance, **extra}
+            "min_clearance": check.min_clearance, "motion": motion, **extra}
 
 
 def run_generator(generator: str, n_layouts: int, seed: int, ompl: bool,
@@ -282,10 +299,11 @@ def run_generator(generator: str, n_layouts: int, seed: int, ompl: bool,
             else "five holders of random heights, thin walls, low approaches, random pitches")
     echo(f"generator {generator} (seed {seed}): {len(scenes)} scenes ({what}), {len(moves)} moves")
     echo(f"  {'planner':36s} {'success':>8s} {'median ms':>10s} {'p95 ms':>8s} {'joint rad':>10s} "
-         f"{'tip m':>7s} {'min clear mm':>13s} {'worst mm':>9s}")
+         f"{'tip m':>7s} {'motion s':>9s} {'min clear mm':>13s} {'worst mm':>9s}")
     for name, f in figures.items():
         echo(f"  {name:36s} {f['success']:8.1%} {f['median_ms']:10.2f} {f['p95_ms']:8.2f} "
-             f"{f['joint_length']:10.3f} {f['tip_length']:7.3f} {f['min_clearance'] * 1e3:13.1f} "
+             f"{f['joint_length']:10.3f} {f['tip_length']:7.3f} {f['motion']:9.3f} "
+             f"{f['min_clearance'] * 1e3:13.1f} "
              f"{f['worst_clearance'] * 1e3:9.1f}")
     ours = figures["bob_opt"]
     grid = sum(bool(r.get("grid")) for r in rows["bob_opt"])
@@ -303,6 +321,13 @@ def run_generator(generator: str, n_layouts: int, seed: int, ompl: bool,
              f" ({'at least as high' if lead else 'LOWER'}); median time "
              f"{ours['median_ms'] / fair['median_ms']:.2f}x, p95 {ours['p95_ms'] / fair['p95_ms']:.2f}x"
              f" of OMPL's")
+        both = [(a["motion"], b["motion"]) for a, b in zip(rows["bob_opt"], rows["OMPL RRTConnect, fair"])
+                if a["ok"] and b["ok"]]
+        ratio = np.array([a / b for a, b in both])
+        if len(ratio):
+            echo(f"  motion time (TOPP-RA) on the {len(ratio)} moves both solve: bob_opt's / fair "
+                 f"OMPL RRTConnect's, median {np.median(ratio):.3f}, shorter on "
+                 f"{(ratio < 1).mean():.0%} of them")
     return {"figures": figures, "moves": len(moves), "scenes": len(scenes)}
 
 
@@ -394,7 +419,8 @@ def run(n_layouts: int = 50, seed: int = 0, generators: tuple[str, ...] = ("repo
         have_ompl = False
         echo("ompl is not installed (pip install -e '.[bench]'): running bob_opt's planner only")
     out = {g: run_generator(g, n_layouts, seed, have_ompl, budget, echo) for g in generators}
-    echo(f"(wall-clock, this run; OMPL gets {budget:g} s per move; lengths and clearance: "
-         "medians over successful moves; a path counts as a success only if it passes the 1 mm "
-         "swept check of a world without sphere covers, FCL alone)")
+    echo(f"(wall-clock, this run; OMPL gets {budget:g} s per move; lengths, motion time and "
+         "clearance: medians over successful moves; motion time: TOPP-RA under the arm's limits "
+         f"through vias at most {MOTION_STEP:g} rad apart on the path; a path counts as a success "
+         "only if it passes the 1 mm swept check of a world without sphere covers, FCL alone)")
     return out
