@@ -41,7 +41,8 @@ def test_bench_plan_against_typical_and_fair_ompl():
                 "OMPL PRM*, fair"):
         assert out.count(row) == 2, row
     assert out.count("against fair OMPL RRTConnect: success") == 2
-    assert out.count("motion time (TOPP-RA) on the") == 2
+    assert out.count("motion time (TOPP-RA) on the") == 4
+    assert out.count("bob_opt, joint shortcuts") >= 2
 
 
 def test_bench_plan_times_every_path_alike():

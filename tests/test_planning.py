@@ -217,6 +217,30 @@ def test_the_joint_space_fallback_plans_where_the_grid_cannot(pick_planner):
         starved.plan(q0, goal, 1.2)
 
 
+def test_joint_shortcuts_shorten_the_joint_path_and_keep_it_clear():
+    """Round a wall, the grid path's vias joined straight in joint space where the motion
+    checker certifies it: a path no longer in joint length, from the same ends, that
+    passes the swept check with the margin; seeded, so the same again."""
+    from bob_opt.bench.plan_bench import motion_duration
+    from bob_opt.timing.limits import JointLimits
+
+    world = CollisionWorld(MODEL, obstacles=pick_and_place_scene() + [WALL])
+    a, b = REPORT_HOLDERS[0], REPORT_HOLDERS[1]
+    qa = inverse_kinematics(_above(a, 0.02), 1.2)
+    plain = Planner(world).plan(qa, _above(b, 0.02), 1.2)
+    short_planner = Planner(world, PlannerConfig(joint_shortcuts=60))
+    short = short_planner.plan(qa, _above(b, 0.02), 1.2)
+    assert plain.used_grid and short.used_grid
+    assert np.array_equal(short.q[0], plain.q[0]) and np.allclose(short.q[-1], plain.q[-1])
+    assert short.joint_length < plain.joint_length - 0.05
+    check = check_path(world, short.q, exact_below=0.003)
+    assert check.ok and check.min_clearance >= 0.003 and short.min_clearance >= 0.003
+    limits = JointLimits.from_model(MODEL)
+    assert motion_duration(short.q, limits) < motion_duration(plain.q, limits)
+    assert "shortcuts" in short.stage_times and "shortcuts" not in plain.stage_times
+    assert np.array_equal(short_planner.plan(qa, _above(b, 0.02), 1.2).q, short.q)
+
+
 def test_a_kept_obstacle_layer_gives_the_same_grid(pick_planner):
     world, spec, model = pick_planner.world, pick_planner.grid, pick_planner.world.model
     obstacles = list(world.obstacles)

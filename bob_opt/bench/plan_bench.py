@@ -4,6 +4,9 @@ Planners:
 
 * ``bob_opt``: the planner as ``bob run`` uses it (grid A*, shortcuts on the swept check,
   the joint-space RRTConnect fallback).
+* ``bob_opt, joint shortcuts``: the same, then :data:`JOINT_SHORTCUTS` random joint-space
+  shortcuts on its path (``PlannerConfig.joint_shortcuts``), each kept where the motion
+  checker certifies it: shorter motions, the tip off its task-space path between vias.
 * ``bob_opt, FCL + Python A*`` (the report generator only): the same planner on its
   earlier path -- FCL with bounding boxes, the pure-Python search.
 * ``OMPL RRTConnect, as usually set up``: ``CollisionWorld.in_collision`` as the state
@@ -65,6 +68,9 @@ MOTION_STEP = 0.02
 #: Wall time [s] each OMPL planner gets per move.
 BUDGET = 1.0
 OLD = "bob_opt, FCL + Python A*"
+SHORTCUT = "bob_opt, joint shortcuts"
+#: Random joint-space shortcuts the ``bob_opt, joint shortcuts`` row tries per move.
+JOINT_SHORTCUTS = 60
 TYPICAL = "OMPL RRTConnect, as usually set up"
 FAIR = ("RRTConnect", "BIT*", "PRM*")
 
@@ -268,14 +274,15 @@ def run_generator(generator: str, n_layouts: int, seed: int, ompl: bool,
                   budget: float = BUDGET, echo: Callable[[str], None] = print) -> dict:
     """Every planner on every move of one generator; prints the table, returns figures."""
     scenes, moves = problems(generator, n_layouts, seed)
-    names = ["bob_opt"] + ([OLD] if generator == "report" else [])
+    names = ["bob_opt", SHORTCUT] + ([OLD] if generator == "report" else [])
     if ompl:
         names += [TYPICAL] + [f"OMPL {p}, fair" for p in FAIR]
     rows: dict[str, list[dict]] = {name: [] for name in names}
     for k, scene in enumerate(scenes):
         world = CollisionWorld(default_model(), obstacles=scene)
         judge = CollisionWorld(default_model(), obstacles=scene, spheres=False)
-        planners = {"bob_opt": Planner(world)}
+        planners = {"bob_opt": Planner(world),
+                    SHORTCUT: Planner(world, PlannerConfig(joint_shortcuts=JOINT_SHORTCUTS))}
         if OLD in rows:
             planners[OLD] = Planner(judge, PlannerConfig(compiled_search=False, fallback=False))
         for move in (m for m in moves if m.scene == k):
@@ -321,13 +328,14 @@ def run_generator(generator: str, n_layouts: int, seed: int, ompl: bool,
              f" ({'at least as high' if lead else 'LOWER'}); median time "
              f"{ours['median_ms'] / fair['median_ms']:.2f}x, p95 {ours['p95_ms'] / fair['p95_ms']:.2f}x"
              f" of OMPL's")
-        both = [(a["motion"], b["motion"]) for a, b in zip(rows["bob_opt"], rows["OMPL RRTConnect, fair"])
-                if a["ok"] and b["ok"]]
-        ratio = np.array([a / b for a, b in both])
-        if len(ratio):
-            echo(f"  motion time (TOPP-RA) on the {len(ratio)} moves both solve: bob_opt's / fair "
-                 f"OMPL RRTConnect's, median {np.median(ratio):.3f}, shorter on "
-                 f"{(ratio < 1).mean():.0%} of them")
+        for name in ("bob_opt", SHORTCUT):
+            both = [(a["motion"], b["motion"]) for a, b in zip(rows[name], rows["OMPL RRTConnect, fair"])
+                    if a["ok"] and b["ok"]]
+            ratio = np.array([a / b for a, b in both])
+            if len(ratio):
+                echo(f"  motion time (TOPP-RA) on the {len(ratio)} moves both solve, {name} / "
+                     f"fair OMPL RRTConnect: median {np.median(ratio):.3f}, shorter on "
+                     f"{(ratio < 1).mean():.0%} of them")
     return {"figures": figures, "moves": len(moves), "scenes": len(scenes)}
 
 

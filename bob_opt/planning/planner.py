@@ -36,7 +36,7 @@ from bob_opt.kinematics.planar import planar_arm
 from bob_opt.planning.astar import astar
 from bob_opt.planning.grid import (GridSpec, ObstacleLayer, build_grid, grid_to_tip,
                                    obstacle_layer, tip_to_grid)
-from bob_opt.planning.rrt import RRTConfig, rrt_connect
+from bob_opt.planning.rrt import RRTConfig, rrt_connect, shortcut
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,11 @@ class PlannerConfig:
         fallback: Where the grid cannot start, finish or connect, plan in joint space
             with RRTConnect on the compiled motion checker (:mod:`.rrt`).
         rrt: The fallback's settings.
+        joint_shortcuts: Random joint-space shortcuts tried on the finished path, each
+            kept where the compiled motion checker certifies it at the fallback's
+            threshold (:func:`rrt_margin`), with the fallback's seed; 0 (the default):
+            none. Shorter motions, but the tip leaves the task-space path between the
+            kept vias (``bob bench plan`` prints what it gains).
     """
 
     grid: GridSpec | None = None
@@ -74,6 +79,7 @@ class PlannerConfig:
     compiled_search: bool = True
     fallback: bool = True
     rrt: RRTConfig = RRTConfig()
+    joint_shortcuts: int = 0
 
 
 @dataclass(frozen=True)
@@ -196,6 +202,10 @@ class Planner:
             result = self._rrt(start_q, goal_q, exc, start_label, goal_label)
             times["rrt"] = time.perf_counter() - t0
             used_grid, used_rrt, expansions, snaps, replan = False, True, 0, (0.0, 0.0), 0
+        if cfg.joint_shortcuts > 0:
+            t0 = time.perf_counter()
+            result = self._joint_shortcuts(result[0], start_label, goal_label)
+            times["shortcuts"] = time.perf_counter() - t0
         q, min_clearance, min_pair = result
         joint_length, tip_length = path_lengths(world, q)
         times["total"] = time.perf_counter() - t_total
@@ -308,16 +318,27 @@ class Planner:
         if path is None:
             raise PlanningError(f"{prefix}: the grid: {reason}; joint-space RRTConnect: none "
                                 f"found in {cfg.rrt.samples} samples") from None
-        # each edge as a dense joint polyline (the swept check's and the vias' input)
-        pieces = []
-        for a, b in zip(path[:-1], path[1:]):
-            n = max(2, int(math.ceil(float(np.abs(b - a).max()) / 0.02)) + 1)
-            pieces.append(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
         try:
-            return self._vias(pieces)
+            return self._vias(_dense_edges(path))
         except PlanningError as exc:
             raise PlanningError(f"{prefix}: the grid: {reason}; joint-space RRTConnect: "
                                 f"{exc}") from None
+
+    def _joint_shortcuts(self, q: np.ndarray, start_label: str, goal_label: str
+                         ) -> tuple[np.ndarray, float, tuple[str, str]]:
+        """``q`` with random pairs of its vias joined straight in joint space where the
+        motion checker certifies it (:func:`~bob_opt.planning.rrt.shortcut`), then vias
+        as for any path (which pass the swept check)."""
+        cfg, world = self.config, self.world
+        checker = MotionChecker(world, rrt_margin(world, q[0], q[-1], cfg,
+                                                  self._ends_clearance(q[0], q[-1])),
+                                cfg.resolution)
+        path = shortcut(checker, q, cfg.joint_shortcuts, np.random.default_rng(cfg.rrt.seed))
+        try:
+            return self._vias(_dense_edges(path))
+        except PlanningError as exc:  # (the vias' own check: never seen to fail)
+            raise PlanningError(f"no collision-free path from the {start_label} to the "
+                                f"{goal_label}: its joint-space shortcuts: {exc}") from None
 
     def _nodes(self, cells, start_g, goal_g, start_pitch, goal_pitch) -> np.ndarray:
         """Turning points of the grid path in (r, h, theta, pitch), exact start and goal,
@@ -453,6 +474,16 @@ def rrt_margin(world: CollisionWorld, start_q, goal_q, config: PlannerConfig,
         ends = (world.clearance(start_q, config.clearance_margin).distance,
                 world.clearance(goal_q, config.clearance_margin).distance)
     return max(min(config.clearance_margin, 0.999 * min(ends)), config.resolution)
+
+
+def _dense_edges(path: np.ndarray, step: float = 0.02) -> list[np.ndarray]:
+    """Each edge of the joint polyline ``path`` as a dense polyline, at most ``step``
+    [rad] per joint apart (the swept check's and the vias' input)."""
+    pieces = []
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(2, int(math.ceil(float(np.abs(b - a).max()) / step)) + 1)
+        pieces.append(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
+    return pieces
 
 
 def _pairs_text(pairs) -> str:
