@@ -26,9 +26,10 @@ numba. FCL is asked only where the covers cannot decide, so every answer is FCL'
   of exact clearance, and between visited points nothing comes closer than ``threshold
   - resolution``: the guarantee of the swept check, on its own set of points. Where it
   first comes near contact (on a long motion, at once), a probe looks further on, where
-  the covers' bound is deepest: FCL there below ``threshold - resolution`` is a point the advancement cannot
-  pass, so the verdict is the same, and most of a sampling planner's blocked motions
-  end after one look instead of a walk in 1 mm steps up to the obstacle.
+  the covers' bound is deepest: FCL there below ``threshold - resolution`` is a point
+  the advancement cannot pass, so the verdict is the same, and most of a sampling
+  planner's blocked motions end after one look instead of a walk in 1 mm steps up to
+  the obstacle.
 
 * :meth:`MotionChecker.points_clear` -- the verdict the planner's shortcut search asks
   of :func:`bob_opt.collision.swept.check_path` (every point it checks at least a
