@@ -54,7 +54,8 @@ from bob_opt.collision.world import CollisionWorld
 from bob_opt.errors import BobError
 from bob_opt.ik.closed_form import solve_closed_form
 from bob_opt.model.arm_model import default_model
-from bob_opt.planning.planner import Planner, PlannerConfig, path_lengths, rrt_margin
+from bob_opt.planning.planner import (Planner, PlannerConfig, dense_edges, path_lengths,
+                                     rrt_margin)
 from bob_opt.scene.library import REPORT_HOLDERS, Holder, pick_and_place_scene, pose
 from bob_opt.timing import time_path
 from bob_opt.timing.limits import JointLimits
@@ -251,11 +252,8 @@ def motion_duration(q: np.ndarray, limits: JointLimits, step: float = MOTION_STE
     """How long [s] the arm takes along the joint polyline ``q`` (m, 4): TOPP-RA under
     ``limits`` through vias at most ``step`` [rad] apart on it (every planner's path
     alike, so the spline keeps to the segments that were checked)."""
-    out = [q[:1]]
-    for a, b in zip(q[:-1], q[1:]):
-        n = max(1, int(math.ceil(float(np.abs(b - a).max()) / step)))
-        out.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
-    return float(time_path(np.vstack(out), "toppra", limits).duration)
+    vias = np.vstack([q[:1]] + [edge[1:] for edge in dense_edges(q, step)])
+    return float(time_path(vias, "toppra", limits).duration)
 
 
 def _judged(judge: CollisionWorld, world: CollisionWorld, q: np.ndarray | None, dt: float,

@@ -319,7 +319,7 @@ class Planner:
             raise PlanningError(f"{prefix}: the grid: {reason}; joint-space RRTConnect: none "
                                 f"found in {cfg.rrt.samples} samples") from None
         try:
-            return self._vias(_dense_edges(path))
+            return self._vias(dense_edges(path))
         except PlanningError as exc:
             raise PlanningError(f"{prefix}: the grid: {reason}; joint-space RRTConnect: "
                                 f"{exc}") from None
@@ -335,7 +335,7 @@ class Planner:
                                 cfg.resolution)
         path = shortcut(checker, q, cfg.joint_shortcuts, np.random.default_rng(cfg.rrt.seed))
         try:
-            return self._vias(_dense_edges(path))
+            return self._vias(dense_edges(path))
         except PlanningError as exc:  # (the vias' own check: never seen to fail)
             raise PlanningError(f"no collision-free path from the {start_label} to the "
                                 f"{goal_label}: its joint-space shortcuts: {exc}") from None
@@ -476,9 +476,10 @@ def rrt_margin(world: CollisionWorld, start_q, goal_q, config: PlannerConfig,
     return max(min(config.clearance_margin, 0.999 * min(ends)), config.resolution)
 
 
-def _dense_edges(path: np.ndarray, step: float = 0.02) -> list[np.ndarray]:
+def dense_edges(path: np.ndarray, step: float = 0.02) -> list[np.ndarray]:
     """Each edge of the joint polyline ``path`` as a dense polyline, at most ``step``
-    [rad] per joint apart (the swept check's and the vias' input)."""
+    [rad] per joint apart, both its ends included (the swept check's and the vias'
+    input)."""
     pieces = []
     for a, b in zip(path[:-1], path[1:]):
         n = max(2, int(math.ceil(float(np.abs(b - a).max()) / step)) + 1)
